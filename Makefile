@@ -1,0 +1,31 @@
+# Two set-up commands (see README):  `make demo`  and  `make test`.
+# Both create ./.venv on first use (idempotent) and install taskexp into it.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test test-all bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+## Main job on the embedded default: planar-arm entropy vs. Jacobian power, stored in results/taskexp.sqlite
+demo: $(STAMP)
+	$(BIN)/taskexp entropy --env planar-reach --power -2..2
+
+## Default test run (slow tests deselected)
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 -m "not slow"
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2
+
+bench: $(STAMP)
+	for f in benchmarks/bench_*.py; do $(BIN)/python $$f; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info

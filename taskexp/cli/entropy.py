@@ -1,0 +1,84 @@
+"""``taskexp entropy``: local and global task-space entropy (thesis §4.6.1–4.6.2)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from typing import Optional
+
+import typer
+
+from taskexp.cli.common import DbOption
+from taskexp.cli.ranges import parse_values
+from taskexp.errors import TaskexpError
+
+app = typer.Typer(add_completion=False)
+
+
+@app.callback(invoke_without_command=True)
+def entropy(
+    env: str = typer.Option("planar-reach", help="Environment whose robot is measured (planar-reach, tiago-reach, tiago-shelf)."),
+    power: Optional[str] = typer.Option(None, help="Jacobian powers p: a..b, a..b:step or a comma list [default: -1..2]. The joint-space baseline is always added.", show_default=False),
+    step: float = typer.Option(0.5, help="Step for a..b ranges without :step."),
+    norm: Optional[str] = typer.Option(None, help="Mean squared action norm E‖u‖² (value, list or range) [default: 0.5 with --power; n·std² with --nsr].", show_default=False),
+    nsr: Optional[str] = typer.Option(None, help="Measure TAAS (p = 0) at these Null Space Reductions in percent, e.g. 0,50,90,99.9,100 (Fig. 4.8).", show_default=False),
+    std: float = typer.Option(1.0, help="Baseline joint std σ_old for --nsr (thesis: 1.0); sets E‖u‖² = n·σ_old² unless --norm is given."),
+    scope: str = typer.Option("local", help="local: one step from each configuration; global: random-policy rollouts with a histogram estimate."),
+    configs: int = typer.Option(100, help="Random joint configurations (local) or start configurations (global)."),
+    samples: Optional[int] = typer.Option(None, help="Actions per configuration (local, default 100) or trajectories per start (global, default 3).", show_default=False),
+    horizon: Optional[int] = typer.Option(None, help="Steps per trajectory for --scope global [default: the env's horizon].", show_default=False),
+    bins: int = typer.Option(400, help="Histogram cells over the workspace for --scope global (400 → 20×20 in the plane)."),
+    seed: int = typer.Option(0, help="Seed of configurations and noise (same seed → same configurations for every method)."),
+    db: Optional[str] = DbOption,
+    json_output: bool = typer.Option(False, "--json", help="Print a JSON list of rows instead of the table."),
+    force: bool = typer.Option(False, "--force", help="Measure again even if an identical measurement is stored (the old one is kept)."),
+) -> None:
+    """Measure task-space entropy of joint-space noise, Jacobian methods of power p, or TAAS with NSR.
+
+    Every row is stored in the results database; identical measurements are reused.
+    """
+    from taskexp.envs import get_env_spec
+    from taskexp.exploration.runner import nsr_specs, power_specs, robot_for_env, run_entropy
+    from taskexp.reporting.entropy_table import entropy_frame
+    from taskexp.reporting.render import render
+    from taskexp.storage import Database
+
+    env_spec = get_env_spec(env)
+    if power is not None and nsr is not None:
+        raise TaskexpError("give either --power or --nsr, not both")
+    if scope not in ("local", "global"):
+        raise TaskexpError(f"--scope must be local or global, got {scope!r}")
+    if std <= 0:
+        raise TaskexpError(f"--std must be positive, got {std:g}")
+    samples = samples if samples is not None else (100 if scope == "local" else 3)
+    global_args = (horizon or env_spec.horizon, bins) if scope == "global" else (None, None)
+    robot = robot_for_env(env)
+    if nsr is not None:
+        norms = parse_values(norm, step) if norm else [robot.n * std**2]
+        specs = nsr_specs(env, parse_values(nsr, step), norms, scope, configs, samples, seed, *global_args)
+    else:
+        norms = parse_values(norm, step) if norm else [0.5]
+        specs = power_specs(env, parse_values(power or "-1..2", step), norms, scope, configs, samples, seed,
+                            *global_args)
+    database = Database(db)
+
+    from rich.progress import Progress
+
+    with Progress(transient=True, console=_stderr_console()) as progress:
+        task = progress.add_task("measuring entropy", total=len(specs))
+        results = run_entropy(database, specs, force=force, on_row=lambda *_: progress.advance(task))
+    reused = sum(r for _, _, r in results)
+    if json_output:
+        typer.echo(json.dumps([row.to_dict() for _, row, _ in results], indent=2))
+    else:
+        records = [{**row.to_dict(), **{k: asdict(spec)[k] for k in ("env", "configs", "samples", "seed")}}
+                   for spec, row, _ in results]
+        typer.echo(render(entropy_frame(records, "terminal"), "terminal",
+                          title=f"Task-space entropy (nats), {env}, {scope}"), nl=False)
+    typer.echo(f"{len(results)} rows: {len(results) - reused} measured, {reused} reused from {database.url}", err=True)
+
+
+def _stderr_console():
+    from rich.console import Console
+
+    return Console(stderr=True)

@@ -1,0 +1,1 @@
+"""Exploration noise models and task-space entropy measurement (thesis ch. 4)."""

@@ -1,0 +1,124 @@
+"""Gaussian action-noise models for local exploration (thesis §4.1–4.5).
+
+* :class:`JointSpaceNoise`: isotropic joint-space noise ``u ~ N(0, σ² I_n)``.
+* :class:`TaskSpaceNoise`: task-space noise through a Jacobian method of power p plus
+  optional null-space noise (the TAAS split of §4.4–4.5)::
+
+      u = J_p† v + (I − J_p† J_p) u₀,   v ~ N(0, σ_v² I_m),  u₀ ~ N(0, σ₀² I_n)
+
+  With ``null_std = 0`` it is the pure Jacobian method of power p applied to isotropic
+  task-space noise; with ``power = 0`` it is joint-space sampling with Null Space Reduction.
+
+Both give their action covariance in closed form, so the linearised task-space entropy
+``H(N(0, Δt² J Σ_u Jᵀ))`` is computed the same way for every method.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from taskexp.errors import TaskexpError
+from taskexp.kinematics import JacobianMethod
+
+
+class ActionNoise(ABC):
+    """Zero-mean Gaussian action noise whose law may depend on the Jacobian."""
+
+    @abstractmethod
+    def sample(self, jacobian: np.ndarray, rng: np.random.Generator, num_samples: int) -> np.ndarray:
+        """Draw ``num_samples`` actions per Jacobian: shape ``(..., num_samples, n)``."""
+
+    @abstractmethod
+    def covariance(self, jacobian: np.ndarray) -> np.ndarray:
+        """Action covariance ``Σ_u`` per Jacobian: shape ``(..., n, n)``."""
+
+    def mean_squared_norm(self, jacobian: np.ndarray) -> np.ndarray:
+        """``E‖u‖² = Tr Σ_u`` (§4.1)."""
+        return np.trace(self.covariance(jacobian), axis1=-2, axis2=-1)
+
+
+@dataclass
+class JointSpaceNoise(ActionNoise):
+    """Isotropic joint-space noise with standard deviation ``std`` on every joint."""
+
+    std: float
+
+    def sample(self, jacobian, rng, num_samples):
+        *batch, _, n = jacobian.shape
+        return self.std * rng.standard_normal((*batch, num_samples, n))
+
+    def covariance(self, jacobian):
+        *batch, _, n = jacobian.shape
+        return np.broadcast_to(self.std**2 * np.eye(n), (*batch, n, n))
+
+    @classmethod
+    def for_mean_squared_norm(cls, mean_squared_norm: float, n: int) -> "JointSpaceNoise":
+        """``σ = √(E‖u‖² / n)``."""
+        return cls(float(np.sqrt(mean_squared_norm / n)))
+
+
+@dataclass
+class TaskSpaceNoise(ActionNoise):
+    """Task-space noise through the Jacobian method of power p, plus null-space noise.
+
+    :param power: p of the Jacobian method.
+    :param task_std: σ_v, a scalar or one value per batch entry (shape ``(...)``).
+    :param null_std: σ₀ of the null-space noise; 0 for none (100 % NSR).
+    """
+
+    power: float
+    task_std: float | np.ndarray
+    null_std: float = 0.0
+
+    def _task_std(self) -> np.ndarray:
+        return np.asarray(self.task_std, dtype=float)[..., None, None]
+
+    def sample(self, jacobian, rng, num_samples):
+        *batch, m, n = jacobian.shape
+        method = JacobianMethod(jacobian, self.power)
+        task = self._task_std() * rng.standard_normal((*batch, num_samples, m))
+        actions = method.apply(task)
+        if self.null_std > 0:
+            # The projector is symmetric, so u₀ @ Pᵀ = u₀ @ P.
+            actions = actions + self.null_std * rng.standard_normal((*batch, num_samples, n)) @ method.null_space_projector
+        return actions
+
+    def covariance(self, jacobian):
+        method = JacobianMethod(jacobian, self.power)
+        task_part = method.method_matrix @ method.method_matrix.swapaxes(-1, -2)
+        return self._task_std() ** 2 * task_part + self.null_std**2 * method.null_space_projector
+
+    @classmethod
+    def for_mean_squared_norm(cls, jacobian: np.ndarray, power: float, mean_squared_norm: float) -> "TaskSpaceNoise":
+        """Pure Jacobian method of power p scaled per Jacobian so that ``E‖u‖²`` is exact:
+        ``σ_v² = E‖u‖² / Σ s_i^{2p}``."""
+        trace = JacobianMethod(jacobian, power).method_trace
+        return cls(power, np.sqrt(mean_squared_norm / trace), 0.0)
+
+    @classmethod
+    def null_space_reduction(cls, n: int, m: int, std_old: float, nsr_percent: float, power: float = 0.0) -> "TaskSpaceNoise":
+        """TAAS noise with NSR: σ₀ = (1 − NSR)·σ_old and σ_v from eq. 4.5."""
+        task_std, null_std = nsr_standard_deviations(n, m, std_old, nsr_percent)
+        return cls(power, task_std, null_std)
+
+
+def nsr_standard_deviations(n: int, m: int, std_old: float, nsr_percent: float) -> tuple[float, float]:
+    """Task- and null-space standard deviations for a Null Space Reduction (eq. 4.5).
+
+    ``σ₀ = (1 − NSR/100)·σ_old`` and ``σ_v = √(n/m·σ_old² − (n−m)/m·σ₀²)``, which keeps the
+    mean squared action norm of p = 0 sampling at ``n·σ_old²``.
+
+    :return: ``(σ_v, σ₀)``.
+    """
+    if not 0.0 <= nsr_percent <= 100.0:
+        raise TaskexpError(f"NSR must lie in [0, 100] percent, got {nsr_percent}")
+    if std_old <= 0:
+        raise TaskexpError(f"standard deviation must be positive, got {std_old}")
+    if m > n:
+        raise TaskexpError(f"null space reduction needs m <= n (got m={m}, n={n})")
+    null_std = (1.0 - nsr_percent / 100.0) * std_old
+    task_std = np.sqrt(n / m * std_old**2 - (n - m) / m * null_std**2)
+    return float(task_std), float(null_std)

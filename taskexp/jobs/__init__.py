@@ -1,0 +1,1 @@
+"""Jobs: run-or-reuse against the results database, and executors for sweeps."""

@@ -1,0 +1,1 @@
+"""Tables and plots rendered from the results database."""
