@@ -6,7 +6,7 @@ import typer
 
 from taskexp.errors import TaskexpError
 
-DB_HELP = "Results database: a path or an SQLAlchemy URL [default: $TASKEXP_DB or results/taskexp.sqlite]."
+DB_HELP = "Results database: a path or an SQLAlchemy URL (default: $TASKEXP_DB, else results/taskexp.sqlite)."
 
 DbOption = typer.Option(None, "--db", help=DB_HELP, show_default=False)
 

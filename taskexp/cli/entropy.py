@@ -18,15 +18,15 @@ app = typer.Typer(add_completion=False)
 @app.callback(invoke_without_command=True)
 def entropy(
     env: str = typer.Option("planar-reach", help="Environment whose robot is measured (planar-reach, tiago-reach, tiago-shelf)."),
-    power: Optional[str] = typer.Option(None, help="Jacobian powers p: a..b, a..b:step or a comma list [default: -1..2]. The joint-space baseline is always added.", show_default=False),
+    power: Optional[str] = typer.Option(None, help="Jacobian powers p: a..b, a..b:step or a comma list (default: -1..2). The joint-space baseline is always added.", show_default=False),
     step: float = typer.Option(0.5, help="Step for a..b ranges without :step."),
-    norm: Optional[str] = typer.Option(None, help="Mean squared action norm E‖u‖² (value, list or range) [default: 0.5 with --power; n·std² with --nsr].", show_default=False),
+    norm: Optional[str] = typer.Option(None, help="Mean squared action norm E‖u‖² (value, list or range) (default: 0.5 with --power; n·std² with --nsr).", show_default=False),
     nsr: Optional[str] = typer.Option(None, help="Measure TAAS (p = 0) at these Null Space Reductions in percent, e.g. 0,50,90,99.9,100 (Fig. 4.8).", show_default=False),
     std: float = typer.Option(1.0, help="Baseline joint std σ_old for --nsr (thesis: 1.0); sets E‖u‖² = n·σ_old² unless --norm is given."),
     scope: str = typer.Option("local", help="local: one step from each configuration; global: random-policy rollouts with a histogram estimate."),
     configs: int = typer.Option(100, help="Random joint configurations (local) or start configurations (global)."),
     samples: Optional[int] = typer.Option(None, help="Actions per configuration (local, default 100) or trajectories per start (global, default 3).", show_default=False),
-    horizon: Optional[int] = typer.Option(None, help="Steps per trajectory for --scope global [default: the env's horizon].", show_default=False),
+    horizon: Optional[int] = typer.Option(None, help="Steps per trajectory for --scope global (default: the env's horizon).", show_default=False),
     bins: int = typer.Option(400, help="Histogram cells over the workspace for --scope global (400 → 20×20 in the plane)."),
     seed: int = typer.Option(0, help="Seed of configurations and noise (same seed → same configurations for every method)."),
     db: Optional[str] = DbOption,
@@ -38,7 +38,7 @@ def entropy(
     Every row is stored in the results database; identical measurements are reused.
     """
     from taskexp.envs import get_env_spec
-    from taskexp.exploration.runner import nsr_specs, power_specs, robot_for_env, run_entropy
+    from taskexp.exploration.runner import nsr_specs, power_specs, robot_for_env, run_entropy, validate
     from taskexp.reporting.entropy_table import entropy_frame
     from taskexp.reporting.render import render
     from taskexp.storage import Database
@@ -51,7 +51,7 @@ def entropy(
     if std <= 0:
         raise TaskexpError(f"--std must be positive, got {std:g}")
     samples = samples if samples is not None else (100 if scope == "local" else 3)
-    global_args = (horizon or env_spec.horizon, bins) if scope == "global" else (None, None)
+    global_args = (env_spec.horizon if horizon is None else horizon, bins) if scope == "global" else (None, None)
     robot = robot_for_env(env)
     if nsr is not None:
         norms = parse_values(norm, step) if norm else [robot.n * std**2]
@@ -60,6 +60,8 @@ def entropy(
         norms = parse_values(norm, step) if norm else [0.5]
         specs = power_specs(env, parse_values(power or "-1..2", step), norms, scope, configs, samples, seed,
                             *global_args)
+    for spec in specs:  # reject bad counts/norms before a database is created or a progress bar drawn
+        validate(spec)
     database = Database(db)
 
     from rich.progress import Progress

@@ -10,7 +10,7 @@ import sys
 
 import typer
 
-from taskexp.cli import entropy, plot, report
+from taskexp.cli import entropy, jobs, plot, report, sweep, train
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(
@@ -23,6 +23,9 @@ app = typer.Typer(
 app.add_typer(entropy.app, name="entropy")
 app.add_typer(report.app, name="report")
 app.add_typer(plot.app, name="plot")
+app.add_typer(train.app, name="train")
+app.add_typer(sweep.app, name="sweep")
+app.add_typer(jobs.app, name="jobs")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -61,11 +61,43 @@ def nsr_curve(
     typer.echo(f"wrote {out}")
 
 
+@app.command("curves")
+def curves(
+    out: str = OutOption,
+    env: str = typer.Option("planar-reach", help="Environment."),
+    std: Optional[str] = typer.Option(None, help="Only these initial Stds (list or range).", show_default=False),
+    nsr: Optional[str] = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
+    method: Optional[str] = typer.Option(None, help="Only runs of this method (taas or ppo).", show_default=False),
+    metric: str = typer.Option("mean_return", help="mean_return (undiscounted) or performance (discounted)."),
+    db: Optional[str] = DbOption,
+) -> None:
+    """Mean learning curves with 95 % confidence bands over seeds."""
+    import numpy as np
+
+    from taskexp.cli.ranges import parse_values
+    from taskexp.reporting.learning_tables import learning_curves
+    from taskexp.reporting.plots import plot_learning_curves
+    from taskexp.storage import Database
+
+    if metric not in ("mean_return", "performance"):
+        raise TaskexpError(f"--metric must be mean_return or performance, got {metric!r}")
+    frame = learning_curves(Database(db, create=False), env)
+    if not frame.empty:
+        if std:
+            frame = frame[np.isin(frame["std"], parse_values(std))]
+        if nsr:
+            frame = frame[np.isin(frame["nsr"].astype(float), parse_values(nsr))]
+        if method:
+            frame = frame[frame["method"] == method]
+    plot_learning_curves(frame, out, metric, title=f"{env}: learning curves (mean and 95 % CI over seeds)")
+    typer.echo(f"wrote {out}")
+
+
 @app.command("samples")
 def samples(
     out: str = OutOption,
     env: str = typer.Option("planar-reach", help="Environment (planar robots only)."),
-    q: Optional[str] = typer.Option(None, help="Joint configuration as a comma list [default: a seeded random one].", show_default=False),
+    q: Optional[str] = typer.Option(None, help="Joint configuration as a comma list (default: a seeded random one).", show_default=False),
     norm: float = typer.Option(0.5, help="Mean squared action norm of every method."),
     count: int = typer.Option(200, "--samples", help="Samples per method."),
     seed: int = typer.Option(0, help="Seed of the configuration and the noise."),

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from taskexp.errors import TaskexpError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def _pyplot():
@@ -151,3 +155,36 @@ def _draw_planar_arm(ax, robot, q: np.ndarray) -> None:
     ax.set_aspect("equal")
     ax.set_title("configuration", fontsize=9)
     ax.tick_params(labelsize=6)
+
+
+def plot_learning_curves(curves: "pd.DataFrame", out: str | Path, metric: str = "mean_return",
+                         title: str | None = None) -> None:
+    """Mean learning curve per (method, Std, NSR) with a 95 % Student-t band over seeds.
+
+    :param curves: one row per curve point with columns method, std, nsr, seed, step and ``metric``.
+    """
+    from taskexp.exploration.gaussian import mean_and_ci95
+
+    if curves.empty:
+        raise TaskexpError("no learning curves stored for this selection; run `taskexp sweep` or `taskexp train` first")
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for (method, std, nsr), group in curves.groupby(["method", "std", "nsr"], dropna=False, sort=True):
+        steps, means, bands = [], [], []
+        for step, at_step in group.groupby("step"):
+            mean, ci = mean_and_ci95(at_step[metric].to_numpy(dtype=float))
+            steps.append(step)
+            means.append(mean)
+            bands.append(0.0 if np.isnan(ci) else ci)
+        steps, means, bands = map(np.asarray, (steps, means, bands))
+        seeds = group.seed.nunique()
+        label = f"PPO, Std {std:g}" if method == "ppo" else f"TAAS, Std {std:g}, NSR {nsr:g} %"
+        line, = ax.plot(steps, means, label=f"{label} [{seeds}]")
+        ax.fill_between(steps, means - bands, means + bands, color=line.get_color(), alpha=0.2)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel({"mean_return": "mean return (stochastic policy)",
+                   "performance": "discounted return (stochastic policy)"}.get(metric, metric))
+    ax.set_title(title or "Learning curves (mean and 95 % CI over seeds)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    _save(fig, out)

@@ -154,6 +154,12 @@ class Database:
             session.add_all(Result(job_id=job_id, kind=kind, data=data) for kind, data in results)
             job.status, job.finished_at, job.error = "done", now(), None
 
+    def requeue_job(self, job_id: int, reason: str) -> None:
+        """Put an interrupted job back to ``pending`` (its partial work is discarded)."""
+        with self.session() as session:
+            job = session.get(Job, job_id)
+            job.status, job.error = "pending", reason
+
     def fail_job(self, job_id: int, error: str) -> None:
         with self.session() as session:
             job = session.get(Job, job_id)

@@ -1,0 +1,1 @@
+"""Learning agents: PPO with stock Gaussian noise or with TAAS, training runs and evaluation."""

@@ -1,0 +1,78 @@
+"""``taskexp sweep``: a grid of learning runs as resumable jobs over worker processes."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from taskexp.cli.common import DbOption
+from taskexp.errors import TaskexpError
+
+app = typer.Typer(add_completion=False)
+
+
+@app.callback(invoke_without_command=True)
+def sweep(
+    env: str = typer.Option("planar-reach", help="Environment: planar-reach, tiago-reach or tiago-shelf."),
+    method: str = typer.Option("taas", help="taas or ppo (ppo ignores --nsr)."),
+    nsr: str = typer.Option("0,50,90,99.9,100", help="Null Space Reductions in percent (list or range)."),
+    std: str = typer.Option("1.0,0.7,0.5,0.3", help="Initial standard deviations (list or range)."),
+    seeds: int = typer.Option(25, help="Seeds 0..N-1 per cell (each seed is one trial: goal and start)."),
+    power: float = typer.Option(0.0, help="Jacobian power p of TAAS."),
+    steps: int = typer.Option(500_000, help="Environment steps per run."),
+    workers: int = typer.Option(2, help="Worker processes (one torch thread each); 0 runs in this process."),
+    db: Optional[str] = DbOption,
+    dry_run: bool = typer.Option(False, "--dry-run", help="Only print how many jobs would run."),
+) -> None:
+    """Train every (Std, NSR, seed) of the grid; finished jobs are kept, the rest run (again).
+
+    Ctrl-C or a killed worker loses no finished job; run the same command to resume.
+    """
+    from taskexp.cli.ranges import parse_values
+    from taskexp.jobs.sweep import expand_grid, plan_sweep, run_sweep
+    from taskexp.storage import Database
+
+    if seeds <= 0:
+        raise TaskexpError(f"--seeds must be a positive count, got {seeds}")
+    if workers < 0:
+        raise TaskexpError(f"--workers must be 0 or more, got {workers}")
+    configs = expand_grid(env, method, parse_values(std), parse_values(nsr), range(seeds), steps, power)
+    database = Database(db)
+    plan = plan_sweep(database, configs, record=not dry_run)
+    if dry_run:
+        typer.echo(f"{len(plan.todo)} jobs to run ({plan.done} of {plan.total} stored)")
+        return
+    if not plan.todo:
+        typer.echo(f"0 jobs to run: all {plan.total} are stored in {database.url}")
+        return
+    from taskexp.jobs.executor import InlineExecutor, ProcessPoolJobExecutor
+
+    executor = ProcessPoolJobExecutor(workers) if workers > 0 else InlineExecutor()
+    status = _run_with_display(database, plan, executor, steps)
+    typer.echo(f"sweep finished: {status.done} of {status.total} done, {status.failed} failed "
+               f"({status.steps_per_second:,.0f} env steps/s)")
+    if status.failed:
+        typer.echo("failed jobs: `taskexp jobs --failed` shows their errors; run the sweep again to retry", err=True)
+        raise typer.Exit(1)
+
+
+def _run_with_display(database, plan, executor, steps_per_job: int):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from taskexp.cli.entropy import _stderr_console
+    from taskexp.jobs.sweep import run_sweep
+
+    columns = (TextColumn("jobs"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("running {task.fields[running]} · failed {task.fields[failed]} · {task.fields[rate]} steps/s"),
+               TimeRemainingColumn())
+    with Progress(*columns, console=_stderr_console()) as progress:
+        task = progress.add_task("sweep", total=plan.total, completed=plan.done, running=0, failed=0, rate="–")
+
+        def update(status) -> None:
+            # Progress in job units, refined by the steps of running jobs for a smooth ETA.
+            partial = min(status.running_steps / steps_per_job, len(status.running))
+            progress.update(task, completed=status.done + status.failed + partial, running=len(status.running),
+                            failed=status.failed, rate=f"{status.steps_per_second:,.0f}")
+
+        return run_sweep(database, plan, executor, on_update=update)

@@ -1,0 +1,49 @@
+"""``taskexp train``: one PPO run (stock Gaussian or TAAS), stored in the results database."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from taskexp.cli.common import DbOption
+
+app = typer.Typer(add_completion=False)
+
+
+@app.callback(invoke_without_command=True)
+def train(
+    env: str = typer.Option("planar-reach", help="Environment: planar-reach, tiago-reach or tiago-shelf."),
+    method: str = typer.Option("taas", help="taas (Task-Space-Aware Action Sampling) or ppo (SB3's diagonal Gaussian)."),
+    std: float = typer.Option(1.0, help="Initial standard deviation σ_old (the thesis' Std)."),
+    nsr: float = typer.Option(0.0, help="Null Space Reduction in percent (TAAS)."),
+    power: float = typer.Option(0.0, help="Jacobian power p of TAAS (thesis: 0)."),
+    seed: int = typer.Option(0, help="Seed of the trial (goal, initial configuration), network and noise."),
+    steps: int = typer.Option(500_000, help="Environment steps of training."),
+    db: Optional[str] = DbOption,
+    force: bool = typer.Option(False, "--force", help="Train again even if this run is stored (the old one is kept)."),
+) -> None:
+    """Train one agent, evaluate it (stochastic and deterministic) and store everything."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from taskexp.agents.config import RunConfig
+    from taskexp.cli.entropy import _stderr_console
+    from taskexp.jobs.cached import run_cached
+    from taskexp.jobs.executor import run_job
+    from taskexp.storage import Database
+
+    config = RunConfig(env, method, std, nsr if method == "taas" else None, power, seed, steps)
+    database = Database(db)
+    with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
+                  TimeRemainingColumn(), console=_stderr_console(), transient=True) as progress:
+        task = progress.add_task("train", total=steps)
+        rows, reused = run_cached(database, config.to_config(),
+                                  lambda: run_job(config.to_config(), lambda s: progress.update(task, completed=s)),
+                                  seed=seed, force=force)
+    for kind, data in rows:
+        if kind == "eval":
+            typer.echo(f"{data['mode']:>13}: success={data['success']} return={data['mean_return']:.1f} "
+                       f"performance={data['performance']:.1f} rms_action_norm={data['rms_action_norm']:.3f}")
+        if kind == "summary":
+            typer.echo(f"{'steps':>13}: {data['steps']:,} in {data['wall_s']:.0f} s ({data['steps_per_s']:,.0f} steps/s)")
+    typer.echo(("reused stored run from " if reused else "stored in ") + database.url, err=True)

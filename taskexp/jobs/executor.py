@@ -1,0 +1,172 @@
+"""Executors: where jobs run. A small interface so a distributed engine can serve it later.
+
+An executor takes ``(job_id, config)`` pairs and hands back :class:`JobOutcome` objects as
+jobs finish. Workers never touch the database; they return result rows and report
+progress (environment steps) through a queue.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import queue as queue_module
+import traceback
+from abc import ABC, abstractmethod
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Callable, Iterator
+
+ResultRows = list[tuple[str, dict]]
+
+
+@dataclass
+class JobOutcome:
+    """A finished job: its result rows, or the error that ended it."""
+
+    job_id: int
+    rows: ResultRows | None = None
+    error: str | None = None
+
+
+def run_job(config: dict, progress: Callable[[int], None] | None = None) -> ResultRows:
+    """Run one job configuration in this process (dispatch on ``config["kind"]``)."""
+    if config["kind"] == "train":
+        from taskexp.agents.config import RunConfig
+        from taskexp.agents.train import train
+
+        return train(RunConfig.from_config(config), progress)
+    if config["kind"] == "fail-test":  # a job kind that always fails; used by the tests
+        raise RuntimeError(config.get("message", "requested failure"))
+    raise ValueError(f"unknown job kind {config['kind']!r}")
+
+
+class Executor(ABC):
+    """Runs jobs; at most :attr:`capacity` at once are worth submitting."""
+
+    capacity: int = 1
+
+    @abstractmethod
+    def submit(self, job_id: int, config: dict) -> None:
+        """Start a job."""
+
+    @abstractmethod
+    def wait(self, timeout: float) -> Iterator[JobOutcome]:
+        """Outcomes of jobs that finished within ``timeout`` seconds (possibly none)."""
+
+    def progress(self) -> dict[int, int]:
+        """Latest environment-step count reported by each running job."""
+        return {}
+
+    def shutdown(self, kill: bool = False) -> None:
+        """Release workers; ``kill`` terminates running jobs."""
+
+
+class InlineExecutor(Executor):
+    """Runs each job synchronously in the calling process (tests, debugging, ``--workers 0``)."""
+
+    def __init__(self):
+        self._done: list[JobOutcome] = []
+        self._steps: dict[int, int] = {}
+
+    def submit(self, job_id: int, config: dict) -> None:
+        try:
+            rows = run_job(config, lambda steps: self._steps.__setitem__(job_id, steps))
+            self._done.append(JobOutcome(job_id, rows=rows))
+        except Exception as exc:  # a failing job is an outcome, not a crash
+            self._done.append(JobOutcome(job_id, error=_describe(exc)))
+
+    def wait(self, timeout: float) -> Iterator[JobOutcome]:
+        done, self._done = self._done, []
+        yield from done
+
+    def progress(self) -> dict[int, int]:
+        return dict(self._steps)
+
+
+_progress_queue = None
+
+
+def _init_worker(progress_queue) -> None:
+    global _progress_queue
+    import torch
+
+    torch.set_num_threads(1)  # two workers, one core each
+    _progress_queue = progress_queue
+
+
+def _worker_run(job_id: int, config: dict) -> ResultRows:
+    def report(steps: int) -> None:
+        if _progress_queue is not None:
+            _progress_queue.put((job_id, steps))
+
+    return run_job(config, report)
+
+
+def _describe(exc: BaseException) -> str:
+    last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+    where = f" (at {last[0].filename}:{last[0].lineno})" if last else ""
+    return f"{type(exc).__name__}: {exc}{where}"
+
+
+class ProcessPoolJobExecutor(Executor):
+    """Runs jobs on ``workers`` processes (spawned, one torch thread each).
+
+    A worker that dies (killed, out of memory) fails only the jobs it was running; the pool
+    is rebuilt for the next submissions.
+    """
+
+    def __init__(self, workers: int = 2):
+        self.capacity = workers
+        self._context = multiprocessing.get_context("spawn")
+        self._queue = self._context.Queue()
+        self._pool = self._new_pool()
+        self._futures: dict[Future, int] = {}
+        self._steps: dict[int, int] = {}
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(self.capacity, mp_context=self._context, initializer=_init_worker,
+                                   initargs=(self._queue,))
+
+    def submit(self, job_id: int, config: dict) -> None:
+        try:
+            future = self._pool.submit(_worker_run, job_id, config)
+        except BrokenProcessPool:
+            self._pool = self._new_pool()
+            future = self._pool.submit(_worker_run, job_id, config)
+        self._futures[future] = job_id
+
+    def wait(self, timeout: float) -> Iterator[JobOutcome]:
+        if not self._futures:
+            return
+        done, _ = wait(list(self._futures), timeout=timeout, return_when=FIRST_COMPLETED)
+        broken = False
+        for future in done:
+            job_id = self._futures.pop(future)
+            self._steps.pop(job_id, None)
+            try:
+                yield JobOutcome(job_id, rows=future.result())
+            except BrokenProcessPool:
+                broken = True
+                yield JobOutcome(job_id, error="worker process died while running this job")
+            except Exception as exc:
+                yield JobOutcome(job_id, error=_describe(exc))
+        if broken:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new_pool()
+
+    def progress(self) -> dict[int, int]:
+        while True:
+            try:
+                job_id, steps = self._queue.get_nowait()
+            except (queue_module.Empty, OSError, EOFError):
+                break
+            if job_id in self._futures.values():
+                self._steps[job_id] = steps
+        return dict(self._steps)
+
+    def shutdown(self, kill: bool = False) -> None:
+        if kill:
+            for process in list(getattr(self._pool, "_processes", {}).values()):
+                process.terminate()
+        self._pool.shutdown(wait=not kill, cancel_futures=True)
+        self._futures.clear()

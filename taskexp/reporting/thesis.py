@@ -1,0 +1,32 @@
+"""The thesis' own result tables A.1–A.6, shipped with the package.
+
+Source: appendix A.2 of the thesis "Task Space Exploration in Robot Reinforcement Learning"
+(Tables A.1–A.6), transcribed into ``taskexp/data/thesis_tables.csv`` (copied from the
+project's ``shared/reference/thesis_tables.csv``). Columns: table, env, metric
+(performance, success, action_norm), std, nsr (percent), value, ci95 (empty for success,
+which is a fraction of 25 trials).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+
+import pandas as pd
+
+
+@lru_cache(maxsize=1)
+def thesis_tables() -> pd.DataFrame:
+    with resources.files("taskexp.data").joinpath("thesis_tables.csv").open() as handle:
+        return pd.read_csv(handle)
+
+
+def thesis_value(env: str, metric: str, std: float, nsr: float) -> tuple[float, float] | None:
+    """``(value, ci95)`` of a thesis cell, or ``None`` where the thesis has no such cell."""
+    frame = thesis_tables()
+    rows = frame[(frame.env == env) & (frame.metric == metric) & (frame["std"].sub(std).abs() < 1e-9)
+                 & (frame.nsr.sub(nsr).abs() < 1e-9)]
+    if rows.empty:
+        return None
+    row = rows.iloc[0]
+    return float(row.value), float(row.ci95) if pd.notna(row.ci95) else float("nan")
