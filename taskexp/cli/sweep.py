@@ -30,7 +30,7 @@ def sweep(
     Ctrl-C or a killed worker loses no finished job; run the same command to resume.
     """
     from taskexp.cli.ranges import parse_values
-    from taskexp.jobs.sweep import expand_grid, plan_sweep, run_sweep
+    from taskexp.jobs.sweep import expand_grid, plan_sweep
     from taskexp.storage import Database
 
     if seeds <= 0:
@@ -39,7 +39,7 @@ def sweep(
         raise TaskexpError(f"--workers must be 0 or more, got {workers}")
     configs = expand_grid(env, method, parse_values(std), parse_values(nsr), range(seeds), steps, power)
     database = Database(db)
-    plan = plan_sweep(database, configs, record=not dry_run)
+    plan = plan_sweep(database, [c.to_config() for c in configs], record=not dry_run)
     if dry_run:
         typer.echo(f"{len(plan.todo)} jobs to run ({plan.done} of {plan.total} stored)")
         return

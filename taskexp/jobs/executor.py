@@ -29,14 +29,22 @@ class JobOutcome:
 
 
 def run_job(config: dict, progress: Callable[[int], None] | None = None) -> ResultRows:
-    """Run one job configuration in this process (dispatch on ``config["kind"]``)."""
+    """Run one job configuration in this process, dispatching on ``config["kind"]``.
+
+    ``train`` runs :func:`taskexp.agents.train.train`; ``call`` runs the function named by
+    ``config["target"]`` (``"module:function"``, called as ``function(config, progress)``),
+    which lets other job kinds (and the tests) use the same executors.
+    """
     if config["kind"] == "train":
         from taskexp.agents.config import RunConfig
         from taskexp.agents.train import train
 
         return train(RunConfig.from_config(config), progress)
-    if config["kind"] == "fail-test":  # a job kind that always fails; used by the tests
-        raise RuntimeError(config.get("message", "requested failure"))
+    if config["kind"] == "call":
+        import importlib
+
+        module, _, function = config["target"].partition(":")
+        return getattr(importlib.import_module(module), function)(config, progress)
     raise ValueError(f"unknown job kind {config['kind']!r}")
 
 

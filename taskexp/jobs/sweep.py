@@ -42,16 +42,17 @@ class Plan:
     todo: list[tuple[int, dict]] = field(default_factory=list)  # (job id, config)
 
 
-def plan_sweep(db: Database, configs: list[RunConfig], record: bool = True) -> Plan:
-    """Match configurations against stored jobs.
+def plan_sweep(db: Database, configs: list[dict], record: bool = True) -> Plan:
+    """Match job configurations (``RunConfig.to_config()`` dicts) against stored jobs.
 
     Finished jobs are skipped; an unfinished job of the same key (pending, failed, or
     running from an interrupted sweep) is reused; otherwise a pending job is recorded
     (unless ``record`` is false, as for ``--dry-run``).
     """
-    keyed = [(config_key(c.to_config()), c.to_config()) for c in configs]
+    keyed = [(config_key(config), config) for config in configs]
+    kinds = {config["kind"] for config in configs}
     with db.session() as session:
-        jobs = list(session.scalars(select(Job).where(Job.kind == "train").order_by(Job.id)))
+        jobs = list(session.scalars(select(Job).where(Job.kind.in_(kinds)).order_by(Job.id)))
     done = {job.key for job in jobs if job.status == "done"}
     unfinished = {job.key: job.id for job in jobs if job.status != "done"}
     plan = Plan(total=len(keyed), done=sum(key in done for key, _ in keyed))
@@ -60,7 +61,7 @@ def plan_sweep(db: Database, configs: list[RunConfig], record: bool = True) -> P
             continue
         job_id = unfinished.get(key)
         if job_id is None and record:
-            job_id = db.add_job(config, seed=config["seed"])
+            job_id = db.add_job(config, seed=config.get("seed"))
         plan.todo.append((job_id if job_id is not None else -1, config))
     return plan
 
@@ -95,7 +96,7 @@ def run_sweep(db: Database, plan: Plan, executor: Executor,
     """
     status = SweepStatus(total=plan.total, done=plan.done)
     queue = list(plan.todo)
-    step_target = {job_id: config["steps"] for job_id, config in queue}
+    step_target = {job_id: config.get("steps", 0) for job_id, config in queue}
     try:
         while queue or status.running:
             while queue and len(status.running) < executor.capacity:

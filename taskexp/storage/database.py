@@ -182,7 +182,7 @@ class Database:
         if result_kind:
             query = query.where(Result.kind == result_kind)
         with self.session() as session:
-            rows = list(session.execute(query).tuples())
+            rows = [tuple(row) for row in session.execute(query)]
         newest = {}
         for job, _ in rows:
             newest[job.key] = max(newest.get(job.key, 0), job.id)
