@@ -94,10 +94,12 @@ class Database:
                 if stored is None:
                     session.add(Meta(key="schema_version", value=str(SCHEMA_VERSION)))
                     return
-                version = int(stored.value)
+                version = int(stored.value) if stored.value.isdigit() else None
         except SQLAlchemyError as exc:
             reason = str(exc.orig) if getattr(exc, "orig", None) is not None else str(exc).splitlines()[0]
             raise TaskexpError(f"cannot use database {self.url}: {reason}") from None
+        if version is None:
+            raise TaskexpError(f"database {self.url} has an unreadable schema version {stored.value!r}")
         if version > SCHEMA_VERSION:
             raise TaskexpError(
                 f"database {self.url} has schema version {version}, newer than this taskexp supports "

@@ -1,0 +1,61 @@
+"""Shared fixtures.
+
+Every test runs in its own empty working directory with ``$TASKEXP_DB`` unset, so the
+default database ``results/taskexp.sqlite`` (and any figure a test writes) lands in a
+temporary folder and never in the repository or a user's results.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(autouse=True)
+def isolated_environment(tmp_path, monkeypatch):
+    """Run in ``tmp_path/work`` with ``$TASKEXP_DB`` unset."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.delenv("TASKEXP_DB", raising=False)
+    monkeypatch.chdir(work)
+    return work
+
+
+@pytest.fixture
+def tmp_db_path(tmp_path):
+    """Path of a (not yet existing) SQLite results database in the test's temp folder."""
+    return tmp_path / "results.sqlite"
+
+
+@pytest.fixture
+def tmp_db(tmp_db_path):
+    """SQLAlchemy URL of a fresh SQLite results database in the test's temp folder."""
+    return f"sqlite:///{tmp_db_path}"
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``taskexp`` in-process: ``cli("entropy", "--json", ...) -> (exit_code, stdout, stderr)``."""
+    from taskexp.cli.main import main
+
+    def run(*argv: str):
+        capsys.readouterr()  # drop anything printed before
+        try:
+            main([str(a) for a in argv])
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        else:  # main() always ends with sys.exit
+            code = None
+        captured = capsys.readouterr()
+        return code, captured.out, captured.err
+
+    return run
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20240601)
