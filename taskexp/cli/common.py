@@ -14,3 +14,15 @@ DbOption = typer.Option(None, "--db", help=DB_HELP, show_default=False)
 def require_positive(name: str, value: float) -> None:
     if value <= 0:
         raise TaskexpError(f"{name} must be positive, got {value:g}")
+
+EnvOption = typer.Option("planar-reach", help="Environment: planar-reach, tiago-reach or tiago-shelf.")
+MethodOption = typer.Option("taas", help="taas (Task-Space-Aware Action Sampling) or ppo (SB3's diagonal Gaussian; ignores --nsr and --power).")
+PowerOption = typer.Option(0.0, help="Jacobian power p of TAAS (thesis: 0).")
+StepsOption = typer.Option(500_000, help="Environment steps of training per run.")
+
+
+def stderr_console():
+    """A rich console on stderr, for progress displays that must not mix with results on stdout."""
+    from rich.console import Console
+
+    return Console(stderr=True)

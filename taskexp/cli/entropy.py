@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from taskexp.cli.common import DbOption
+from taskexp.cli.common import DbOption, stderr_console
 from taskexp.cli.ranges import parse_values
 from taskexp.errors import TaskexpError
 
@@ -66,7 +66,7 @@ def entropy(
 
     from rich.progress import Progress
 
-    with Progress(transient=True, console=_stderr_console()) as progress:
+    with Progress(transient=True, console=stderr_console()) as progress:
         task = progress.add_task("measuring entropy", total=len(specs))
         results = run_entropy(database, specs, force=force, on_row=lambda *_: progress.advance(task))
     reused = sum(r for _, _, r in results)
@@ -78,9 +78,3 @@ def entropy(
         typer.echo(render(entropy_frame(records, "terminal"), "terminal",
                           title=f"Task-space entropy (nats), {env}, {scope}"), nl=False)
     typer.echo(f"{len(results)} rows: {len(results) - reused} measured, {reused} reused from {database.url}", err=True)
-
-
-def _stderr_console():
-    from rich.console import Console
-
-    return Console(stderr=True)

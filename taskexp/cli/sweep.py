@@ -6,7 +6,7 @@ from typing import Optional
 
 import typer
 
-from taskexp.cli.common import DbOption
+from taskexp.cli.common import DbOption, EnvOption, MethodOption, PowerOption, StepsOption, stderr_console
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False)
@@ -14,13 +14,13 @@ app = typer.Typer(add_completion=False)
 
 @app.callback(invoke_without_command=True)
 def sweep(
-    env: str = typer.Option("planar-reach", help="Environment: planar-reach, tiago-reach or tiago-shelf."),
-    method: str = typer.Option("taas", help="taas or ppo (ppo ignores --nsr)."),
+    env: str = EnvOption,
+    method: str = MethodOption,
     nsr: str = typer.Option("0,50,90,99.9,100", help="Null Space Reductions in percent (list or range)."),
     std: str = typer.Option("1.0,0.7,0.5,0.3", help="Initial standard deviations (list or range)."),
     seeds: int = typer.Option(25, help="Seeds 0..N-1 per cell (each seed is one trial: goal and start)."),
-    power: float = typer.Option(0.0, help="Jacobian power p of TAAS."),
-    steps: int = typer.Option(500_000, help="Environment steps per run."),
+    power: float = PowerOption,
+    steps: int = StepsOption,
     workers: int = typer.Option(2, help="Worker processes (one torch thread each); 0 runs in this process."),
     db: Optional[str] = DbOption,
     dry_run: bool = typer.Option(False, "--dry-run", help="Only print how many jobs would run."),
@@ -60,13 +60,12 @@ def sweep(
 def _run_with_display(database, plan, executor, steps_per_job: int):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from taskexp.cli.entropy import _stderr_console
     from taskexp.jobs.sweep import run_sweep
 
     columns = (TextColumn("jobs"), BarColumn(), MofNCompleteColumn(),
                TextColumn("running {task.fields[running]} · failed {task.fields[failed]} · {task.fields[rate]} steps/s"),
                TimeRemainingColumn())
-    with Progress(*columns, console=_stderr_console()) as progress:
+    with Progress(*columns, console=stderr_console()) as progress:
         task = progress.add_task("sweep", total=plan.total, completed=plan.done, running=0, failed=0, rate="–")
 
         def update(status) -> None:

@@ -6,20 +6,20 @@ from typing import Optional
 
 import typer
 
-from taskexp.cli.common import DbOption
+from taskexp.cli.common import DbOption, EnvOption, MethodOption, PowerOption, StepsOption, stderr_console
 
 app = typer.Typer(add_completion=False)
 
 
 @app.callback(invoke_without_command=True)
 def train(
-    env: str = typer.Option("planar-reach", help="Environment: planar-reach, tiago-reach or tiago-shelf."),
-    method: str = typer.Option("taas", help="taas (Task-Space-Aware Action Sampling) or ppo (SB3's diagonal Gaussian)."),
+    env: str = EnvOption,
+    method: str = MethodOption,
     std: float = typer.Option(1.0, help="Initial standard deviation σ_old (the thesis' Std)."),
     nsr: float = typer.Option(0.0, help="Null Space Reduction in percent (TAAS)."),
-    power: float = typer.Option(0.0, help="Jacobian power p of TAAS (thesis: 0)."),
+    power: float = PowerOption,
     seed: int = typer.Option(0, help="Seed of the trial (goal, initial configuration), network and noise."),
-    steps: int = typer.Option(500_000, help="Environment steps of training."),
+    steps: int = StepsOption,
     db: Optional[str] = DbOption,
     force: bool = typer.Option(False, "--force", help="Train again even if this run is stored (the old one is kept)."),
 ) -> None:
@@ -27,7 +27,6 @@ def train(
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from taskexp.agents.config import RunConfig
-    from taskexp.cli.entropy import _stderr_console
     from taskexp.jobs.cached import run_cached
     from taskexp.jobs.executor import run_job
     from taskexp.storage import Database
@@ -35,7 +34,7 @@ def train(
     config = RunConfig(env, method, std, nsr if method == "taas" else None, power, seed, steps)
     database = Database(db)
     with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
-                  TimeRemainingColumn(), console=_stderr_console(), transient=True) as progress:
+                  TimeRemainingColumn(), console=stderr_console(), transient=True) as progress:
         task = progress.add_task("train", total=steps)
         rows, reused = run_cached(database, config.to_config(),
                                   lambda: run_job(config.to_config(), lambda s: progress.update(task, completed=s)),

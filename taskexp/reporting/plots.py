@@ -71,7 +71,8 @@ def plot_entropy_vs_norm(records: list[dict], out: str | Path, title: str | None
         if r["method"] in ("joint", "jacobian"):
             label = "joint space" if r["method"] == "joint" else f"p = {r['power']:g}"
             groups.setdefault(label, []).append(r)
-    if not groups or max(len(g) for g in groups.values()) < 2:
+    groups = {label: rows for label, rows in groups.items() if len(rows) >= 2}  # a curve needs two norms
+    if not groups:
         raise TaskexpError("need local measurements at two or more norms; run `taskexp entropy --norm 0.1..2:0.1 ...`")
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
