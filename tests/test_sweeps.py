@@ -103,3 +103,12 @@ def test_process_pool_runs_jobs_and_survives_a_killed_worker(tmp_db):
     errors = {job.config["x"]: job.error for job in db.jobs(status="failed")}
     assert "worker process died" in errors[1]
     assert "failed on purpose" in errors[4]
+
+
+def test_a_killed_worker_fails_only_its_own_job(tmp_db):
+    db = Database(tmp_db)
+    configs = call_jobs("crash", [0]) + call_jobs("succeed", [1, 2])
+    configs[0]["sleep"], configs[1]["sleep"] = 0.5, 2.0  # job 1 is still running when job 0's worker dies
+    status = run_sweep(db, plan_sweep(db, configs), ProcessPoolJobExecutor(workers=2), poll_seconds=0.1)
+    assert statuses(db) == {0: "failed", 1: "done", 2: "done"}
+    assert status.failed == 1

@@ -10,7 +10,7 @@ import sys
 
 import typer
 
-from taskexp.cli import entropy, jobs, plot, report, sweep, train
+from taskexp.cli import entropy, jobs, plot, report, show, sweep, train
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(
@@ -26,6 +26,7 @@ app.add_typer(plot.app, name="plot")
 app.add_typer(train.app, name="train")
 app.add_typer(sweep.app, name="sweep")
 app.add_typer(jobs.app, name="jobs")
+app.add_typer(show.app, name="show")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -45,6 +46,8 @@ def main(argv: list[str] | None = None) -> None:
     except TaskexpError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)
+    if status == 130:  # Ctrl-C inside a command (the CLI framework turns it into exit code 130)
+        typer.echo("error: interrupted; finished results are stored and the run can be resumed", err=True)
     sys.exit(status if isinstance(status, int) else 0)
 
 

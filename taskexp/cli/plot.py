@@ -120,3 +120,40 @@ def samples(
             raise TaskexpError(f"--q needs {robot.n} joint angles, got {configuration.size}")
     plot_sample_patterns(robot, configuration, out, norm=norm, samples=count, seed=seed)
     typer.echo(f"wrote {out}")
+
+
+@app.command("traces")
+def traces(
+    out: str = OutOption,
+    env: str = typer.Option("planar-reach", help="Environment whose robot is rolled out (planar-reach, tiago-reach, tiago-shelf)."),
+    nsr: str = typer.Option("0,90", help="Null Space Reductions in percent, one trace each (thesis: 0,90)."),
+    steps: Optional[int] = typer.Option(None, help="Control steps per trace (default: the env's horizon).", show_default=False),
+    std: float = typer.Option(1.0, help="Joint-space standard deviation σ_old the NSR is relative to (thesis: 1.0)."),
+    q: Optional[str] = typer.Option(None, help="Start configuration as a comma list (default: a seeded draw as in the env: full joint space for planar, central 80 % for TIAGo).", show_default=False),
+    seed: int = typer.Option(0, help="Seed of the start configuration and of the noise (the same for every NSR)."),
+) -> None:
+    """End-effector traces of the kinematic random policy for several NSR values from one start (thesis Fig. 4.9)."""
+    import numpy as np
+
+    from taskexp.cli.ranges import parse_values
+    from taskexp.envs import get_env_spec
+    from taskexp.exploration.runner import robot_for_env
+    from taskexp.reporting.traces import nsr_traces, plot_nsr_traces
+
+    spec = get_env_spec(env)
+    robot = robot_for_env(env)
+    nsrs = parse_values(nsr)
+    if any(not 0 <= value <= 100 for value in nsrs):
+        raise TaskexpError(f"--nsr values must lie in [0, 100] percent, got {nsr}")
+    if std <= 0:
+        raise TaskexpError(f"--std must be positive, got {std:g}")
+    steps = spec.horizon if steps is None else steps
+    if q is None:
+        fraction = 1.0 if robot.m == 2 else 0.8
+        start = robot.sample_configurations(np.random.default_rng(seed), 1, fraction)[0]
+    else:
+        start = np.array(parse_values(q))
+    positions = nsr_traces(robot, start, nsrs, steps, seed, std)
+    plot_nsr_traces(robot, start, positions, nsrs, out,
+                    title=f"{env}: end-effector traces, {steps} steps, σ_old = {std:g}, seed {seed}")
+    typer.echo(f"wrote {out}")

@@ -77,13 +77,22 @@
       <origin xyz="-0.0675 0 -0.09" rpy="0 0 0"/>
       <geometry><box size="0.095 0.23 0.28"/></geometry>
     </collision>
+    <visual>
+      <origin xyz="0.092525 0.014 -0.023" rpy="0 0 0"/>
+      <geometry><box size="0.22505 0.15 0.146"/></geometry>
+      <material name="white"/>
+    </visual>
+    <collision>
+      <origin xyz="0.092525 0.014 -0.023" rpy="0 0 0"/>
+      <geometry><box size="0.22505 0.15 0.146"/></geometry>
+    </collision>
   </link>
   <joint name="arm_1_joint" type="revolute">
     <parent link="torso_lift_link"/>
     <child link="arm_1_link"/>
     <origin xyz="0.15505 0.014 -0.151" rpy="0 0 -1.570796327"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.17" upper="1.57" velocity="0.975" effort="60"/>
+    <limit lower="-1.17" upper="1.57" velocity="0.975" effort="500"/>
   </joint>
   <link name="arm_1_link">
     <inertial>
@@ -106,7 +115,7 @@
     <child link="arm_2_link"/>
     <origin xyz="0.125 0.0165 -0.031" rpy="1.570796327 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.17" upper="1.57" velocity="0.975" effort="60"/>
+    <limit lower="-1.17" upper="1.57" velocity="0.975" effort="500"/>
   </joint>
   <link name="arm_2_link">
     <inertial>
@@ -129,7 +138,7 @@
     <child link="arm_3_link"/>
     <origin xyz="0.0895 0 0.0015" rpy="-1.570796327 0 1.570796327"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.78" upper="3.92" velocity="1.175" effort="60"/>
+    <limit lower="-0.78" upper="3.92" velocity="1.175" effort="500"/>
   </joint>
   <link name="arm_3_link">
     <inertial>
@@ -152,7 +161,7 @@
     <child link="arm_4_link"/>
     <origin xyz="-0.02 -0.027 -0.222" rpy="-1.570796327 -1.570796327 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.39" upper="2.35" velocity="1.175" effort="60"/>
+    <limit lower="-0.39" upper="2.35" velocity="1.175" effort="500"/>
   </joint>
   <link name="arm_4_link">
     <inertial>
@@ -175,7 +184,7 @@
     <child link="arm_5_link"/>
     <origin xyz="-0.162 0.02 0.027" rpy="0 -1.570796327 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.09" upper="2.09" velocity="0.975" effort="60"/>
+    <limit lower="-2.09" upper="2.09" velocity="0.975" effort="500"/>
   </joint>
   <link name="arm_5_link">
     <inertial>
@@ -198,7 +207,7 @@
     <child link="arm_6_link"/>
     <origin xyz="0 0 0.15" rpy="0 -1.570796327 -1.570796327"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.41" upper="1.41" velocity="0.88" effort="60"/>
+    <limit lower="-1.41" upper="1.41" velocity="0.88" effort="500"/>
   </joint>
   <link name="arm_6_link">
     <inertial>
@@ -221,7 +230,7 @@
     <child link="arm_7_link"/>
     <origin xyz="0 0 0" rpy="1.570796327 0 1.570796327"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.09" upper="2.09" velocity="0.88" effort="60"/>
+    <limit lower="-2.09" upper="2.09" velocity="0.88" effort="500"/>
   </joint>
   <link name="arm_7_link">
     <inertial>

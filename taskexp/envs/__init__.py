@@ -21,6 +21,8 @@ class EnvSpec:
     :param horizon: episode length in control steps.
     :param gamma: discount factor of the task.
     :param entry_point: ``module:Class`` of the single environment.
+    :param robot_options: keyword arguments for :func:`taskexp.robots.load` that make the
+        robot model match the environment (e.g. the shelf's 100 Hz control period).
     """
 
     name: str
@@ -29,6 +31,7 @@ class EnvSpec:
     horizon: int
     gamma: float
     entry_point: str
+    robot_options: tuple[tuple[str, float], ...] = ()
 
 
 ENVIRONMENTS: dict[str, EnvSpec] = {
@@ -36,7 +39,8 @@ ENVIRONMENTS: dict[str, EnvSpec] = {
     for spec in [
         EnvSpec("planar-reach", "taskexp/PlanarReach-v0", "planar4", 300, 0.99, "taskexp.envs.planar:PlanarReachEnv"),
         EnvSpec("tiago-reach", "taskexp/TiagoReach-v0", "tiago", 500, 0.99, "taskexp.envs.tiago:TiagoReachEnv"),
-        EnvSpec("tiago-shelf", "taskexp/TiagoShelf-v0", "tiago", 500, 0.995, "taskexp.envs.tiago:TiagoShelfEnv"),
+        EnvSpec("tiago-shelf", "taskexp/TiagoShelf-v0", "tiago", 500, 0.995, "taskexp.envs.tiago:TiagoShelfEnv",
+                (("control_dt", 0.01),)),
     ]
 }
 

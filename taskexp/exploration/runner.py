@@ -13,7 +13,9 @@ from taskexp.storage import Database
 
 
 def robot_for_env(env: str) -> Robot:
-    return load(get_env_spec(env).robot)
+    """The kinematic model of ``env``'s robot (with the environment's control period)."""
+    spec = get_env_spec(env)
+    return load(spec.robot, **dict(spec.robot_options))
 
 
 def power_specs(env: str, powers: Iterable[float], norms: Iterable[float], scope: str, configs: int,

@@ -119,62 +119,62 @@ def _describe(exc: BaseException) -> str:
 class ProcessPoolJobExecutor(Executor):
     """Runs jobs on ``workers`` processes (spawned, one torch thread each).
 
-    A worker that dies (killed, out of memory) fails only the jobs it was running; the pool
-    is rebuilt for the next submissions.
+    Each worker is its own single-process pool, so a worker that dies (killed, out of
+    memory) fails only the job it was running; that worker is replaced for the next job.
     """
 
     def __init__(self, workers: int = 2):
         self.capacity = workers
         self._context = multiprocessing.get_context("spawn")
         self._queue = self._context.Queue()
-        self._pool = self._new_pool()
-        self._futures: dict[Future, int] = {}
+        self._pools = [self._new_pool() for _ in range(workers)]
+        self._futures: dict[Future, tuple[int, int]] = {}  # future -> (job id, pool slot)
         self._steps: dict[int, int] = {}
 
     def _new_pool(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(self.capacity, mp_context=self._context, initializer=_init_worker,
-                                   initargs=(self._queue,))
+        return ProcessPoolExecutor(1, mp_context=self._context, initializer=_init_worker, initargs=(self._queue,))
 
     def submit(self, job_id: int, config: dict) -> None:
+        busy = {slot for _, slot in self._futures.values()}
+        slot = next(i for i in range(self.capacity) if i not in busy)
         try:
-            future = self._pool.submit(_worker_run, job_id, config)
+            future = self._pools[slot].submit(_worker_run, job_id, config)
         except BrokenProcessPool:
-            self._pool = self._new_pool()
-            future = self._pool.submit(_worker_run, job_id, config)
-        self._futures[future] = job_id
+            self._pools[slot] = self._new_pool()
+            future = self._pools[slot].submit(_worker_run, job_id, config)
+        self._futures[future] = (job_id, slot)
 
     def wait(self, timeout: float) -> Iterator[JobOutcome]:
         if not self._futures:
             return
         done, _ = wait(list(self._futures), timeout=timeout, return_when=FIRST_COMPLETED)
-        broken = False
         for future in done:
-            job_id = self._futures.pop(future)
+            job_id, slot = self._futures.pop(future)
             self._steps.pop(job_id, None)
             try:
                 yield JobOutcome(job_id, rows=future.result())
             except BrokenProcessPool:
-                broken = True
+                self._pools[slot].shutdown(wait=False)
+                self._pools[slot] = self._new_pool()
                 yield JobOutcome(job_id, error="worker process died while running this job")
             except Exception as exc:
                 yield JobOutcome(job_id, error=_describe(exc))
-        if broken:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = self._new_pool()
 
     def progress(self) -> dict[int, int]:
+        running = {job_id for job_id, _ in self._futures.values()}
         while True:
             try:
                 job_id, steps = self._queue.get_nowait()
             except (queue_module.Empty, OSError, EOFError):
                 break
-            if job_id in self._futures.values():
+            if job_id in running:
                 self._steps[job_id] = steps
         return dict(self._steps)
 
     def shutdown(self, kill: bool = False) -> None:
-        if kill:
-            for process in list(getattr(self._pool, "_processes", {}).values()):
-                process.terminate()
-        self._pool.shutdown(wait=not kill, cancel_futures=True)
+        for pool in self._pools:
+            if kill:
+                for process in list(getattr(pool, "_processes", {}).values()):
+                    process.terminate()
+            pool.shutdown(wait=not kill, cancel_futures=True)
         self._futures.clear()
