@@ -6,7 +6,7 @@ from typing import Optional
 
 import typer
 
-from taskexp.cli.common import DbOption
+from taskexp.cli.common import DbOption, EnvOption
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Draw figures from the results database.")
@@ -24,7 +24,7 @@ def _records(db: str | None, env: str) -> list[dict]:
 @app.command("entropy")
 def entropy(
     out: str = OutOption,
-    env: str = typer.Option("planar-reach", help="Environment."),
+    env: str = EnvOption,
     norm: float = typer.Option(0.5, help="Mean squared action norm of the curve."),
     db: Optional[str] = DbOption,
 ) -> None:
@@ -38,7 +38,7 @@ def entropy(
 @app.command("norm")
 def norm_curve(
     out: str = OutOption,
-    env: str = typer.Option("planar-reach", help="Environment."),
+    env: str = EnvOption,
     db: Optional[str] = DbOption,
 ) -> None:
     """Local entropy against the RMS action norm, one line per method (thesis Fig. 4.5)."""
@@ -51,7 +51,7 @@ def norm_curve(
 @app.command("nsr")
 def nsr_curve(
     out: str = OutOption,
-    env: str = typer.Option("planar-reach", help="Environment."),
+    env: str = EnvOption,
     db: Optional[str] = DbOption,
 ) -> None:
     """Local and global entropy against Null Space Reduction (thesis Fig. 4.8)."""
@@ -64,7 +64,7 @@ def nsr_curve(
 @app.command("curves")
 def curves(
     out: str = OutOption,
-    env: str = typer.Option("planar-reach", help="Environment."),
+    env: str = EnvOption,
     std: Optional[str] = typer.Option(None, help="Only these initial Stds (list or range).", show_default=False),
     nsr: Optional[str] = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
     method: Optional[str] = typer.Option(None, help="Only runs of this method (taas or ppo).", show_default=False),
