@@ -12,7 +12,7 @@ from taskexp.cli.common import DbOption, stderr_console
 from taskexp.cli.ranges import parse_values
 from taskexp.errors import TaskexpError
 
-app = typer.Typer(add_completion=False)
+app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 
 @app.callback(invoke_without_command=True)

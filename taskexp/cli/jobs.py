@@ -8,7 +8,7 @@ import typer
 
 from taskexp.cli.common import DbOption
 
-app = typer.Typer(add_completion=False)
+app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 
 @app.callback(invoke_without_command=True)

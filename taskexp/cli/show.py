@@ -16,7 +16,7 @@ import typer
 
 from taskexp.errors import TaskexpError
 
-app = typer.Typer(add_completion=False)
+app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 SCENE_ENVS = ("tiago-reach", "tiago-shelf")
 
