@@ -22,7 +22,11 @@ class Limits:
 
     @property
     def bounded(self) -> bool:
-        return bool(np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper)))
+        """Whether any joint has a finite limit (continuous joints need no clipping)."""
+        return self._bounded
+
+    def __post_init__(self):
+        object.__setattr__(self, "_bounded", bool(np.any(np.isfinite(self.lower)) or np.any(np.isfinite(self.upper))))
 
     def clip(self, values: np.ndarray) -> np.ndarray:
         return np.clip(values, self.lower, self.upper)
@@ -74,8 +78,9 @@ class Robot(ABC):
     def step(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Kinematic step ``q + Δt·u`` with ``u`` clipped to the action limits and the
         result clipped to the joint limits."""
-        u = np.clip(u, -self.action_limits, self.action_limits)
-        return self.joint_limits.clip(q + self.control_dt * u)
+        u = np.minimum(np.maximum(u, -self.action_limits), self.action_limits)
+        q_next = q + self.control_dt * u
+        return self.joint_limits.clip(q_next) if self.joint_limits.bounded else q_next
 
     def workspace_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box enclosing the reachable workspace (used to bin positions).

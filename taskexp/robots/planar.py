@@ -44,10 +44,9 @@ class PlanarArm(Robot):
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         dx, dy = self._link_vectors(q)
-        # Suffix sums: joint i moves every link k >= i.
-        tail_x = np.flip(np.cumsum(np.flip(dx, -1), -1), -1)
-        tail_y = np.flip(np.cumsum(np.flip(dy, -1), -1), -1)
-        return np.stack([-tail_y, tail_x], axis=-2)
+        # Suffix sums Σ_{k≥i}: joint i moves every link k >= i.
+        links = np.stack([-dy, dx], axis=-2)  # (..., 2, n)
+        return links.sum(-1, keepdims=True) - np.cumsum(links, -1) + links
 
     def workspace_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         reach = self.link_lengths.sum()

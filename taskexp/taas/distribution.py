@@ -112,7 +112,9 @@ class TaskSpaceGaussian(Distribution):
         if self.task_std.ndim == 0:
             self.task_std = self.task_std.expand(m)
         self.null_std = None if null_std is None else torch.as_tensor(null_std, dtype=dtype, device=device)
-        batch_shape = torch.broadcast_shapes(mean.shape[:-1], jacobian.shape[:-2], self.task_std.shape[:-1])
+        shapes = (mean.shape[:-1], jacobian.shape[:-2], self.task_std.shape[:-1])
+        # torch.broadcast_shapes costs ~50 µs; the policy always passes matching batch shapes.
+        batch_shape = shapes[0] if shapes[1] == shapes[0] and len(shapes[2]) == 0 else torch.broadcast_shapes(*shapes)
         self._scale_tril: torch.Tensor | None = None
         super().__init__(batch_shape, torch.Size((n,)), validate_args=False)
 
