@@ -420,3 +420,15 @@ def test_null_space_reduction_increases_local_and_global_entropy(planar):
     assert glob[90.0].analytic is None
     assert 0 < glob[0.0].entropy < math.log(400)
     assert glob[90.0].entropy - glob[0.0].entropy > glob[90.0].ci95 + glob[0.0].ci95
+
+
+def test_planar_joint_positions_end_at_the_forward_kinematics(rng):
+    from taskexp.robots.planar import PlanarArm
+
+    arm = PlanarArm(link_lengths=(1.0, 0.5, 2.0))
+    q = rng.uniform(-np.pi, np.pi, size=(5, 3))
+    points = arm.joint_positions(q)
+    assert points.shape == (5, 4, 2)
+    np.testing.assert_allclose(points[:, 0], 0.0)
+    np.testing.assert_allclose(points[:, -1], arm.fk(q), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=1), axis=-1), np.broadcast_to([1.0, 0.5, 2.0], (5, 3)))

@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
 
-def _pyplot():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -22,14 +22,14 @@ def _pyplot():
     return plt
 
 
-def _save(fig, out: str | Path) -> None:
+def save_figure(fig, out: str | Path) -> None:
     try:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=130, bbox_inches="tight")
     except (OSError, ValueError) as exc:
         raise TaskexpError(f"cannot write {out}: {exc}") from None
     finally:
-        _pyplot().close(fig)
+        pyplot().close(fig)
 
 
 def _select(records: list[dict], scope: str, norm: float | None) -> list[dict]:
@@ -43,7 +43,7 @@ def plot_entropy_vs_power(records: list[dict], out: str | Path, norm: float = 0.
     methods = sorted((r for r in chosen if r["method"] == "jacobian"), key=lambda r: r["power"])
     if not methods:
         raise TaskexpError(f"no stored local Jacobian-method measurements at E‖u‖² = {norm:g}; run `taskexp entropy --power ...`")
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     p = np.array([r["power"] for r in methods])
     h = np.array([r["entropy"] for r in methods])
@@ -60,7 +60,7 @@ def plot_entropy_vs_power(records: list[dict], out: str | Path, norm: float = 0.
     ax.set_title(title or f"Local entropy vs. power (E‖u‖² = {norm:g})")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    _save(fig, out)
+    save_figure(fig, out)
 
 
 def plot_entropy_vs_norm(records: list[dict], out: str | Path, title: str | None = None) -> None:
@@ -74,7 +74,7 @@ def plot_entropy_vs_norm(records: list[dict], out: str | Path, title: str | None
     groups = {label: rows for label, rows in groups.items() if len(rows) >= 2}  # a curve needs two norms
     if not groups:
         raise TaskexpError("need local measurements at two or more norms; run `taskexp entropy --norm 0.1..2:0.1 ...`")
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, rows in groups.items():
         rows = sorted(rows, key=lambda r: r["rms_action_norm"])
@@ -88,12 +88,12 @@ def plot_entropy_vs_norm(records: list[dict], out: str | Path, title: str | None
     ax.set_title(title or "Local entropy vs. action norm")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    _save(fig, out)
+    save_figure(fig, out)
 
 
 def plot_entropy_vs_nsr(records: list[dict], out: str | Path, title: str | None = None) -> None:
     """Fig. 4.8: entropy against Null Space Reduction, local and global panels."""
-    plt = _pyplot()
+    plt = pyplot()
     scopes = [s for s in ("local", "global") if any(r["method"] == "taas" and r["scope"] == s for r in records)]
     if not scopes:
         raise TaskexpError("no stored NSR measurements; run `taskexp entropy --nsr 0,50,90,99.9,100`")
@@ -109,7 +109,7 @@ def plot_entropy_vs_nsr(records: list[dict], out: str | Path, title: str | None 
         ax.set_title(f"{scope.capitalize()} exploration")
         ax.grid(alpha=0.3)
     fig.suptitle(title or "Entropy vs. NSR")
-    _save(fig, out)
+    save_figure(fig, out)
 
 
 def plot_sample_patterns(robot, q: np.ndarray, out: str | Path, norm: float = 0.5,
@@ -120,7 +120,7 @@ def plot_sample_patterns(robot, q: np.ndarray, out: str | Path, norm: float = 0.
 
     if robot.m != 2:
         raise TaskexpError("sample patterns are drawn for planar (m = 2) robots only")
-    plt = _pyplot()
+    plt = pyplot()
     rng = np.random.default_rng(seed)
     jacobian = robot.jacobian(q[None])
     x0 = robot.fk(q)
@@ -143,14 +143,13 @@ def plot_sample_patterns(robot, q: np.ndarray, out: str | Path, norm: float = 0.
         ax.set_title(label, fontsize=9)
         ax.tick_params(labelsize=6)
     fig.suptitle(f"Task-space sample patterns, E‖u‖² = {norm:g}, {samples} samples", fontsize=10)
-    _save(fig, out)
+    save_figure(fig, out)
 
 
 def _draw_planar_arm(ax, robot, q: np.ndarray) -> None:
-    angles = np.cumsum(q)
-    joints = np.vstack([[0.0, 0.0], np.cumsum(robot.link_lengths[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1), 0)])
+    joints = robot.joint_positions(q)
     ax.plot(joints[:, 0], joints[:, 1], "o-", color="k", lw=2, ms=4)
-    reach = robot.link_lengths.sum()
+    reach = robot.reach
     ax.set_xlim(-reach, reach)
     ax.set_ylim(-reach, reach)
     ax.set_aspect("equal")
@@ -168,7 +167,7 @@ def plot_learning_curves(curves: "pd.DataFrame", out: str | Path, metric: str = 
 
     if curves.empty:
         raise TaskexpError("no learning curves stored for this selection; run `taskexp sweep` or `taskexp train` first")
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for (method, std, nsr), group in curves.groupby(["method", "std", "nsr"], dropna=False, sort=True):
         steps, means, bands = [], [], []
@@ -188,4 +187,4 @@ def plot_learning_curves(curves: "pd.DataFrame", out: str | Path, metric: str = 
     ax.set_title(title or "Learning curves (mean and 95 % CI over seeds)")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    _save(fig, out)
+    save_figure(fig, out)

@@ -17,7 +17,7 @@ import numpy as np
 
 from taskexp.errors import TaskexpError
 from taskexp.exploration.noise import TaskSpaceNoise
-from taskexp.reporting.plots import _pyplot, _save
+from taskexp.reporting.plots import pyplot, save_figure
 from taskexp.robots import Robot
 
 
@@ -55,10 +55,8 @@ def _arm_points(robot: Robot, q: np.ndarray) -> np.ndarray | None:
     if hasattr(robot, "frames"):
         frames = robot.frames(q)
         return np.vstack([frames.joint_positions, frames.ee_position[None]])
-    if hasattr(robot, "link_lengths"):  # planar arm
-        phi = np.cumsum(q)
-        steps = np.stack([robot.link_lengths * np.cos(phi), robot.link_lengths * np.sin(phi)], -1)
-        return np.vstack([np.zeros((1, 2)), np.cumsum(steps, 0)])
+    if hasattr(robot, "joint_positions"):  # planar arm
+        return robot.joint_positions(q)
     return None
 
 
@@ -66,7 +64,7 @@ def plot_nsr_traces(robot: Robot, start: np.ndarray, traces: np.ndarray, nsrs: S
                     title: str | None = None) -> None:
     """Draw the traces of :func:`nsr_traces`: the x-y plane for a planar robot, the x-y (top)
     and x-z (side) projections for a spatial one, one colour per NSR, the arm at the start."""
-    plt = _pyplot()
+    plt = pyplot()
     spatial = traces.shape[-1] == 3
     projections = [(0, 1, "x [m]", "y [m]", "top view (x-y)"), (0, 2, "x [m]", "z [m]", "side view (x-z)")] \
         if spatial else [(0, 1, "x", "y", None)]
@@ -87,4 +85,4 @@ def plot_nsr_traces(robot: Robot, start: np.ndarray, traces: np.ndarray, nsrs: S
             ax.set_title(subtitle, fontsize=10)
     axes[0][0].legend(fontsize=8, loc="best")
     fig.suptitle(title or "End-effector traces for different NSR (same start, same seed)")
-    _save(fig, out)
+    save_figure(fig, out)

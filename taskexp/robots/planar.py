@@ -48,6 +48,12 @@ class PlanarArm(Robot):
         links = np.stack([-dy, dx], axis=-2)  # (..., 2, n)
         return links.sum(-1, keepdims=True) - np.cumsum(links, -1) + links
 
+    def joint_positions(self, q: np.ndarray) -> np.ndarray:
+        """Base, joint and end-effector positions for drawing: shape ``(..., n + 1, 2)``."""
+        dx, dy = self._link_vectors(q)
+        points = np.cumsum(np.stack([dx, dy], axis=-1), axis=-2)
+        return np.concatenate([np.zeros_like(points[..., :1, :]), points], axis=-2)
+
     def workspace_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         reach = self.link_lengths.sum()
         return np.full(2, -reach), np.full(2, reach)
