@@ -41,8 +41,7 @@ import math
 import torch
 from torch.distributions import Distribution, constraints
 
-from taskexp.kinematics import JacobianMethod
-from taskexp.kinematics.jacobian_methods import DEFAULT_SINGULAR_FLOOR
+from taskexp.kinematics.jacobian_methods import DEFAULT_SINGULAR_FLOOR, esvd
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -98,16 +97,20 @@ class TaskSpaceGaussian(Distribution):
         self.loc = mean
         self.power = float(power)
         self.m, self.n = m, n
-        method = JacobianMethod(jacobian.to(device), self.power, singular_floor)
-        self.k = method.k
-        #: ``J_p†`` of shape ``(B, n, m)``: task noise to joint actions (Definition 1).
-        self.method_matrix = method.method_matrix.to(dtype)
-        #: ``J_p`` of shape ``(B, m, n)``: recovers ``v = J_p (u − μ)``.
-        self.pseudo_jacobian = method.pseudo_jacobian.to(dtype)
-        #: ``V R`` of shape ``(B, n, n − k)``: orthonormal null-space basis.
-        self.null_space_basis = method.null_space_basis.to(dtype)
+        # Everything is expressed in the eSVD frame J = U S Pᵀ Vᵀ: with w = Vᵀ(u − μ), the task
+        # noise is v = U S^{-p} w[:k] and the null-space coordinates are w[k:] = Rᵀ Vᵀ(u − μ).
+        # This needs one matrix-vector product per direction instead of building J_p† and J_p.
+        left, singular_values, right = esvd(jacobian.to(device), singular_floor)
+        self.k = min(m, n)
+        log_singular_values = torch.log(singular_values)
+        #: ``U`` restricted to the ``k`` singular directions, shape ``(B, m, k)``.
+        self.left = left[..., :, : self.k].to(dtype)
+        #: ``V`` (right singular vectors, then the null-space basis ``V R``), shape ``(B, n, n)``.
+        self.right = right.to(dtype)
+        #: ``S^p`` (the method's scaling of each singular direction), shape ``(B, k)``.
+        self.singular_scale = torch.exp(self.power * log_singular_values).to(dtype)
         #: ``log |det J_p| = −p Σ log s_i``, shape ``(B,)`` (§3.4.2).
-        self.log_pseudo_determinant = method.log_pseudo_determinant.to(dtype)
+        self.log_pseudo_determinant = (-self.power * log_singular_values.sum(-1)).to(dtype)
         self.task_std = torch.as_tensor(task_std, dtype=dtype, device=device)
         if self.task_std.ndim == 0:
             self.task_std = self.task_std.expand(m)
@@ -138,6 +141,16 @@ class TaskSpaceGaussian(Distribution):
         """``σ₀`` with a trailing axis, broadcastable against ``(B, d)`` tensors."""
         assert self.null_std is not None
         return self.null_std.unsqueeze(-1)
+
+    @property
+    def method_matrix(self) -> torch.Tensor:
+        """``J_p† = V P S^p Uᵀ``, shape ``(B, n, m)`` (Definition 1)."""
+        return (self.right[..., :, : self.k] * self.singular_scale.unsqueeze(-2)) @ self.left.mT
+
+    @property
+    def null_space_basis(self) -> torch.Tensor:
+        """``V R``, an orthonormal basis of the null space of ``J_p``, shape ``(B, n, n − k)``."""
+        return self.right[..., :, self.k:]
 
     # ------------------------------------------------------------------- moments
     @property
@@ -179,13 +192,14 @@ class TaskSpaceGaussian(Distribution):
         :return: shape ``sample_shape + (B, n)``.
         """
         shape = torch.Size(sample_shape) + self.batch_shape
-        eps_v = torch.randn(shape + (self.m,), dtype=self.loc.dtype, device=self.loc.device)
-        actions = self.loc + _matvec(self.method_matrix, self.task_std * eps_v)
+        like = dict(dtype=self.loc.dtype, device=self.loc.device)
+        task_noise = self.task_std * torch.randn(shape + (self.m,), **like)  # v ~ N(0, Σ_v)
+        coordinates = self.singular_scale * _matvec(self.left.mT, task_noise)  # S^p Uᵀ v
         if self.uses_null_space:
-            u0 = self._null_std() * torch.randn(shape + (self.n,), dtype=self.loc.dtype, device=self.loc.device)
-            basis = self.null_space_basis  # (I − J_p†J_p) u₀ = V R Rᵀ Vᵀ u₀
-            actions = actions + _matvec(basis, _matvec(basis.mT, u0))
-        return actions
+            # (I − J_p†J_p) u₀ = V R (Rᵀ Vᵀ u₀), and Rᵀ Vᵀ u₀ ~ N(0, σ₀² I_{n−k}): draw it directly.
+            null_coordinates = self._null_std() * torch.randn(shape + (self.null_dim,), **like)
+            return self.loc + _matvec(self.right, torch.cat([coordinates, null_coordinates], -1))
+        return self.loc + _matvec(self.right[..., :, : self.k], coordinates)
 
     def sample(self, sample_shape: torch.Size = torch.Size()) -> torch.Tensor:
         """A TAAS action sample (no gradient), shape ``sample_shape + (B, n)``."""
@@ -197,17 +211,21 @@ class TaskSpaceGaussian(Distribution):
         return self.mode() if deterministic else self.sample()
 
     # ------------------------------------------------------------ density, entropy
+    def _frame_coordinates(self, actions: torch.Tensor) -> torch.Tensor:
+        """``w = Vᵀ (u − μ_u)``, shape ``(..., B, n)``."""
+        return _matvec(self.right.mT, actions - self.loc)
+
     def task_space_noise(self, actions: torch.Tensor) -> torch.Tensor:
-        """``v = J_p (u − μ_u)`` (§4.5), shape ``(..., B, m)``."""
-        return _matvec(self.pseudo_jacobian, actions - self.loc)
+        """``v = J_p (u − μ_u) = U S^{-p} w[:k]`` (§4.5), shape ``(..., B, m)``."""
+        return _matvec(self.left, self._frame_coordinates(actions)[..., : self.k] / self.singular_scale)
 
     def null_space_coordinates(self, actions: torch.Tensor) -> torch.Tensor:
         """``Rᵀ Vᵀ û₀`` with ``û₀ = u − μ_u − J_p† v`` (§4.5), shape ``(..., B, n − k)``.
 
-        Computed as ``Rᵀ Vᵀ (u − μ_u)``: ``Rᵀ Vᵀ J_p† = Rᵀ P S^p Uᵀ = 0``, and this avoids
-        the cancellation in ``u − μ − J_p† J_p (u − μ)`` when ``S^{±p}`` is large.
+        Equal to ``Rᵀ Vᵀ (u − μ_u) = w[k:]`` because ``Rᵀ Vᵀ J_p† = Rᵀ P S^p Uᵀ = 0``; this
+        avoids the cancellation in ``u − μ − J_p† J_p (u − μ)`` when ``S^{±p}`` is large.
         """
-        return _matvec(self.null_space_basis.mT, actions - self.loc)
+        return self._frame_coordinates(actions)[..., self.k:]
 
     def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
         """``log π(u|s) = log N(v; 0, Σ_v) + log N(Rᵀ Vᵀ û₀; 0, σ₀² I) + log |det J_p|`` (§4.5).
@@ -223,9 +241,11 @@ class TaskSpaceGaussian(Distribution):
             whitened = torch.linalg.solve_triangular(scale_tril, residual, upper=False).squeeze(-1)
             half_log_det = torch.log(scale_tril.diagonal(dim1=-2, dim2=-1)).sum(-1)
             return -0.5 * (whitened**2).sum(-1) - half_log_det - self.n * _HALF_LOG_2PI
-        log_prob = gaussian_log_prob(self.task_space_noise(actions), self.task_std)
+        frame = self._frame_coordinates(actions)  # one product serves both terms
+        task_noise = _matvec(self.left, frame[..., : self.k] / self.singular_scale)
+        log_prob = gaussian_log_prob(task_noise, self.task_std)
         if self.uses_null_space:
-            log_prob = log_prob + gaussian_log_prob(self.null_space_coordinates(actions), self._null_std())
+            log_prob = log_prob + gaussian_log_prob(frame[..., self.k:], self._null_std())
         return log_prob + self.log_pseudo_determinant
 
     def entropy(self) -> torch.Tensor:
