@@ -27,16 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from taskexp.kinematics.arrays import array_namespace
+
 DEFAULT_SINGULAR_FLOOR = 1e-6
-
-
-def _xp(array: Any):
-    """The array namespace of ``array``: numpy, or torch for a tensor (without importing it)."""
-    if type(array).__module__.startswith("torch"):
-        import torch
-
-        return torch
-    return np
 
 
 def esvd(jacobian, singular_floor: float = DEFAULT_SINGULAR_FLOOR):
@@ -47,7 +40,7 @@ def esvd(jacobian, singular_floor: float = DEFAULT_SINGULAR_FLOOR):
     :return: ``(U, s, V)`` with ``U`` of shape ``(..., m, m)``, the floored singular values
         ``s`` of shape ``(..., k)`` in descending order, ``V`` of shape ``(..., n, n)``.
     """
-    xp = _xp(jacobian)
+    xp = array_namespace(jacobian)
     u, s, vh = xp.linalg.svd(jacobian, full_matrices=True)
     return u, s.clip(min=singular_floor), vh.mT
 
@@ -94,13 +87,13 @@ class JacobianMethod:
     @property
     def log_pseudo_determinant(self):
         """``log det J_p = -p Σ log s_i`` (§3.4.2), shape ``(...)``."""
-        xp = _xp(self.singular_values)
+        xp = array_namespace(self.singular_values)
         return -self.power * xp.log(self.singular_values).sum(-1)
 
     @property
     def pseudo_determinant(self):
         """``det J_p = Π s_i^{-p}``; prefer :attr:`log_pseudo_determinant` numerically."""
-        return _xp(self.singular_values).exp(self.log_pseudo_determinant)
+        return array_namespace(self.singular_values).exp(self.log_pseudo_determinant)
 
     @property
     def null_space_basis(self):

@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from taskexp.errors import TaskexpError
+from taskexp.kinematics.arrays import array_namespace, is_torch
 from taskexp.robots.base import Limits, Robot
 
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
@@ -303,24 +304,12 @@ class _Constants:
         self.identity = convert(np.eye(3))
 
 
-def _is_torch(array: Any) -> bool:
-    return type(array).__module__.startswith("torch")
-
-
 def _cross(a, b):
     """Cross product over the last axis for NumPy arrays and torch tensors alike."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    stack = _namespace(a).stack
+    stack = array_namespace(a).stack
     return stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
-
-
-def _namespace(array: Any):
-    if _is_torch(array):
-        import torch
-
-        return torch
-    return np
 
 
 @dataclass
@@ -348,7 +337,7 @@ class BatchedChainKinematics:
         self._torch: dict[tuple, _Constants] = {}
 
     def _constants(self, q) -> _Constants:
-        if not _is_torch(q):
+        if not is_torch(q):
             return self._numpy
         import torch
 
@@ -359,11 +348,11 @@ class BatchedChainKinematics:
 
     def frames(self, q) -> ChainFrames:
         """Propagate the chain for configurations ``q`` of shape ``(..., n)``."""
-        if not _is_torch(q):
+        if not is_torch(q):
             q = np.asarray(q, dtype=float)
         if q.shape[-1] != self.chain.n:
             raise TaskexpError(f"expected joint configurations with {self.chain.n} entries, got shape {tuple(q.shape)}")
-        xp = _namespace(q)
+        xp = array_namespace(q)
         c = self._constants(q)
         # Every joint's turn O_i Rot(a_i, q_i) at once: (..., n, 3, 3).
         turns = c.turn_constant + xp.cos(q)[..., None, None] * c.turn_cos + xp.sin(q)[..., None, None] * c.turn_sin
@@ -395,7 +384,7 @@ class BatchedChainKinematics:
         """``(fk(q), jacobian(q))`` from one pass along the chain."""
         frames = self.frames(q)
         columns = _cross(frames.joint_axes, frames.ee_position[..., None, :] - frames.joint_positions)
-        jacobian = columns.transpose(-1, -2) if _is_torch(columns) else columns.swapaxes(-1, -2)
+        jacobian = columns.transpose(-1, -2) if is_torch(columns) else columns.swapaxes(-1, -2)
         return frames.ee_position, jacobian
 
 
