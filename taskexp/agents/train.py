@@ -51,8 +51,12 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> list[tuple[s
     torch.set_num_threads(1)
     set_random_seed(config.seed)
     hp = config.hyperparameters
+    eval_seed = config.seed + EVAL_SEED_OFFSET
     train_env = make_vec_env(config.env, hp.episodes_per_update, seed=config.seed)
-    curve_env = make_vec_env(config.env, min(config.curve_episodes, hp.episodes_per_update), seed=config.seed)
+    # Evaluation copies face the run's trial (reach tasks); where goals change every episode
+    # (shelf) they draw them from their own derived seed.
+    curve_env = make_vec_env(config.env, min(config.curve_episodes, hp.episodes_per_update), seed=config.seed,
+                             episode_seed=eval_seed)
     policy_class, policy_kwargs = policy_and_kwargs(config, train_env.get_attr("robot")[0])
     model = PPO(
         policy_class, train_env, learning_rate=hp.learning_rate, n_steps=config.horizon,
@@ -62,7 +66,6 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> list[tuple[s
     )
     model.action_space.seed(config.seed)
     curve: list[dict] = []
-    eval_seed = config.seed + EVAL_SEED_OFFSET
 
     def curve_point(steps: int) -> None:
         result = evaluate_policy(model.policy, curve_env, config.curve_episodes, config.horizon, config.gamma,
@@ -86,7 +89,8 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> list[tuple[s
     curve_point(0)
     model.learn(total_timesteps=config.steps, callback=LearningCurve())
     wall = time.perf_counter() - started
-    eval_env = make_vec_env(config.env, min(config.eval_episodes, hp.episodes_per_update), seed=config.seed)
+    eval_env = make_vec_env(config.env, min(config.eval_episodes, hp.episodes_per_update), seed=config.seed,
+                            episode_seed=eval_seed)
     rows: list[tuple[str, dict]] = []
     for deterministic in (False, True):
         result = evaluate_policy(model.policy, eval_env, config.eval_episodes, config.horizon, config.gamma,
