@@ -55,14 +55,8 @@ def get_env_spec(name: str) -> EnvSpec:
 
 def register_envs() -> None:
     """Register every environment with Gymnasium (idempotent)."""
-    import importlib.util
-
-    if importlib.util.find_spec("gymnasium") is None:  # pragma: no cover
-        return
     from gymnasium.envs.registration import register, registry
 
     for spec in ENVIRONMENTS.values():
-        module = spec.entry_point.split(":")[0]
-        if spec.gym_id in registry or importlib.util.find_spec(module) is None:
-            continue
-        register(id=spec.gym_id, entry_point=spec.entry_point, max_episode_steps=spec.horizon)
+        if spec.gym_id not in registry:
+            register(id=spec.gym_id, entry_point=spec.entry_point, max_episode_steps=spec.horizon)

@@ -33,8 +33,7 @@ def save_figure(fig, out: str | Path) -> None:
 
 
 def _select(records: list[dict], scope: str, norm: float | None) -> list[dict]:
-    chosen = [r for r in records if r["scope"] == scope and (norm is None or np.isclose(r["norm"], norm))]
-    return chosen
+    return [r for r in records if r["scope"] == scope and (norm is None or np.isclose(r["norm"], norm))]
 
 
 def plot_entropy_vs_power(records: list[dict], out: str | Path, norm: float = 0.5, title: str | None = None) -> None:

@@ -127,19 +127,16 @@ class Database:
             return job
 
     def start_job(self, config: dict, seed: int | None = None) -> int:
-        """Record a job as running; returns its id."""
-        with self.session() as session:
-            job = Job(kind=config["kind"], key=config_key(config), config=config, status="running", seed=seed,
-                      created_at=now(), started_at=now(), versions=package_versions(), git_commit=git_commit())
-            session.add(job)
-            session.flush()
-            return job.id
+        """Record a job as running (started now); returns its id."""
+        return self.add_job(config, seed, status="running")
 
     def add_job(self, config: dict, seed: int | None = None, status: str = "pending") -> int:
-        """Record a job that has not started; returns its id."""
+        """Record a job (``pending`` unless told otherwise); returns its id."""
         with self.session() as session:
+            created = now()
             job = Job(kind=config["kind"], key=config_key(config), config=config, status=status, seed=seed,
-                      created_at=now(), versions=package_versions(), git_commit=git_commit())
+                      created_at=created, started_at=created if status == "running" else None,
+                      versions=package_versions(), git_commit=git_commit())
             session.add(job)
             session.flush()
             return job.id

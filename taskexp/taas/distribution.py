@@ -258,7 +258,7 @@ class TaskSpaceGaussian(Distribution):
             return self.n * (0.5 + _HALF_LOG_2PI) + half_log_det
         entropy = gaussian_entropy(self.task_std) - self.log_pseudo_determinant
         if self.uses_null_space:
-            entropy = entropy + self.null_dim * (0.5 + _HALF_LOG_2PI + torch.log(self.null_std))
+            entropy = entropy + self.null_dim * gaussian_entropy(self._null_std())  # σ₀ on each null axis
         return entropy.expand(self.batch_shape)
 
     def __repr__(self) -> str:
