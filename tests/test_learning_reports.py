@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from taskexp.jobs.sweep import expand_grid, plan_sweep
+from taskexp.jobs.grid import expand_grid
+from taskexp.jobs.sweep import plan_sweep
 from taskexp.storage import Database
 
 # (std, nsr, seed) -> (mean undiscounted return, discounted return, rms action norm)
@@ -31,7 +32,7 @@ def eval_row(mode: str, mean_return: float, performance: float, norm: float) -> 
 @pytest.fixture
 def learning_db(tmp_db):
     db = Database(tmp_db)
-    configs = [c for c in expand_grid("planar-reach", "taas", [1.0, 0.3], [0, 50], range(3), steps=1000)
+    configs = [c for c in expand_grid("planar-reach", "taas", [1.0, 0.3], range(3), 1000, {"nsr": [0, 50]})
                if (c.std, c.nsr, c.seed) in RUNS]
     plan = plan_sweep(db, [c.to_config() for c in configs])
     for job_id, config in plan.todo:
@@ -113,7 +114,7 @@ def test_sweep_dry_run_counts_what_is_missing(cli, tmp_db):
     code, out, _ = cli("sweep", *grid, "--dry-run")
     assert code == 0 and out.startswith("4 jobs to run")
     db = Database(tmp_db)
-    configs = expand_grid("planar-reach", "taas", [1.0], [0, 50], range(2), steps=1000)
+    configs = expand_grid("planar-reach", "taas", [1.0], range(2), 1000, {"nsr": [0, 50]})
     plan = plan_sweep(db, [c.to_config() for c in configs])
     for job_id, _ in plan.todo[:3]:
         db.finish_job(job_id, [eval_row("stochastic", 1.0, 1.0, 1.0)])

@@ -5,7 +5,9 @@ from __future__ import annotations
 import pytest
 
 from taskexp.jobs.executor import InlineExecutor, ProcessPoolJobExecutor
-from taskexp.jobs.sweep import expand_grid, plan_sweep, run_sweep
+from taskexp.jobs.grid import expand_grid
+from taskexp.jobs.sweep import plan_sweep, run_sweep
+from taskexp.errors import TaskexpError
 from taskexp.storage import Database
 from taskexp.storage.provenance import config_key
 
@@ -19,18 +21,28 @@ def statuses(db: Database) -> dict[int, str]:
 
 
 def test_expand_grid_is_the_full_product_with_stable_keys():
-    configs = expand_grid("planar-reach", "taas", [1.0, 0.3], [0, 50, 90], range(4), steps=1000)
+    configs = expand_grid("planar-reach", "taas", [1.0, 0.3], range(4), 1000, {"nsr": [0, 50, 90]})
     assert len(configs) == 2 * 3 * 4
     assert len({config_key(c.to_config()) for c in configs}) == 24
-    again = expand_grid("planar-reach", "taas", [1.0, 0.3], [0, 50, 90], range(4), steps=1000)
+    again = expand_grid("planar-reach", "taas", [1.0, 0.3], range(4), 1000, {"nsr": [0, 50, 90]})
     assert [config_key(c.to_config()) for c in configs] == [config_key(c.to_config()) for c in again]
     assert {(c.std, c.nsr, c.seed) for c in configs} == {(s, n, k) for s in (1.0, 0.3) for n in (0, 50, 90) for k in range(4)}
 
 
-def test_expand_grid_ppo_ignores_nsr_and_deduplicates():
-    configs = expand_grid("planar-reach", "ppo", [1.0], [0, 50, 90], range(3), steps=1000)
-    assert len(configs) == 3
-    assert all(c.nsr is None and c.power is None for c in configs)
+def test_expand_grid_applies_options_only_to_the_methods_that_use_them():
+    configs = expand_grid("planar-reach", "ppo,taas", [1.0], range(3), 1000, {"nsr": [0, 50, 90]})
+    ppo = [c for c in configs if c.method == "ppo"]
+    assert len(ppo) == 3 and all(c.nsr is None and c.power is None for c in ppo)
+    assert sorted({c.nsr for c in configs if c.method == "taas"}) == [0, 50, 90]
+    assert len(configs) == 3 + 9
+    assert len(expand_grid("planar-reach", ["taas", "taas"], [1.0, 1.0], [0, 0], 1000)) == 1  # no repeats
+
+
+def test_expand_grid_refuses_options_no_chosen_method_uses_and_oversized_grids():
+    with pytest.raises(TaskexpError, match="nsr does not apply to method ppo"):
+        expand_grid("planar-reach", "ppo", [1.0], range(3), 1000, {"nsr": [0, 50]})
+    with pytest.raises(TaskexpError, match="6 runs, more than 5"):
+        expand_grid("planar-reach", "taas", [1.0, 0.5], range(3), 1000, max_runs=5)
 
 
 def test_plan_records_pending_jobs_once(tmp_db):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from taskexp.agents.config import RunConfig
-from taskexp.agents.train import train
+from taskexp.trainers.sb3 import train
 from taskexp.storage import Database
 
 # Seed 297's trial starts 0.67 from the goal centre (radius 0.5): easy, so a few updates must help.
@@ -16,11 +16,15 @@ def test_short_taas_run_learns_on_an_easy_trial():
     config = RunConfig("planar-reach", "taas", std=0.5, nsr=50.0, power=0.0, seed=EASY_SEED, steps=30_000,
                        curve_every=5, curve_episodes=10)
     rows = train(config)
-    curve = [data for kind, data in rows if kind == "curve"]
+    curve = next(data for kind, data in rows if kind == "curve")
     stochastic = next(data for kind, data in rows if kind == "eval" and data["mode"] == "stochastic")
-    assert curve[0]["step"] == 0
+    assert curve["step"] == [0, 15_000, 30_000]
     # The untrained policy (mean action ≈ 0) rarely touches the goal; after 10 updates it stays there longer.
-    assert stochastic["mean_return"] > curve[0]["mean_return"] + 50, (curve[0], stochastic)
+    assert stochastic["mean_return"] > curve["mean_return"][0] + 50, (curve, stochastic)
+    training = next(data for kind, data in rows if kind == "train_curve")
+    assert training["step"] == list(range(0, 30_000, 3_000)) and training["episodes"] == 10
+    # The training episodes tell the same story at no extra cost.
+    assert training["mean_return"][-1] > training["mean_return"][0] + 50, training
     deterministic = next(data for kind, data in rows if kind == "eval" and data["mode"] == "deterministic")
     assert deterministic["success"], deterministic  # the mean action now holds the end-effector in the goal
     summary = next(data for kind, data in rows if kind == "summary")
@@ -49,9 +53,15 @@ def test_train_command_stores_and_reuses_a_run(cli, tmp_db):
 
 @pytest.mark.parametrize("argv, message", [
     (["--method", "sac"], "unknown method"),
-    (["--std", "-1"], "--std must be positive"),
-    (["--nsr", "120"], "NSR in [0, 100]"),
-    (["--steps", "0"], "--steps must be positive"),
+    (["--std", "-1"], "--std must be a positive finite number"),
+    (["--std", "nan"], "--std must be a positive finite number"),
+    (["--nsr", "120"], "--nsr must be a percentage in [0, 100]"),
+    (["--method", "ppo", "--nsr", "50"], "--nsr does not apply to method ppo (only to taas)"),
+    (["--power", "inf"], "--power must be a finite number"),
+    (["--steps", "0"], "--steps must be a whole number"),
+    (["--seed", "-1"], "--seed must be a whole number"),
+    (["--seed", "99999999999999999999"], "--seed must be a whole number"),
+    (["--trainer", "jax"], "--trainer must be one of"),
     (["--env", "moon"], "unknown env"),
 ])
 def test_train_rejects_bad_input_in_one_line(cli, tmp_db, argv, message):

@@ -1,112 +1,111 @@
-"""Configuration of one learning run: the task, the exploration method and PPO's hyperparameters.
+"""Configuration of one learning run: the task, the method and its options, PPO's hyperparameters.
 
-Defaults follow the thesis' Tables A.8 (planar reaching), A.10 (TIAGo reaching) and A.12
-(TIAGo shelf). Where the thesis is silent, our choices are marked *ours* below; every
-value is stored with the run in the results database.
+A :class:`RunConfig` is validated once, when it is built: every later consumer (trainer,
+sweep, database) can rely on it. Its :meth:`~RunConfig.to_config` dict is what the results
+database stores and hashes into the job key. Defaults follow the thesis' Tables A.8, A.10
+and A.12 (through the environment's :class:`~taskexp.envs.EnvSpec` and the method); where
+the thesis is silent the choice is marked *ours*.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
-from typing import Literal
+import math
+import numbers
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
 
+from taskexp.agents.hyperparameters import PPOHyperparameters
 from taskexp.envs import get_env_spec
-from taskexp.errors import TaskexpError
+from taskexp.errors import ConfigError, TaskexpError
+from taskexp.methods import get_method
 
-Method = Literal["ppo", "taas"]
 EvalMode = Literal["stochastic", "deterministic"]
 
+#: Trainers that execute runs (``taskexp.trainers``).
+TRAINERS = ("sb3",)
 
-@dataclass(frozen=True)
-class PPOHyperparameters:
-    """PPO settings (thesis Tables A.8, A.10, A.12).
+#: Seeds are non-negative and below 2**31: NumPy's legacy seeding (used by SB3's
+#: ``set_random_seed``) takes at most 2**32 − 1, and derived seeds add offsets.
+MAX_SEED = 2**31 - 1
 
-    :param learning_rate: Adam step size (thesis: 3e-4).
-    :param clip_range: PPO clipping ratio (thesis: 0.2).
-    :param ent_coef: entropy coefficient (thesis: 0 for reaching, 0.004 for the shelf).
-    :param gae_lambda: GAE λ (thesis: 0.98).
-    :param n_epochs: policy update epochs per rollout (thesis: 10).
-    :param episodes_per_update: full episodes per rollout (thesis: 10; shelf 20). They run as
-        that many environment copies in lock-step for one horizon.
-    :param policy_hidden: hidden units of the policy network (thesis: 64; shelf 256).
-    :param value_hidden: hidden units of the value network (thesis: 64).
-    :param hidden_layers: *ours*: the thesis says "64 hidden neurons"; we read one hidden layer.
-    :param batch_size: *ours*: minibatch size; 300 gives 10 minibatches per epoch for planar
-        rollouts of 3,000 steps.
-    :param init_uniform: policy weights uniform in ±init_uniform, last-layer bias 0 (thesis A.8).
-    :param max_grad_norm: *ours*: SB3's default 0.5.
+#: Longest run accepted (environment steps); the thesis' longest is 3 M.
+MAX_STEPS = 10**9
+
+
+def default_trainer(env: str, method: str) -> str:
+    """The trainer a run uses unless told otherwise.
+
+    The batched trainer where the environment has a native vector environment and the
+    method supports it, else Stable-Baselines3 (the reference).
     """
-
-    learning_rate: float = 3e-4
-    clip_range: float = 0.2
-    ent_coef: float = 0.0
-    gae_lambda: float = 0.98
-    n_epochs: int = 10
-    episodes_per_update: int = 10
-    policy_hidden: int = 64
-    value_hidden: int = 64
-    hidden_layers: int = 1
-    batch_size: int = 300
-    init_uniform: float = 0.1
-    max_grad_norm: float = 0.5
-
-
-HYPERPARAMETERS = {
-    "planar-reach": PPOHyperparameters(),                      # Table A.8
-    "tiago-reach": PPOHyperparameters(batch_size=500),         # Table A.10 (batch: ours)
-    "tiago-shelf": PPOHyperparameters(ent_coef=0.004, episodes_per_update=20, policy_hidden=256,
-                                      batch_size=1000),        # Table A.12 (batch: ours)
-}
+    if "batched" in TRAINERS and get_env_spec(env).vec_env is not None and "batched" in get_method(method).trainers:
+        return "batched"
+    return "sb3"
 
 
 @dataclass(frozen=True)
 class RunConfig:
     """One training run.
 
-    :param env: environment name.
-    :param method: ``ppo`` (SB3's diagonal Gaussian) or ``taas`` (TAAS policy).
-    :param std: initial standard deviation σ_old (the "Std" of the thesis' tables).
-    :param nsr: Null Space Reduction in percent (TAAS only; ``ppo`` stores ``None``).
-    :param power: Jacobian power p (TAAS only; thesis: 0).
-    :param seed: seed of the trial (goal, initial configuration), network and noise.
-    :param steps: environment steps of training (thesis: 0.5 M planar, 1 M TIAGo).
+    :param env: environment name (:data:`taskexp.envs.ENVIRONMENTS`).
+    :param method: method name (:data:`taskexp.methods.METHODS`).
+    :param std: initial standard deviation of the policy: σ_old, the "Std" of the thesis' tables.
+    :param seed: seed of the trial (reaching: goal and start), network and noise; in [0, 2**31).
+    :param steps: environment steps of training (thesis: 0.5 M planar, 1 M TIAGo, 3 M shelf).
+    :param nsr: Null Space Reduction in percent (``taas`` only).
+    :param power: Jacobian power p (``taas`` only; thesis: 0).
+    :param bias_init: initial bias distribution (``tsb`` only).
+    :param trainer: ``sb3`` (Stable-Baselines3, the reference) or ``batched`` (all seeds of a
+        group in one network); default :func:`default_trainer`.
     :param eval_episodes: *ours*: episodes of each final evaluation (10).
-    :param curve_every: *ours*: updates between learning-curve evaluations (5).
-    :param curve_episodes: *ours*: episodes per learning-curve evaluation (stochastic policy, 10).
+    :param curve_every: *ours*: updates between periodic evaluations of the learning curve (20;
+        the free per-update training-episode curve is recorded as well).
+    :param curve_episodes: *ours*: episodes per periodic evaluation (stochastic policy, 10).
+    :param hyperparameters: PPO settings; default: the environment's, as adjusted by the method.
+
+    Options a method does not use are ``None``; giving one is an error.
     """
 
     env: str
-    method: Method
+    method: str
     std: float
-    nsr: float | None
-    power: float | None
     seed: int
     steps: int
+    nsr: float | None = None
+    power: float | None = None
+    bias_init: str | None = None
+    trainer: str | None = None
     eval_episodes: int = 10
-    curve_every: int = 5
+    curve_every: int = 20
     curve_episodes: int = 10
     hyperparameters: PPOHyperparameters = field(default=None)  # type: ignore[assignment]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         spec = get_env_spec(self.env)
-        if self.method not in ("ppo", "taas"):
-            raise TaskexpError(f"unknown method {self.method!r}; choose ppo or taas")
-        if self.std <= 0:
-            raise TaskexpError(f"--std must be positive, got {self.std:g}")
-        if self.steps <= 0:
-            raise TaskexpError(f"--steps must be positive, got {self.steps}")
-        if self.method == "taas" and (self.nsr is None or not 0 <= self.nsr <= 100):
-            raise TaskexpError(f"TAAS needs an NSR in [0, 100] percent, got {self.nsr}")
-        if self.method == "ppo":
-            object.__setattr__(self, "nsr", None)
-            object.__setattr__(self, "power", None)
-        elif self.power is None:
-            object.__setattr__(self, "power", 0.0)
+        method = get_method(self.method)
+        method.check_env(spec)
+        for name, value in method.resolve_options({"nsr": self.nsr, "power": self.power,
+                                                   "bias_init": self.bias_init}).items():
+            object.__setattr__(self, name, value)
+        if not _is_number(self.std) or self.std <= 0:
+            raise ConfigError("std", f"must be a positive finite number, got {self.std!r}")
+        object.__setattr__(self, "std", float(self.std))
+        for name, low, high in (("seed", 0, MAX_SEED), ("steps", 1, MAX_STEPS), ("eval_episodes", 1, 10**6),
+                                ("curve_every", 1, 10**6), ("curve_episodes", 1, 10**6)):
+            object.__setattr__(self, name, _count(name, getattr(self, name), low, high))
+        trainer = default_trainer(self.env, self.method) if self.trainer is None else self.trainer
+        if trainer not in TRAINERS:
+            raise ConfigError("trainer", f"must be one of {', '.join(TRAINERS)}, got {trainer!r}")
+        if trainer not in method.trainers:
+            raise TaskexpError(f"the {trainer} trainer cannot run method {self.method} "
+                               f"(it runs with: {', '.join(method.trainers)})")
+        if trainer == "batched" and spec.vec_env is None:
+            raise TaskexpError(f"the batched trainer needs a native vector environment, which {self.env} lacks")
+        object.__setattr__(self, "trainer", trainer)
         if self.hyperparameters is None:
-            object.__setattr__(self, "hyperparameters", HYPERPARAMETERS[spec.name])
-        for name in ("eval_episodes", "curve_every", "curve_episodes"):
-            if getattr(self, name) <= 0:
-                raise TaskexpError(f"{name} must be positive, got {getattr(self, name)}")
+            object.__setattr__(self, "hyperparameters", method.hyperparameters(spec.hyperparameters))
+        elif not isinstance(self.hyperparameters, PPOHyperparameters):
+            raise TaskexpError("hyperparameters must be a PPOHyperparameters")
 
     @property
     def gamma(self) -> float:
@@ -116,15 +115,31 @@ class RunConfig:
     def horizon(self) -> int:
         return get_env_spec(self.env).horizon
 
+    @property
+    def options(self) -> dict[str, Any]:
+        """The method options of this run (only those the method uses)."""
+        return {name: getattr(self, name) for name in get_method(self.method).options}
+
     def to_config(self) -> dict:
         """Full configuration as stored (and hashed) in the database."""
         return {"kind": "train", **asdict(self), "gamma": self.gamma, "horizon": self.horizon}
 
     @classmethod
-    def from_config(cls, config: dict) -> "RunConfig":
+    def from_config(cls, config: dict) -> RunConfig:
+        """Rebuild a run from a stored configuration (schema-1 configurations lack ``trainer``
+        and ``bias_init``: they were Stable-Baselines3 runs without a bias)."""
         values = {k: v for k, v in config.items() if k not in ("kind", "gamma", "horizon")}
+        values.setdefault("trainer", "sb3")
         values["hyperparameters"] = PPOHyperparameters(**values["hyperparameters"])
         return cls(**values)
 
-    def with_changes(self, **changes) -> "RunConfig":
-        return replace(self, **changes)
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _count(name: str, value: Any, low: int, high: int) -> int:
+    """``value`` as an ``int`` in ``[low, high]``, else a one-line :class:`TaskexpError`."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not low <= value <= high:
+        raise ConfigError(name, f"must be a whole number in [{low:,}, {high:,}], got {value!r}")
+    return int(value)

@@ -12,6 +12,8 @@ run their copies in a ``DummyVecEnv`` (one PyBullet client each).
 
 from __future__ import annotations
 
+import importlib
+
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from taskexp.envs import get_env_spec
@@ -20,21 +22,29 @@ from taskexp.envs import get_env_spec
 def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
     """``num_envs`` lock-step copies of ``env`` for the trial ``seed``.
 
+    The environment's native vector environment (:attr:`EnvSpec.vec_env`) where it has one,
+    else the single environments in a ``DummyVecEnv``.
+
     :param seed: the trial seed (goal and start of the reaching tasks).
     :param episode_seed: first per-copy seed of tasks with a new goal every episode
         (shelf); defaults to ``seed``.
     """
-    name = get_env_spec(env).name
-    if name == "planar-reach":
-        from taskexp.envs.planar import PlanarReachEnv
-        from taskexp.envs.planar_vec import PlanarReachVecEnv
-
-        _, info = PlanarReachEnv().reset(seed=seed)
-        return PlanarReachVecEnv(num_envs, fixed_goal=info["goal"], fixed_q0=info["q"], seed=seed)
-    spec = get_env_spec(name)
-    per_copy_seeds = ([seed] * num_envs if name != "tiago-shelf"
-                      else [(episode_seed if episode_seed is not None else seed) + i for i in range(num_envs)])
+    spec = get_env_spec(env)
+    if spec.vec_env is not None:
+        module, _, function = spec.vec_env.partition(":")
+        return getattr(importlib.import_module(module), function)(num_envs, seed, episode_seed)
+    first = episode_seed if episode_seed is not None else seed
+    per_copy_seeds = [first + i for i in range(num_envs)] if spec.new_goal_each_episode else [seed] * num_envs
     return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed) for copy_seed in per_copy_seeds])
+
+
+def planar_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
+    """Planar reaching copies that all face the trial of ``seed`` (:class:`PlanarReachVecEnv`)."""
+    from taskexp.envs.planar import PlanarReachEnv
+    from taskexp.envs.planar_vec import PlanarReachVecEnv
+
+    _, info = PlanarReachEnv().reset(seed=seed)
+    return PlanarReachVecEnv(num_envs, fixed_goal=info["goal"], fixed_q0=info["q"], seed=seed)
 
 
 def _seeded_factory(gym_id: str, seed: int):

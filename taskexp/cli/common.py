@@ -1,24 +1,27 @@
-"""Options and helpers shared by the CLI commands."""
+"""Options and helpers shared by the CLI commands (help texts are built from the registries)."""
 
 from __future__ import annotations
 
 import typer
 
-from taskexp.errors import TaskexpError
+from taskexp.envs import env_help
+from taskexp.methods import method_help
 
 DB_HELP = "Results database: a path or an SQLAlchemy URL (default: $TASKEXP_DB, else results/taskexp.sqlite)."
 
 DbOption = typer.Option(None, "--db", help=DB_HELP, show_default=False)
-
-
-def require_positive(name: str, value: float) -> None:
-    if value <= 0:
-        raise TaskexpError(f"{name} must be positive, got {value:g}")
-
-EnvOption = typer.Option("planar-reach", help="Environment: planar-reach, tiago-reach or tiago-shelf.")
-MethodOption = typer.Option("taas", help="taas (Task-Space-Aware Action Sampling) or ppo (SB3's diagonal Gaussian; ignores --nsr and --power).")
-PowerOption = typer.Option(0.0, help="Jacobian power p of TAAS (thesis: 0).")
-StepsOption = typer.Option(500_000, help="Environment steps of training per run.")
+EnvOption = typer.Option("planar-reach", help=f"Environment: {env_help()}.")
+MethodOption = typer.Option("taas", help=f"Method: {method_help()}.")
+MethodsOption = typer.Option("taas", help=f"Method or comma list of methods: {method_help()}.")
+StepsOption = typer.Option(None, help="Environment steps of training per run (default: the thesis' length for "
+                                      "the environment: 0.5 M planar, 1 M tiago-reach, 3 M tiago-shelf).",
+                           show_default=False)
+BiasInitOption = typer.Option(None, "--bias-init", help="TSB: initial bias distribution (well-informed, shifted, "
+                                                        "wide; default well-informed).", show_default=False)
+TrainerOption = typer.Option(None, help="sb3 (one Stable-Baselines3 PPO per run, the reference) or batched (all "
+                                        "seeds of a group in one network); default: batched where the environment "
+                                        "has a native vector environment and the method supports it, else sb3.",
+                             show_default=False)
 
 
 def stderr_console():

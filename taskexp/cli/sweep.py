@@ -6,38 +6,64 @@ from typing import Optional
 
 import typer
 
-from taskexp.cli.common import DbOption, EnvOption, MethodOption, PowerOption, StepsOption, stderr_console
+from taskexp.cli.common import (
+    BiasInitOption,
+    DbOption,
+    EnvOption,
+    MethodsOption,
+    StepsOption,
+    TrainerOption,
+    stderr_console,
+)
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
+
+#: The thesis' NSR grid (Tables A.1–A.6), the default of ``--nsr``.
+THESIS_NSRS = "0,50,90,99.9,100"
 
 
 @app.callback(invoke_without_command=True)
 def sweep(
     env: str = EnvOption,
-    method: str = MethodOption,
-    nsr: str = typer.Option("0,50,90,99.9,100", help="Null Space Reductions in percent (list or range)."),
+    method: str = MethodsOption,
+    nsr: Optional[str] = typer.Option(None, help=f"TAAS: Null Space Reductions in percent (list or range; default "
+                                                 f"{THESIS_NSRS}).", show_default=False),
     std: str = typer.Option("1.0,0.7,0.5,0.3", help="Initial standard deviations (list or range)."),
     seeds: int = typer.Option(25, help="Seeds 0..N-1 per cell (each seed is one trial: goal and start)."),
-    power: float = PowerOption,
-    steps: int = StepsOption,
+    power: Optional[str] = typer.Option(None, help="TAAS: Jacobian powers p (list or range; default 0).", show_default=False),
+    bias_init: Optional[str] = BiasInitOption,
+    steps: Optional[int] = StepsOption,
+    trainer: Optional[str] = TrainerOption,
     workers: int = typer.Option(2, help="Worker processes (one torch thread each); 0 runs in this process."),
+    yes: bool = typer.Option(False, "--yes", help="Accept a grid larger than the safety limit (5,000 runs)."),
     db: Optional[str] = DbOption,
     dry_run: bool = typer.Option(False, "--dry-run", help="Only print how many jobs would run."),
 ) -> None:
-    """Train every (Std, NSR, seed) of the grid; finished jobs are kept, the rest run (again).
+    """Train every (method, Std, option values, seed) of the grid; finished jobs are kept, the rest run (again).
 
     Ctrl-C or a killed worker loses no finished job; run the same command to resume.
     """
     from taskexp.cli.ranges import parse_values
-    from taskexp.jobs.sweep import expand_grid, plan_sweep
+    from taskexp.envs import get_env_spec
+    from taskexp.jobs.grid import MAX_GRID_RUNS, expand_grid
+    from taskexp.jobs.sweep import plan_sweep
+    from taskexp.methods import parse_methods
     from taskexp.storage import Database
 
-    if seeds <= 0:
-        raise TaskexpError(f"--seeds must be a positive count, got {seeds}")
-    if workers < 0:
-        raise TaskexpError(f"--workers must be 0 or more, got {workers}")
-    configs = expand_grid(env, method, parse_values(std), parse_values(nsr), range(seeds), steps, power)
+    if seeds <= 0 or seeds > MAX_GRID_RUNS:
+        raise TaskexpError(f"--seeds must be a count in [1, {MAX_GRID_RUNS:,}], got {seeds}")
+    if workers < 0 or workers > 256:
+        raise TaskexpError(f"--workers must lie in [0, 256], got {workers}")
+    methods = parse_methods(method)
+    if nsr is None and any("nsr" in m.options for m in methods):
+        nsr = THESIS_NSRS
+    options = {"nsr": None if nsr is None else parse_values(nsr),
+               "power": None if power is None else parse_values(power),
+               "bias_init": None if bias_init is None else [part.strip() for part in bias_init.split(",")]}
+    steps = get_env_spec(env).steps if steps is None else steps
+    configs = expand_grid(env, methods, parse_values(std), range(seeds), steps, options,
+                          max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer)
     database = Database(db)
     plan = plan_sweep(database, [c.to_config() for c in configs], record=not dry_run)
     if dry_run:

@@ -1,4 +1,4 @@
-"""``taskexp train``: one PPO run (stock Gaussian or TAAS), stored in the results database."""
+"""``taskexp train``: one learning run of any registered method, stored in the results database."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from typing import Optional
 
 import typer
 
-from taskexp.cli.common import DbOption, EnvOption, MethodOption, PowerOption, StepsOption, stderr_console
+from taskexp.cli.common import BiasInitOption, DbOption, EnvOption, MethodOption, StepsOption, TrainerOption, stderr_console
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
@@ -16,10 +16,12 @@ def train(
     env: str = EnvOption,
     method: str = MethodOption,
     std: float = typer.Option(1.0, help="Initial standard deviation σ_old (the thesis' Std)."),
-    nsr: float = typer.Option(0.0, help="Null Space Reduction in percent (TAAS)."),
-    power: float = PowerOption,
+    nsr: Optional[float] = typer.Option(None, help="TAAS: Null Space Reduction in percent (default 0).", show_default=False),
+    power: Optional[float] = typer.Option(None, help="TAAS: Jacobian power p (default 0, as in the thesis).", show_default=False),
+    bias_init: Optional[str] = BiasInitOption,
     seed: int = typer.Option(0, help="Seed of the trial (goal, initial configuration), network and noise."),
-    steps: int = StepsOption,
+    steps: Optional[int] = StepsOption,
+    trainer: Optional[str] = TrainerOption,
     db: Optional[str] = DbOption,
     force: bool = typer.Option(False, "--force", help="Train again even if this run is stored (the old one is kept)."),
 ) -> None:
@@ -27,11 +29,13 @@ def train(
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from taskexp.agents.config import RunConfig
+    from taskexp.envs import get_env_spec
     from taskexp.jobs.cached import run_cached
     from taskexp.jobs.executor import run_job
     from taskexp.storage import Database
 
-    config = RunConfig(env, method, std, nsr if method == "taas" else None, power, seed, steps)
+    steps = get_env_spec(env).steps if steps is None else steps
+    config = RunConfig(env, method, std, seed, steps, nsr=nsr, power=power, bias_init=bias_init, trainer=trainer)
     database = Database(db)
     with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
                   TimeRemainingColumn(), console=stderr_console(), transient=True) as progress:

@@ -31,13 +31,13 @@ class JobOutcome:
 def run_job(config: dict, progress: Callable[[int], None] | None = None) -> ResultRows:
     """Run one job configuration in this process, dispatching on ``config["kind"]``.
 
-    ``train`` runs :func:`taskexp.agents.train.train`; ``call`` runs the function named by
+    ``train`` runs the configuration's trainer (:func:`taskexp.trainers.train`); ``call`` runs the function named by
     ``config["target"]`` (``"module:function"``, called as ``function(config, progress)``),
     which lets other job kinds (and the tests) use the same executors.
     """
     if config["kind"] == "train":
         from taskexp.agents.config import RunConfig
-        from taskexp.agents.train import train
+        from taskexp.trainers import train
 
         return train(RunConfig.from_config(config), progress)
     if config["kind"] == "call":

@@ -8,29 +8,15 @@ each job the moment its outcome arrives.
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
+from typing import Callable
 
 from sqlalchemy import select
 
-from taskexp.agents.config import PPOHyperparameters, RunConfig
 from taskexp.jobs.executor import Executor
 from taskexp.storage import Database, Job
 from taskexp.storage.provenance import config_key
-
-
-def expand_grid(env: str, method: str, stds: Iterable[float], nsrs: Iterable[float | None],
-                seeds: Iterable[int], steps: int, power: float | None = 0.0,
-                hyperparameters: PPOHyperparameters | None = None, **run_options) -> list[RunConfig]:
-    """One :class:`RunConfig` per (std, nsr, seed), in that nesting order (stable keys)."""
-    nsr_values = [None] if method == "ppo" else list(nsrs)
-    configs = [RunConfig(env, method, float(std), None if nsr is None else float(nsr), power, int(seed), steps,
-                         hyperparameters=hyperparameters, **run_options)
-               for std, nsr, seed in itertools.product(stds, nsr_values, seeds)]
-    unique = {config_key(c.to_config()): c for c in configs}
-    return list(unique.values())
 
 
 @dataclass

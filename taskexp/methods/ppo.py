@@ -1,0 +1,24 @@
+"""``ppo``: PPO with SB3's state-independent diagonal Gaussian in joint space (thesis §3.1.4).
+
+The baseline of every table: the thesis' network and initialisation (Table A.8) around
+SB3's stock policy, :class:`~taskexp.taas.policy.UniformInitPolicy`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from taskexp.methods.base import Method
+
+
+class PPOMethod(Method):
+    """Plain PPO: ``u ~ N(μ_θ(s), diag(σ²))``, σ initialised to the run's Std."""
+
+    name = "ppo"
+    help = "PPO with SB3's diagonal Gaussian in joint space (the baseline)"
+    trainers = ("sb3", "batched")
+
+    def policy(self, config, robot) -> tuple[type, dict[str, Any]]:
+        from taskexp.taas.policy import UniformInitPolicy
+
+        return UniformInitPolicy, dict(self.network(config), std=config.std)

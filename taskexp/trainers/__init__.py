@@ -1,0 +1,42 @@
+"""Trainers: what executes a learning run (:class:`~taskexp.agents.config.RunConfig`).
+
+* :mod:`taskexp.trainers.sb3`: one Stable-Baselines3 PPO per run, the reference.
+
+Every trainer returns the same result rows per run (``(kind, data)`` pairs, stored by the
+coordinating process):
+
+* ``eval`` (one per mode, ``stochastic`` and ``deterministic``): ``mode, episodes,
+  mean_return, performance, success, rms_action_norm`` (:class:`~taskexp.agents.evaluation.Evaluation`);
+* ``curve``: the periodic evaluation as one row of arrays ``step, mean_return, performance,
+  success, rms_action_norm`` plus ``episodes``;
+* ``train_curve``: per update, the mean undiscounted (``mean_return``) and discounted
+  (``performance``) return of that update's training episodes, as arrays over ``step``
+  (environment steps before the update's rollout), plus ``episodes``;
+* ``summary``: ``steps, wall_s, steps_per_s, trainer``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+ProgressFn = Callable[[int], None]
+ResultRows = list[tuple[str, dict]]
+
+#: Evaluation sampling seed = run seed + offset (a stream of its own).
+EVAL_SEED_OFFSET = 1_000_003
+
+
+def curve_row(points: list[dict], **extra) -> dict:
+    """A learning curve as one row of arrays: ``{key: [point[key] for point in points]}`` for the
+    keys of the points that vary along the curve (``mode`` and ``episodes`` are dropped), plus ``extra``."""
+    keys = [key for key in (points[0] if points else {"step": 0}) if key not in ("mode", "episodes")]
+    return {**{key: [point[key] for point in points] for key in keys}, **extra}
+
+
+def train(config, progress: ProgressFn | None = None) -> ResultRows:
+    """Run ``config`` with its trainer."""
+    from taskexp.trainers.sb3 import train as train_sb3
+
+    if config.trainer == "sb3":
+        return train_sb3(config, progress)
+    raise ValueError(f"no trainer {config.trainer!r} for single runs")
