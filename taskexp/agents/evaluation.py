@@ -3,7 +3,8 @@
 * **success**: the mean undiscounted return over the evaluation episodes is at least 100;
 * **performance**: the mean discounted return (the task's γ);
 * **RMS action norm**: ``√(mean ‖u‖²)`` over all evaluation steps, of the actions sent to the
-  environment (after clipping to the action box).
+  environment (after clipping to the action box); for residual methods (RRL, TSB) the
+  environment wrapper's ``executed_actions``, ``u = a + b``, not the policy's residual ``a``.
 
 The stochastic evaluation samples actions as the policy explores; the deterministic one
 uses the mean action. Sampling uses its own seed inside ``torch.random.fork_rng`` so an
@@ -55,9 +56,10 @@ def evaluate_policy(policy, vec_env, episodes: int, horizon: int, gamma: float, 
             for t in range(horizon):
                 actions, _ = policy.predict(obs, deterministic=deterministic)
                 obs, rewards, _, _ = vec_env.step(actions)
+                executed = getattr(vec_env, "executed_actions", actions)  # residual methods send u = a + b
                 episode_return += rewards
                 episode_discounted += gamma**t * rewards
-                squared_norms.append(np.sum(np.asarray(actions, dtype=float) ** 2, axis=-1))
+                squared_norms.append(np.sum(np.asarray(executed, dtype=float) ** 2, axis=-1))
             returns.append(episode_return)
             discounted.append(episode_discounted)
     returns = np.concatenate(returns)[:episodes]

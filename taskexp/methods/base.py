@@ -29,7 +29,8 @@ class Method:
     """A learning method: PPO with some action distribution, base controller or bias.
 
     Subclasses set the class attributes and override :meth:`policy` (and, for methods that
-    change the environment's action or observation, :meth:`wrap_env`).
+    change the environment's action or observation, :meth:`wrap_env`; for methods with
+    their own training loop, :meth:`algorithm`, :meth:`prepare_evaluation` and :meth:`result_rows`).
 
     :cvar name: the ``--method`` name.
     :cvar help: one line for the CLI help.
@@ -82,6 +83,18 @@ class Method:
     def wrap_env(self, vec_env: VecEnv, config: RunConfig) -> VecEnv:
         """The environment the policy acts in (unchanged by default; residual methods add a base action)."""
         return vec_env
+
+    def prepare_evaluation(self, vec_env: VecEnv, model: Any, deterministic: bool) -> None:
+        """Set up an evaluation environment (built by :meth:`wrap_env`) before ``model`` is evaluated on it.
+
+        Called before every evaluation (periodic curve points and the final ones); nothing by
+        default. TSB sets how evaluation episodes draw their bias target: ``x ~ φ(·|c)`` for the
+        stochastic evaluation, ``μ(c)`` for the deterministic one.
+        """
+
+    def result_rows(self, model: Any) -> list[tuple[str, dict]]:
+        """Result rows beyond the common ones, from the trained ``model`` (none by default; TSB: ``bias``)."""
+        return []
 
     def algorithm(self) -> type:
         """The SB3 algorithm class (stock ``PPO`` by default)."""

@@ -30,7 +30,8 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
 
     :param progress: called with the number of environment steps done after every rollout.
     :return: result rows: two ``eval`` rows (stochastic, deterministic), one ``curve`` row
-        (periodic evaluation), one ``train_curve`` row (training episodes) and a ``summary``.
+        (periodic evaluation), one ``train_curve`` row (training episodes), the method's own
+        rows (:meth:`Method.result_rows`, e.g. TSB's ``bias``) and a ``summary``.
     """
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
@@ -62,6 +63,7 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
     train_curve: list[dict] = []
 
     def curve_point(steps: int) -> None:
+        method.prepare_evaluation(curve_env, model, deterministic=False)
         result = evaluate_policy(model.policy, curve_env, config.curve_episodes, config.horizon, config.gamma,
                                  deterministic=False, seed=eval_seed + steps)
         curve.append({"step": steps, **result.to_dict()})
@@ -101,11 +103,13 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
                                             seed=config.seed, episode_seed=eval_seed), config)
     rows: ResultRows = []
     for deterministic in (False, True):
+        method.prepare_evaluation(eval_env, model, deterministic)
         result = evaluate_policy(model.policy, eval_env, config.eval_episodes, config.horizon, config.gamma,
                                  deterministic=deterministic, seed=eval_seed)
         rows.append(("eval", result.to_dict()))
     rows.append(("curve", curve_row(curve, episodes=config.curve_episodes)))
     rows.append(("train_curve", curve_row(train_curve, episodes=hp.episodes_per_update)))
+    rows.extend(method.result_rows(model))
     rows.append(("summary", {"steps": int(model.num_timesteps), "wall_s": wall,
                              "steps_per_s": model.num_timesteps / wall, "trainer": "sb3"}))
     for env in (train_env, curve_env, eval_env):

@@ -1,0 +1,136 @@
+"""TSB's initial bias distribution, derived from each environment's goal region (thesis §5.3, §5.3.2, Fig. 5.7).
+
+The thesis initialises the bias policy "such that its mean is at the center of the shelf,
+and two times its standard deviation covers all expected goal positions" (well-informed);
+the shifted initialisation moves the centre "to the edge of the shelf", the large-variance
+one doubles the standard deviation. No numbers are given, so they are derived here from the
+goal regions our environments sample from (numbers per environment in ``docs/tsb.md``):
+
+* :func:`goal_region`: the bounding box of the goals, its centre and the covering radius
+  ``R`` (the largest distance of a goal from the centre);
+* ``well-informed``: ``x_prior`` = centre, ``σ = R / 2`` (the ball of radius 2σ around the
+  centre contains every goal);
+* ``shifted``: ``x_prior`` moved from the centre along the bounding box's longest axis (the
+  first of equally long ones) to the region's boundary (the centre of that face, on the
+  positive side), same σ;
+* ``wide``: ``x_prior`` = centre, ``σ = R`` (twice the well-informed σ).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from taskexp.errors import ConfigError, TaskexpError
+
+#: ``--bias-init`` values (thesis §5.3.2: well-informed, shifted, large variance).
+BIAS_INITS = ("well-informed", "shifted", "wide")
+
+
+@dataclass(frozen=True)
+class GoalRegion:
+    """Where an environment's goals are drawn from, as far as the bias initialisation needs it.
+
+    :param description: one line naming the region and its source.
+    :param low: lower corner of the bounding box, shape ``(m,)``.
+    :param high: upper corner of the bounding box, shape ``(m,)``.
+    :param centre: centre of the bounding box, shape ``(m,)``.
+    :param radius: largest distance of a goal from ``centre``.
+    :param boxes: the boxes whose union is the region (``(low, high)`` pairs), for pictures; empty for balls.
+    """
+
+    description: str
+    low: np.ndarray
+    high: np.ndarray
+    centre: np.ndarray
+    radius: float
+    boxes: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+
+
+@dataclass(frozen=True)
+class BiasPrior:
+    """The initial bias distribution ``N(x_prior, σ² I)`` (thesis §5.2.1: g starts at 0, so μ = x_prior).
+
+    :param name: the ``--bias-init`` value it was derived for.
+    :param centre: ``x_prior``, shape ``(m,)``.
+    :param sigma: the initial standard deviation σ.
+    """
+
+    name: str
+    centre: np.ndarray
+    sigma: float
+
+
+def _ball(description: str, centre, radius: float) -> GoalRegion:
+    centre = np.asarray(centre, dtype=float)
+    return GoalRegion(description, centre - radius, centre + radius, centre, float(radius))
+
+
+def _box_union(description: str, boxes: list[tuple[np.ndarray, np.ndarray]]) -> GoalRegion:
+    low = np.min([lo for lo, _ in boxes], axis=0)
+    high = np.max([hi for _, hi in boxes], axis=0)
+    centre = (low + high) / 2
+    # The farthest point of a box from any point is one of its corners.
+    corners = np.array([np.where(np.array(bits) == 1, hi, lo) for lo, hi in boxes
+                        for bits in np.ndindex(*(2,) * len(low))])
+    radius = float(np.linalg.norm(corners - centre, axis=-1).max())
+    return GoalRegion(description, low, high, centre, radius, tuple(boxes))
+
+
+def _planar_region() -> GoalRegion:
+    from taskexp.robots import load
+
+    reach = load("planar4").reach
+    return _ball(f"planar-reach: disc of radius {reach:g} (the arm's reach) around the base", (0.0, 0.0), reach)
+
+
+def _reach_region() -> GoalRegion:
+    from taskexp.envs.tiago import REACH_GOAL_REGION
+
+    ball = REACH_GOAL_REGION
+    return _ball("tiago-reach: REACH_GOAL_REGION ball", ball.centre, ball.radius)
+
+
+def _shelf_region() -> GoalRegion:
+    from taskexp.envs.tiago import ShelfGeometry
+
+    union = ShelfGeometry().goal_region()
+    boxes = [(np.asarray(box.low, dtype=float), np.asarray(box.high, dtype=float)) for box in union.boxes]
+    return _box_union("tiago-shelf: ShelfGeometry().goal_region(), the two compartments less 5 cm margins", boxes)
+
+
+#: Environments whose goal region is known, with the function that derives it from the environment's geometry.
+GOAL_REGIONS: dict[str, Callable[[], GoalRegion]] = {
+    "planar-reach": _planar_region,
+    "tiago-reach": _reach_region,
+    "tiago-shelf": _shelf_region,
+}
+
+
+def goal_region(env: str) -> GoalRegion:
+    """The goal region of environment ``env`` (one-line error for environments without one)."""
+    if env not in GOAL_REGIONS:
+        raise TaskexpError(f"no goal region known for env {env!r} (TSB runs on: {', '.join(GOAL_REGIONS)})")
+    return GOAL_REGIONS[env]()
+
+
+def check_bias_init(value) -> str:
+    """``value`` if it names a bias initialisation, else a :class:`ConfigError` for ``bias_init``."""
+    if value not in BIAS_INITS:
+        raise ConfigError("bias_init", f"must be one of {', '.join(BIAS_INITS)}, got {value!r}")
+    return value
+
+
+def bias_prior(env: str, init: str = "well-informed") -> BiasPrior:
+    """The initial bias distribution of TSB on ``env`` for the initialisation ``init`` (module docstring)."""
+    region = goal_region(env)
+    sigma = region.radius / 2
+    if check_bias_init(init) == "wide":
+        return BiasPrior(init, region.centre.copy(), 2 * sigma)
+    centre = region.centre.copy()
+    if init == "shifted":
+        axis = int(np.argmax(np.round(region.high - region.low, 9)))  # the first of equally long axes
+        centre[axis] = region.high[axis]
+    return BiasPrior(init, centre, sigma)
