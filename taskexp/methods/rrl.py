@@ -52,8 +52,9 @@ def base_action(robot, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
     :return: base actions ``b`` in joint space, shape ``(B, n)``.
     """
     q = np.asarray(q, dtype=float)
-    direction = task_direction(robot.fk(q), goal)
-    return JacobianMethod(robot.jacobian(q), power=0.0).apply(direction)
+    both = getattr(robot, "fk_and_jacobian", None)  # URDF robots: one pass along the chain
+    position, jacobian = both(q) if both is not None else (robot.fk(q), robot.jacobian(q))
+    return JacobianMethod(jacobian, power=0.0).apply(task_direction(position, goal))
 
 
 class RRLMethod(Method):

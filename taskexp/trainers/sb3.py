@@ -25,6 +25,23 @@ from taskexp.errors import TaskexpError
 from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 
 
+def build_model(config: RunConfig, train_env):
+    """The method's SB3 algorithm and policy for ``config`` on ``train_env`` (built by the method's
+    :meth:`~taskexp.methods.base.Method.wrap_env`); ``n_steps`` is the horizon: one episode per copy."""
+    from taskexp.methods import get_method
+
+    method, hp = get_method(config.method), config.hyperparameters
+    policy_class, policy_kwargs = method.policy(config, train_env.get_attr("robot")[0])
+    model = method.algorithm()(
+        policy_class, train_env, learning_rate=hp.learning_rate, n_steps=config.horizon,
+        batch_size=hp.batch_size, n_epochs=hp.n_epochs, gamma=config.gamma, gae_lambda=hp.gae_lambda,
+        clip_range=hp.clip_range, ent_coef=hp.ent_coef, max_grad_norm=hp.max_grad_norm,
+        policy_kwargs=policy_kwargs, device="cpu", verbose=0, seed=None,  # seeded by the caller; env seeded by us
+    )
+    model.action_space.seed(config.seed)
+    return model
+
+
 def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
     """Train one agent with Stable-Baselines3 and evaluate it.
 
@@ -51,14 +68,7 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
     # (shelf) they draw them from their own derived seed.
     curve_env = method.wrap_env(make_vec_env(config.env, min(config.curve_episodes, hp.episodes_per_update),
                                              seed=config.seed, episode_seed=eval_seed), config)
-    policy_class, policy_kwargs = method.policy(config, train_env.get_attr("robot")[0])
-    model = method.algorithm()(
-        policy_class, train_env, learning_rate=hp.learning_rate, n_steps=config.horizon,
-        batch_size=hp.batch_size, n_epochs=hp.n_epochs, gamma=config.gamma, gae_lambda=hp.gae_lambda,
-        clip_range=hp.clip_range, ent_coef=hp.ent_coef, max_grad_norm=hp.max_grad_norm,
-        policy_kwargs=policy_kwargs, device="cpu", verbose=0, seed=None,  # seeded above; env seeded by us
-    )
-    model.action_space.seed(config.seed)
+    model = build_model(config, train_env)
     curve: list[dict] = []
     train_curve: list[dict] = []
 
