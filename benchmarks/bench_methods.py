@@ -6,7 +6,12 @@ each per update (10,000 environment steps), 10 epochs of minibatches of 1,000, p
 value 64 hidden units, one torch thread, the same seed. After one warm-up update per method,
 the timed updates run round-robin (PPO, RRL, TSB, PPO, ...) so that load changes on a shared
 machine hit every method alike. Prints the time per environment step (rollout and update
-together) and the ratios to PPO. Target: RRL and TSB each at most 1.3× plain PPO. Run::
+together) and the ratios to PPO. Target: RRL and TSB each at most 1.3× plain PPO.
+
+The total also contains the simulation, whose cost depends on what the arm does (contacts:
+RRL and TSB drive the arm into the shelf, PPO's untrained policy mostly does not), so the
+PyBullet copies' own step time is measured apart (``simulation``) and the rest (policy,
+wrapper with the Jacobian controller, buffer, update: ``method``) is compared as well. Run::
 
     .venv/bin/python benchmarks/bench_methods.py [--updates 2]
 """
@@ -35,6 +40,26 @@ def build(method: str):
     return build_model(config, env), config.horizon * config.hyperparameters.episodes_per_update
 
 
+class SimulationClock:
+    """Accumulates the wall time of the PyBullet copies' ``step_wait`` (the simulation itself)."""
+
+    def __init__(self, venv):
+        self.seconds = 0.0
+        self.step_wait = venv.step_wait
+        venv.step_wait = self
+
+    def __call__(self):
+        start = time.perf_counter()
+        result = self.step_wait()
+        self.seconds += time.perf_counter() - start
+        return result
+
+
+def simulation_of(model):
+    env = model.get_env()
+    return getattr(env, "venv", env)  # the DummyVecEnv of PyBullet copies, below a ResidualVecEnv
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=2, help="timed updates per method (each 10,000 steps)")
@@ -43,18 +68,23 @@ def main() -> None:
     models = {method: build(method) for method in METHODS}
     for model, steps in models.values():  # warm-up: one update each
         model.learn(steps)
+    clocks = {method: SimulationClock(simulation_of(model)) for method, (model, _) in models.items()}
     seconds = dict.fromkeys(METHODS, 0.0)
     for _ in range(args.updates):
         for method, (model, steps) in models.items():
             start = time.perf_counter()
             model.learn(steps, reset_num_timesteps=False)
             seconds[method] += time.perf_counter() - start
-    per_step = {method: seconds[method] / (args.updates * models[method][1]) for method in METHODS}
+    steps = {method: args.updates * models[method][1] for method in METHODS}
+    total = {method: 1e3 * seconds[method] / steps[method] for method in METHODS}
+    simulation = {method: 1e3 * clocks[method].seconds / steps[method] for method in METHODS}
+    own = {method: total[method] - simulation[method] for method in METHODS}
+    print(f"ms per environment step ({args.updates} updates of {models['ppo'][1]:,} steps each):")
     for method in METHODS:
-        print(f"{method:>4}: {1e3 * per_step[method]:6.3f} ms per environment step "
-              f"({args.updates} updates of {models[method][1]:,} steps)")
+        print(f"{method:>4}: total {total[method]:6.3f} = simulation {simulation[method]:6.3f} + method {own[method]:6.3f}")
     for method in METHODS[1:]:
-        print(f"{method} / ppo time per step: {per_step[method] / per_step['ppo']:5.2f}x   (target <= 1.3x)")
+        print(f"{method} / ppo: total {total[method] / total['ppo']:5.2f}x (target <= 1.3x), "
+              f"simulation {simulation[method] / simulation['ppo']:5.2f}x, method {own[method] / own['ppo']:5.2f}x")
 
 
 if __name__ == "__main__":
