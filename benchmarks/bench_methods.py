@@ -81,7 +81,8 @@ def main() -> None:
     own = {method: total[method] - simulation[method] for method in METHODS}
     print(f"ms per environment step ({args.updates} updates of {models['ppo'][1]:,} steps each):")
     for method in METHODS:
-        print(f"{method:>4}: total {total[method]:6.3f} = simulation {simulation[method]:6.3f} + method {own[method]:6.3f}")
+        print(f"{method:>4}: total {total[method]:6.3f} = simulation {simulation[method]:6.3f} "
+              f"+ method {own[method]:6.3f}")
     for method in METHODS[1:]:
         print(f"{method} / ppo: total {total[method] / total['ppo']:5.2f}x (target <= 1.3x), "
               f"simulation {simulation[method] / simulation['ppo']:5.2f}x, method {own[method] / own['ppo']:5.2f}x")

@@ -248,6 +248,15 @@ def test_tsb_run_through_the_cli_stores_the_bias_row(cli, tmp_db):
     assert bias["final_sigma"] != bias["sigma"][-1]  # the last update changed σ
 
 
+def test_tsb_runs_are_reproducible():
+    from taskexp.trainers.sb3 import train
+
+    config = RunConfig("planar-reach", "tsb", std=1.0, seed=4, steps=3000, eval_episodes=3, curve_episodes=3)
+    first, second = train(config), train(config)
+    strip = lambda rows: [(kind, data) for kind, data in rows if kind != "summary"]  # noqa: E731
+    assert strip(first) == strip(second)
+
+
 @pytest.mark.slow
 def test_short_tsb_run_on_an_easy_planar_task_learns_and_moves_the_bias_to_the_goal():
     """Goal (2, 0) fixed; prior 0.7 m off the goal with σ = 0.5 (samples land near the goal often);

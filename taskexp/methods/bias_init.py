@@ -80,9 +80,9 @@ def _box_union(description: str, boxes: list[tuple[np.ndarray, np.ndarray]]) -> 
 
 
 def _planar_region() -> GoalRegion:
-    from taskexp.robots import load
+    from taskexp.envs.planar import DEFAULT_LINK_LENGTHS
 
-    reach = load("planar4").reach
+    reach = float(sum(DEFAULT_LINK_LENGTHS))  # goals are uniform over the disc the arm reaches (sample_goal)
     return _ball(f"planar-reach: disc of radius {reach:g} (the arm's reach) around the base", (0.0, 0.0), reach)
 
 

@@ -114,6 +114,8 @@ class ResidualVecEnv(VecEnvWrapper):
             raise TaskexpError("bias targets can only be set when every copy starts an episode")
         self.targets[:] = np.asarray(targets, dtype=float)
         self.missing[:] = False
+        if self._observation is None:
+            raise TaskexpError("reset the environment before setting bias targets")
         return self._observe(self._observation)
 
     def _joint_angles(self, observation: np.ndarray) -> np.ndarray:
@@ -171,9 +173,6 @@ class EnvObservationCritic(MlpExtractor):
         critic = MlpExtractor(critic_inputs, net_arch, activation_fn, device)
         self.value_net, self.latent_dim_vf = critic.value_net, critic.latent_dim_vf
         self.critic_inputs = critic_inputs
-
-    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.forward_actor(features), self.forward_critic(features)
 
     def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
         return self.value_net(features[..., : self.critic_inputs])

@@ -17,6 +17,7 @@ update step multiplies each sample's local ratio by its episode's bias ratio
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -82,6 +83,10 @@ class TSBPolicy(ResidualPolicy):
     :param bias_std: the initial σ.
     :param kwargs: :class:`ResidualPolicy` options (``std``, ``net_arch``, ...).
     """
+
+    x_prior: torch.Tensor
+    bias_net: nn.Linear
+    bias_log_std: nn.Parameter
 
     def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, lr_schedule: Schedule,
                  x_prior: Any = (0.0, 0.0, 0.0), bias_std: float = 1.0, **kwargs: Any):
@@ -160,10 +165,10 @@ class TSBRolloutBuffer(RolloutBuffer):
                                f"for {self.n_envs} copies")
         self.targets, self.contexts, self.bias_log_prob_old = targets, contexts, log_prob
 
-    def get(self, batch_size: int | None = None):
+    def get(self, batch_size: int | None = None) -> Iterator[TSBRolloutBufferSamples]:  # type: ignore[override]
         if not self.generator_ready:
             self.episode_index = self.swap_and_flatten(self.episode_index)
-        yield from super().get(batch_size)
+        yield from super().get(batch_size)  # type: ignore[misc]
 
     def _get_samples(self, batch_inds: np.ndarray, env=None) -> TSBRolloutBufferSamples:  # type: ignore[override]
         samples = super()._get_samples(batch_inds, env)
@@ -181,6 +186,9 @@ class TSBPPO(PPO):
     :ivar bias_history: per rollout: ``step`` (environment steps before it), ``sigma``, and per
         episode the bias mean ``μ(c)``, the goal ``c`` and the sample ``x`` (:meth:`bias_row`).
     """
+
+    policy: TSBPolicy
+    rollout_buffer: TSBRolloutBuffer
 
     def __init__(self, policy, env, **kwargs: Any):
         kwargs.setdefault("rollout_buffer_class", TSBRolloutBuffer)
@@ -221,10 +229,13 @@ class TSBPPO(PPO):
         policy, buffer = self.policy, self.rollout_buffer
         policy.set_training_mode(True)
         self._update_learning_rate(policy.optimizer)
-        clip = self.clip_range(self._current_progress_remaining)
-        log = {"policy": [], "value": [], "entropy": [], "clipped_local": [], "clipped_bias": []}
+        clip = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        if buffer.targets is None or buffer.contexts is None or buffer.bias_log_prob_old is None:
+            raise TaskexpError("TSB update without the rollout's bias samples")
+        log: dict[str, list[float]] = {key: [] for key in
+                                       ("policy", "value", "entropy", "clipped_local", "clipped_bias")}
         for _ in range(self.n_epochs):
-            for batch in buffer.get(self.batch_size):
+            for batch in buffer.get(self.batch_size):  # TSBRolloutBufferSamples
                 values, log_prob, entropy = policy.evaluate_actions(batch.observations, batch.actions)
                 advantages = batch.advantages
                 if self.normalize_advantage and len(advantages) > 1:
@@ -234,7 +245,7 @@ class TSBPPO(PPO):
                 ratio_bias = torch.exp(bias_log_prob - buffer.bias_log_prob_old)[batch.episodes]
                 policy_loss = -clipped_surrogate(ratio_local, ratio_bias, advantages, clip).mean()
                 value_loss = F.mse_loss(batch.returns, values.flatten())
-                entropy_loss = -entropy.mean()  # the local policy's entropy only (spec A3)
+                entropy_loss = -entropy.mean()  # type: ignore[union-attr]  # the local policy's only (spec A3)
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
                 policy.optimizer.zero_grad()
                 loss.backward()

@@ -281,7 +281,7 @@ def plot_bias_initialisation(priors: Sequence[BiasPrior], region: GoalRegion, ou
     for k, prior in enumerate(priors):
         ax = fig.add_subplot(1, len(priors), k + 1, projection=projection)
         label = f"{prior.name}: centre {np.round(prior.centre, 2).tolist()}, 2σ = {2 * prior.sigma:.3f}"
-        if image is not None:
+        if image is not None and camera is not None:
             height, width = image.shape[:2]
             ax.imshow(image)
             outline = _outline(project_points(sphere_points(prior.centre, 2 * prior.sigma), camera, width, height))
