@@ -14,6 +14,9 @@ from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
+SPEC_FLAGS = {"norm_scaling": "norm-scaling"}
+"""EntropySpec field → flag, where they differ (every other field has the flag of its name)."""
+
 
 @app.callback(invoke_without_command=True)
 def entropy(
@@ -29,6 +32,7 @@ def entropy(
     horizon: Optional[int] = typer.Option(None, help="Steps per trajectory for --scope global (default: the env's horizon).", show_default=False),
     bins: int = typer.Option(400, help="Histogram cells over the workspace for --scope global (400 → 20×20 in the plane)."),
     seed: int = typer.Option(0, help="Seed of configurations and noise (same seed → same configurations for every method)."),
+    norm_scaling: str = typer.Option("mean", "--norm-scaling", help="How a Jacobian method's σ_v meets E‖u‖²: mean (one σ_v per method, E‖u‖² exact on average over the configurations: the thesis' reading) or per-config (exact at every configuration)."),
     db: Optional[str] = DbOption,
     json_output: bool = typer.Option(False, "--json", help="Print a JSON list of rows instead of the table."),
     force: bool = typer.Option(False, "--force", help="Measure again even if an identical measurement is stored (the old one is kept)."),
@@ -38,7 +42,9 @@ def entropy(
     Every row is stored in the results database; identical measurements are reused.
     """
     from taskexp.envs import get_env_spec
-    from taskexp.exploration.runner import nsr_specs, power_specs, robot_for_env, run_entropy, validate
+    from taskexp.exploration.measure import InvalidEntropySpec, robot_for_env
+    from taskexp.exploration.noise import NORM_SCALINGS
+    from taskexp.jobs.entropy import nsr_specs, power_specs, run_entropy
     from taskexp.reporting.entropy_table import entropy_frame
     from taskexp.reporting.render import render
     from taskexp.storage import Database
@@ -46,22 +52,24 @@ def entropy(
     env_spec = get_env_spec(env)
     if power is not None and nsr is not None:
         raise TaskexpError("give either --power or --nsr, not both")
-    if scope not in ("local", "global"):
-        raise TaskexpError(f"--scope must be local or global, got {scope!r}")
-    if std <= 0:
-        raise TaskexpError(f"--std must be positive, got {std:g}")
-    samples = samples if samples is not None else (100 if scope == "local" else 3)
+    if norm_scaling not in NORM_SCALINGS:
+        raise TaskexpError(f"--norm-scaling must be one of {', '.join(NORM_SCALINGS)}, got {norm_scaling!r}")
+    if not (std > 0 and std < float("inf")):
+        raise TaskexpError(f"--std must be a finite positive number, got {std:g}")
+    if samples is None:
+        samples = 100 if scope == "local" else 3
     global_args = (env_spec.horizon if horizon is None else horizon, bins) if scope == "global" else (None, None)
     robot = robot_for_env(env)
-    if nsr is not None:
-        norms = parse_values(norm, step) if norm else [robot.n * std**2]
-        specs = nsr_specs(env, parse_values(nsr, step), norms, scope, configs, samples, seed, *global_args)
-    else:
-        norms = parse_values(norm, step) if norm else [0.5]
-        specs = power_specs(env, parse_values(power or "-1..2", step), norms, scope, configs, samples, seed,
-                            *global_args)
-    for spec in specs:  # reject bad counts/norms before a database is created or a progress bar drawn
-        validate(spec)
+    try:
+        if nsr is not None:
+            norms = parse_values(norm, step) if norm else [robot.n * std**2]
+            specs = nsr_specs(env, parse_values(nsr, step), norms, scope, configs, samples, seed, *global_args)
+        else:
+            norms = parse_values(norm, step) if norm else [0.5]
+            specs = power_specs(env, parse_values(power or "-1..2", step), norms, scope, configs, samples, seed,
+                                *global_args, norm_scaling=norm_scaling)
+    except InvalidEntropySpec as exc:  # rejected before a database is created or a progress bar drawn
+        raise TaskexpError(f"--{SPEC_FLAGS.get(exc.field, exc.field)} {exc.problem}") from None
     database = Database(db)
 
     from rich.progress import Progress
@@ -71,9 +79,11 @@ def entropy(
         results = run_entropy(database, specs, force=force, on_row=lambda *_: progress.advance(task))
     reused = sum(r for _, _, r in results)
     if json_output:
-        typer.echo(json.dumps([row.to_dict() for _, row, _ in results], indent=2))
+        typer.echo(json.dumps([{**row.to_dict(), "norm_scaling": spec.norm_scaling} for spec, row, _ in results],
+                              indent=2))
     else:
-        records = [{**row.to_dict(), **{k: asdict(spec)[k] for k in ("env", "configs", "samples", "seed")}}
+        records = [{**row.to_dict(), **{k: asdict(spec)[k] for k in ("env", "configs", "samples", "seed",
+                                                                     "norm_scaling")}}
                    for spec, row, _ in results]
         typer.echo(render(entropy_frame(records, "terminal"), "terminal",
                           title=f"Task-space entropy (nats), {env}, {scope}"), nl=False)

@@ -12,6 +12,15 @@ from taskexp.errors import TaskexpError
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Draw figures from the results database.")
 
 OutOption = typer.Option(..., "--out", help="Output image file (PNG, PDF or SVG).")
+NormScalingOption = typer.Option("mean", "--norm-scaling", help="Jacobian methods measured with this norm scaling: mean (one σ_v per method, E‖u‖² exact on average over configurations; the thesis' reading) or per-config.")
+
+
+def _norm_scaling(value: str) -> str:
+    from taskexp.exploration.noise import NORM_SCALINGS
+
+    if value not in NORM_SCALINGS:
+        raise TaskexpError(f"--norm-scaling must be one of {', '.join(NORM_SCALINGS)}, got {value!r}")
+    return value
 
 
 def _records(db: str | None, env: str) -> list[dict]:
@@ -26,12 +35,14 @@ def entropy(
     out: str = OutOption,
     env: str = EnvOption,
     norm: float = typer.Option(0.5, help="Mean squared action norm of the curve."),
+    norm_scaling: str = NormScalingOption,
     db: Optional[str] = DbOption,
 ) -> None:
     """Local entropy against the Jacobian power p (thesis Fig. 4.6)."""
     from taskexp.reporting.plots import plot_entropy_vs_power
 
-    plot_entropy_vs_power(_records(db, env), out, norm, title=f"{env}: local entropy vs. power (E‖u‖² = {norm:g})")
+    plot_entropy_vs_power(_records(db, env), out, norm, norm_scaling=_norm_scaling(norm_scaling),
+                          title=f"{env}: local entropy vs. power (E‖u‖² = {norm:g}, {norm_scaling} scaling)")
     typer.echo(f"wrote {out}")
 
 
@@ -39,12 +50,14 @@ def entropy(
 def norm_curve(
     out: str = OutOption,
     env: str = EnvOption,
+    norm_scaling: str = NormScalingOption,
     db: Optional[str] = DbOption,
 ) -> None:
     """Local entropy against the RMS action norm, one line per method (thesis Fig. 4.5)."""
     from taskexp.reporting.plots import plot_entropy_vs_norm
 
-    plot_entropy_vs_norm(_records(db, env), out, title=f"{env}: local entropy vs. action norm")
+    plot_entropy_vs_norm(_records(db, env), out, norm_scaling=_norm_scaling(norm_scaling),
+                         title=f"{env}: local entropy vs. action norm ({norm_scaling} scaling)")
     typer.echo(f"wrote {out}")
 
 
@@ -67,29 +80,78 @@ def curves(
     env: str = EnvOption,
     std: Optional[str] = typer.Option(None, help="Only these initial Stds (list or range).", show_default=False),
     nsr: Optional[str] = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
-    method: Optional[str] = typer.Option(None, help="Only runs of this method (taas or ppo).", show_default=False),
+    method: Optional[str] = typer.Option(None, help="Only runs of these methods (comma list, e.g. ppo,taas).", show_default=False),
     metric: str = typer.Option("mean_return", help="mean_return (undiscounted) or performance (discounted)."),
+    curve: str = typer.Option("curve", help="curve: the periodic evaluation (stochastic policy); train_curve: the training episodes of every update."),
+    steps: Optional[int] = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
     db: Optional[str] = DbOption,
 ) -> None:
     """Mean learning curves with 95 % confidence bands over seeds."""
-    import numpy as np
-
-    from taskexp.cli.ranges import parse_values
-    from taskexp.reporting.learning_tables import learning_curves
     from taskexp.reporting.plots import plot_learning_curves
+    from taskexp.reporting.runs import load_selection, selection_curves
     from taskexp.storage import Database
 
     if metric not in ("mean_return", "performance"):
         raise TaskexpError(f"--metric must be mean_return or performance, got {metric!r}")
-    frame = learning_curves(Database(db, create=False), env)
-    if not frame.empty:
-        if std:
-            frame = frame[np.isin(frame["std"], parse_values(std))]
-        if nsr:
-            frame = frame[np.isin(frame["nsr"].astype(float), parse_values(nsr))]
-        if method:
-            frame = frame[frame["method"] == method]
-    plot_learning_curves(frame, out, metric, title=f"{env}: learning curves (mean and 95 % CI over seeds)")
+    database = Database(db, create=False)
+    selection = _filtered(load_selection(database, env, steps=steps), std, nsr, method)
+    frame = selection_curves(database, selection, curve)
+    source = "periodic evaluation" if curve == "curve" else "training episodes"
+    plot_learning_curves(frame, out, metric, title=f"{env}: learning curves, {source} (mean and 95 % CI over seeds)",
+                         ylabel=f"{'discounted' if metric == 'performance' else 'mean'} return ({source})")
+    for note in selection.notes:
+        typer.echo(note, err=True)
+    typer.echo(f"wrote {out}")
+
+
+def _filtered(selection, std: str | None, nsr: str | None, method: str | None):
+    """``selection`` restricted to the given Stds, NSRs (of methods that have one) and methods."""
+    import math
+
+    from taskexp.cli.ranges import parse_values
+    from taskexp.reporting.runs import Selection
+
+    stds = parse_values(std) if std else None
+    nsrs = parse_values(nsr) if nsr else None
+    methods = [m.strip() for m in method.split(",")] if method else None
+
+    def among(value, values) -> bool:  # an option a method does not have (None) passes its filter
+        return values is None or value is None or any(math.isclose(value, v) for v in values)
+
+    def keep(cell) -> bool:
+        return among(cell.std, stds) and among(cell.nsr, nsrs) and (methods is None or cell.method in methods)
+
+    runs = selection.runs[[keep(cell) for cell in selection.runs["cell"]]]
+    return Selection(runs.reset_index(drop=True), selection.notes)
+
+
+@app.command("profiles")
+def profiles(
+    out: str = OutOption,
+    env: str = EnvOption,
+    std: Optional[str] = typer.Option(None, help="Only these initial Stds (the tasks pooled; list or range).", show_default=False),
+    nsr: Optional[str] = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
+    method: Optional[str] = typer.Option(None, help="Only runs of these methods (comma list).", show_default=False),
+    metric: str = typer.Option("performance", help="Score: performance (discounted return), success or action-norm."),
+    eval_mode: str = typer.Option("stochastic", "--eval", help="stochastic or deterministic evaluation."),
+    steps: Optional[int] = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+    db: Optional[str] = DbOption,
+) -> None:
+    """Performance profiles: fraction of runs above a score threshold, with stratified-bootstrap 95 % bands
+    (Agarwal et al. 2021); one line per method and NSR, its Stds pooled as tasks."""
+    from taskexp.reporting.aggregates import profile_curves
+    from taskexp.reporting.plots import plot_profiles
+    from taskexp.reporting.runs import load_selection
+    from taskexp.storage import Database
+
+    if eval_mode not in ("stochastic", "deterministic"):
+        raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
+    selection = _filtered(load_selection(Database(db, create=False), env, eval_mode, steps=steps), std, nsr, method)
+    thresholds, curves_by_column = profile_curves(selection, metric)
+    plot_profiles(thresholds, curves_by_column, out, metric,
+                  title=f"{env}: performance profiles ({eval_mode} evaluation, 95 % stratified-bootstrap bands)")
+    for note in selection.notes:
+        typer.echo(note, err=True)
     typer.echo(f"wrote {out}")
 
 
@@ -101,24 +163,28 @@ def samples(
     norm: float = typer.Option(0.5, help="Mean squared action norm of every method."),
     count: int = typer.Option(200, "--samples", help="Samples per method."),
     seed: int = typer.Option(0, help="Seed of the configuration and the noise."),
+    norm_scaling: str = typer.Option("mean", "--norm-scaling", help="mean: each Jacobian method's σ_v gives E‖u‖² = --norm on average over --configs random configurations (as in `taskexp entropy --seed S`); per-config: exactly at this configuration."),
+    configs: int = typer.Option(100, help="Random configurations (seeded like `taskexp entropy --seed`) that fix σ_v under mean scaling."),
 ) -> None:
     """Task-space sample patterns of joint noise and Jacobian methods at one configuration (thesis Fig. 4.7)."""
     import numpy as np
 
     from taskexp.cli.ranges import parse_values
-    from taskexp.exploration.runner import robot_for_env
+    from taskexp.exploration.measure import robot_for_env
     from taskexp.reporting.plots import plot_sample_patterns
 
     robot = robot_for_env(env)
-    if count < 2 or norm <= 0:
-        raise TaskexpError("--samples must be at least 2 and --norm positive")
+    if count < 2 or not 0 < norm < float("inf") or configs < 1:
+        raise TaskexpError("--samples must be at least 2, --configs at least 1 and --norm finite and positive")
+    reference = robot.sample_configurations(np.random.default_rng(seed), configs)
     if q is None:
         configuration = robot.sample_configurations(np.random.default_rng(seed), 1)[0]
     else:
         configuration = np.array(parse_values(q))
         if configuration.shape != (robot.n,):
             raise TaskexpError(f"--q needs {robot.n} joint angles, got {configuration.size}")
-    plot_sample_patterns(robot, configuration, out, norm=norm, samples=count, seed=seed)
+    plot_sample_patterns(robot, configuration, out, norm=norm, samples=count, seed=seed,
+                         norm_scaling=_norm_scaling(norm_scaling), reference=reference)
     typer.echo(f"wrote {out}")
 
 
@@ -137,7 +203,7 @@ def traces(
 
     from taskexp.cli.ranges import parse_values
     from taskexp.envs import get_env_spec
-    from taskexp.exploration.runner import robot_for_env
+    from taskexp.exploration.measure import robot_for_env
     from taskexp.reporting.traces import nsr_traces, plot_nsr_traces
 
     spec = get_env_spec(env)

@@ -1,4 +1,4 @@
-"""``taskexp report``: render stored results as tables in the thesis' format."""
+"""``taskexp report``: render stored results as tables in the thesis' format, or check the thesis' claims."""
 
 from __future__ import annotations
 
@@ -6,27 +6,33 @@ from typing import Optional
 
 import typer
 
-from taskexp.cli.common import DbOption
+from taskexp.cli.common import DB_HELP
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
-TABLES = ("entropy", "success", "performance", "action-norm")
+TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims")
 
 
 @app.callback(invoke_without_command=True)
 def report(
-    table: str = typer.Option("entropy", help=f"Which table: {', '.join(TABLES)}."),
-    env: Optional[str] = typer.Option(None, help="Environment (required for learning tables; filters the entropy table).", show_default=False),
-    fmt: str = typer.Option("terminal", "--format", help="terminal, markdown, latex or csv."),
-    compare: Optional[str] = typer.Option(None, help="'thesis': show the thesis' value beside each of ours (learning tables).", show_default=False),
+    table: str = typer.Option("entropy", help=f"Which report: {', '.join(TABLES)}."),
+    env: Optional[str] = typer.Option(None, help="Environment (required for learning tables and claims; filters the entropy table).", show_default=False),
+    fmt: str = typer.Option("terminal", "--format", help="terminal, markdown, latex, csv or json (one record per cell; fields in docs/reproduction.md)."),
+    compare: Optional[str] = typer.Option(None, help="'thesis': show the thesis' value and a verdict (agree/disagree at α = 0.05) beside each of ours (learning tables).", show_default=False),
     eval_mode: str = typer.Option("stochastic", "--eval", help="Learning tables: stochastic (actions sampled, as the thesis' action norms indicate) or deterministic (mean action)."),
-    db: Optional[str] = DbOption,
+    stat: str = typer.Option("mean", help="performance / action-norm cells: mean (95 % t-interval) or iqm (interquartile mean, stratified-bootstrap 95 % interval)."),
+    a: Optional[str] = typer.Option(None, "--a", help="improvement: the runs X, as method[:option=value,...], e.g. taas:nsr=50.", show_default=False),
+    b: Optional[str] = typer.Option(None, "--b", help="improvement: the runs Y, e.g. ppo.", show_default=False),
+    metric: str = typer.Option("performance", help="improvement: the score compared (performance, success or action-norm)."),
+    steps: Optional[int] = typer.Option(None, help="Only runs of this many training steps (where a cell has run groups of several).", show_default=False),
+    power: Optional[float] = typer.Option(None, help="Only runs of this Jacobian power (methods that have one).", show_default=False),
+    trainer: Optional[str] = typer.Option(None, help="Only runs of this trainer (sb3, batched).", show_default=False),
+    db: Optional[list[str]] = typer.Option(None, "--db", help=DB_HELP + " --table claims reads several: --db a.sqlite --db b.sqlite.", show_default=False),
     out: Optional[str] = typer.Option(None, help="Write to this file instead of standard output.", show_default=False),
 ) -> None:
     """Render stored measurements or learning runs from the results database."""
-    from taskexp.reporting.render import FORMATS, render
-    from taskexp.storage import Database
+    from taskexp.reporting.render import FORMATS, render_report
 
     if fmt not in FORMATS:
         raise TaskexpError(f"unknown format {fmt!r}; choose one of: {', '.join(FORMATS)}")
@@ -36,24 +42,58 @@ def report(
         raise TaskexpError(f"--compare takes 'thesis', got {compare!r}")
     if eval_mode not in ("stochastic", "deterministic"):
         raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
-    database = Database(db, create=False)
+    if steps is not None and steps <= 0:
+        raise TaskexpError(f"--steps must be positive, got {steps}")
+    if power is not None and power != power:
+        raise TaskexpError("--power must be a number")
+    databases = _open(db or [None], several=table == "claims")
+    filters = {"steps": steps, "power": power, "trainer": trainer}
     if table == "entropy":
-        from taskexp.reporting.entropy_table import entropy_frame, stored_entropy_records
+        from taskexp.reporting.entropy_table import entropy_report, stored_entropy_records
 
-        records = stored_entropy_records(database, env)
+        records = stored_entropy_records(databases[0], env)
         if not records:
-            raise TaskexpError(f"no entropy measurements stored in {database.url}; run `taskexp entropy` first")
-        text = render(entropy_frame(records, fmt), fmt, title="Task-space entropy (nats)")
+            raise TaskexpError(f"no entropy measurements stored in {databases[0].url}; run `taskexp entropy` first")
+        result = entropy_report(records)
     else:
         from taskexp.envs import get_env_spec
-        from taskexp.reporting.learning_tables import learning_table, run_metrics, table_title
 
         if env is None:
-            raise TaskexpError(f"--env is required for the {table} table")
+            raise TaskexpError(f"--env is required for the {table} report")
         get_env_spec(env)
-        frame = learning_table(run_metrics(database, env, eval_mode), table, env, compare=compare == "thesis")
-        text = render(frame, fmt, title=table_title(table, env, eval_mode))
+        result = _learning_report(table, env, databases, eval_mode, compare == "thesis", stat, a, b, metric, filters)
+    text, notes = render_report(result, fmt)
     _write(text, out)
+    if notes:
+        typer.echo(notes, nl=False, err=True)
+
+
+def _open(locations: list[str | None], several: bool):
+    from taskexp.storage import Database
+
+    if len(locations) > 1 and not several:
+        raise TaskexpError("only --table claims reads several databases; give one --db")
+    return [Database(location, create=False) for location in locations]
+
+
+def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, filters):
+    """The success/performance/action-norm tables, the improvement table or the claims report."""
+    if table == "claims":
+        from taskexp.reporting.claims import claims_report
+
+        return claims_report(env, databases, mode, **filters)
+    from taskexp.reporting.runs import load_selection
+
+    selection = load_selection(databases[0], env, mode, **filters)
+    if table == "improvement":
+        from taskexp.reporting.aggregates import improvement_report
+
+        if a is None or b is None:
+            raise TaskexpError("--table improvement needs --a and --b, e.g. --a taas:nsr=50 --b ppo")
+        return improvement_report(selection, env, a, b, metric)
+    from taskexp.reporting.learning_tables import learning_report
+
+    return learning_report(selection, table, env, mode, compare=compare, stat=stat)
 
 
 def _write(text: str, out: str | None) -> None:

@@ -52,14 +52,3 @@ def histogram_entropy(points: np.ndarray, low: np.ndarray, high: np.ndarray, bin
         terms = np.where(probabilities > 0, probabilities * np.log(probabilities), 0.0)
     return -terms.sum(-1).reshape(batch_shape)
 
-
-def mean_and_ci95(values: np.ndarray) -> tuple[float, float]:
-    """Mean and half-width of the 95 % Student-t confidence interval of the mean."""
-    from scipy.special import stdtrit
-
-    values = np.asarray(values, dtype=float)
-    count = values.size
-    if count < 2:
-        return float(values.mean()), float("nan")
-    half_width = stdtrit(count - 1, 0.975) * values.std(ddof=1) / np.sqrt(count)
-    return float(values.mean()), float(half_width)

@@ -7,44 +7,84 @@ arrays; the only Python loop is over the time steps of the global rollout.
 Random streams: the joint configurations come from ``default_rng(seed)`` and the noise
 from ``default_rng([seed, 1])``, so every method measured with the same seed sees exactly
 the same configurations.
+
+Norm scaling of the Jacobian methods (``EntropySpec.norm_scaling``): ``mean`` (default) fixes
+one σ_v per method so that ``E‖u‖²`` is the requested value on average over the C
+configurations (local: the measured ones; global: the C start configurations); ``per-config``
+makes it exact at every configuration (and, globally, at every step).
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import asdict, dataclass
 from typing import Literal
 
 import numpy as np
 
 from taskexp.errors import TaskexpError
-from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy, mean_and_ci95
-from taskexp.exploration.noise import ActionNoise, JointSpaceNoise, TaskSpaceNoise
+from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy
+from taskexp.exploration.noise import NORM_SCALINGS, ActionNoise, JointSpaceNoise, NormScaling, TaskSpaceNoise
 from taskexp.robots import Robot
+from taskexp.stats import mean_and_ci95
 
-Method = Literal["joint", "jacobian", "taas"]
+SamplingMethod = Literal["joint", "jacobian", "taas"]
 Scope = Literal["local", "global"]
+
+SAMPLING_METHODS = ("joint", "jacobian", "taas")
+SCOPES = ("local", "global")
+MAX_SEED = 2**32 - 1
+MAX_ABS_POWER = 20.0
+"""Largest |p| measured: beyond it ``s_i^{2p}`` leaves the floating-point range at the singular-value
+floor 1e-6 (``2·20·ln 1e6 ≈ 553 < 709``), and the rows would be NaN."""
+
+
+class InvalidEntropySpec(TaskexpError):
+    """An :class:`EntropySpec` field has a bad value. ``field`` names it, ``problem`` says what is wrong,
+    so that the CLI can name its own flag: ``f"--{flag} {problem}"``."""
+
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"{field} {problem}")
+        self.field = field
+        self.problem = problem
+
+
+def _count(name: str, value, minimum: int = 1) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise InvalidEntropySpec(name, f"must be a whole number of at least {minimum}, got {value}")
+
+
+def _finite(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise InvalidEntropySpec(name, f"must be a finite number, got {value}")
 
 
 @dataclass(frozen=True)
 class EntropySpec:
-    """One entropy measurement.
+    """One entropy measurement, validated when it is built.
 
     :param env: environment name (its robot is measured).
     :param method: ``joint`` (isotropic joint noise), ``jacobian`` (method of power p on
         isotropic task noise) or ``taas`` (p = 0 with Null Space Reduction, eq. 4.5).
-    :param power: p for ``jacobian`` (``taas`` uses p = 0), else ``None``.
-    :param nsr: Null Space Reduction in percent for ``taas``, else ``None``.
+    :param power: p for ``jacobian`` (|p| ≤ 20) and ``taas`` (default 0), ``None`` for ``joint``.
+    :param nsr: Null Space Reduction in percent (``taas`` only, in [0, 100]), else ``None``.
     :param scope: ``local`` (one step from each configuration) or ``global`` (rollouts).
-    :param norm: requested mean squared action norm ``E‖u‖²`` before clipping.
+    :param norm: requested mean squared action norm ``E‖u‖²`` before clipping (finite, positive).
     :param configs: number of random joint configurations C.
-    :param samples: actions per configuration S (local) or trajectories per start (global).
-    :param seed: seed of configurations and noise.
-    :param horizon: steps per trajectory (global only).
-    :param bins: histogram cells over the workspace (global only).
+    :param samples: actions per configuration S (local, at least 2) or trajectories per start (global).
+    :param seed: seed of configurations and noise, in [0, 2³² − 1].
+    :param horizon: steps per trajectory (global only, else ``None``).
+    :param bins: histogram cells over the workspace (global only, else ``None``).
+    :param norm_scaling: how σ_v of a ``jacobian`` method meets ``norm``
+        (:func:`taskexp.exploration.noise.task_std_for_norm`): ``mean`` (default, the thesis'
+        reading: one σ_v, ``E‖u‖²`` exact on average over the C configurations) or ``per-config``
+        (exact at every configuration). ``None`` for ``joint`` and ``taas``, whose σ does not
+        depend on the configuration (a value given for them is dropped).
     """
 
     env: str
-    method: Method
+    method: SamplingMethod
     power: float | None
     nsr: float | None
     scope: Scope
@@ -54,9 +94,72 @@ class EntropySpec:
     seed: int
     horizon: int | None = None
     bins: int | None = None
+    norm_scaling: NormScaling | None = None
+
+    def __post_init__(self):
+        from taskexp.envs import get_env_spec
+
+        get_env_spec(self.env)
+        if self.method not in SAMPLING_METHODS:
+            raise InvalidEntropySpec("method", f"must be one of {', '.join(SAMPLING_METHODS)}, got {self.method!r}")
+        if self.scope not in SCOPES:
+            raise InvalidEntropySpec("scope", f"must be local or global, got {self.scope!r}")
+        _finite("norm", self.norm)
+        if self.norm <= 0:
+            raise InvalidEntropySpec("norm", f"must be positive, got {self.norm:g}")
+        _count("configs", self.configs)
+        _count("samples", self.samples, 2 if self.scope == "local" else 1)
+        _count("seed", self.seed, 0)
+        if self.seed > MAX_SEED:
+            raise InvalidEntropySpec("seed", f"must lie in [0, {MAX_SEED}], got {self.seed}")
+        if self.scope == "global":
+            _count("horizon", self.horizon)
+            _count("bins", self.bins)
+        elif self.horizon is not None or self.bins is not None:
+            raise InvalidEntropySpec("horizon", "and bins apply to the global scope only")
+        self._check_method_options()
+
+    def _check_method_options(self) -> None:
+        if self.method == "joint" and (self.power is not None or self.nsr is not None):
+            raise InvalidEntropySpec("power", "and nsr do not apply to joint-space sampling")
+        if self.method == "jacobian" and self.nsr is not None:
+            raise InvalidEntropySpec("nsr", "applies to taas only, not to a pure Jacobian method")
+        if self.method == "taas":
+            if self.nsr is None:
+                raise InvalidEntropySpec("nsr", "is required for taas")
+            _finite("nsr", self.nsr)
+            if not 0 <= self.nsr <= 100:
+                raise InvalidEntropySpec("nsr", f"must lie in [0, 100] percent, got {self.nsr:g}")
+            if self.power is None:
+                object.__setattr__(self, "power", 0.0)
+        if self.method != "joint":
+            _finite("power", self.power)
+            if abs(self.power) > MAX_ABS_POWER:
+                raise InvalidEntropySpec("power", f"must lie in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], "
+                                                  f"got {self.power:g}")
+        if self.method != "jacobian":
+            object.__setattr__(self, "norm_scaling", None)
+        elif self.norm_scaling is None:
+            object.__setattr__(self, "norm_scaling", "mean")
+        elif self.norm_scaling not in NORM_SCALINGS:
+            raise InvalidEntropySpec("norm_scaling", f"must be one of {', '.join(NORM_SCALINGS)}, "
+                                                     f"got {self.norm_scaling!r}")
 
     def to_config(self) -> dict:
-        return {"kind": "entropy", **asdict(self)}
+        """The stored (and hashed) configuration. ``norm_scaling`` is left out where it does not
+        apply, so that joint and TAAS measurements keep the keys they had before it existed."""
+        config = {"kind": "entropy", **asdict(self)}
+        if config["norm_scaling"] is None:
+            del config["norm_scaling"]
+        return config
+
+
+def stored_norm_scaling(config: dict) -> str | None:
+    """The norm scaling of a stored entropy configuration. Jacobian-method rows stored before the
+    option existed were scaled per configuration; joint and TAAS rows have none."""
+    if config.get("method") != "jacobian":
+        return None
+    return config.get("norm_scaling") or "per-config"
 
 
 @dataclass(frozen=True)
@@ -77,16 +180,28 @@ class EntropyRow:
         return asdict(self)
 
 
-def make_noise(spec: EntropySpec, robot: Robot, jacobian: np.ndarray) -> ActionNoise:
-    """The noise model of ``spec`` at the given Jacobians, scaled to ``E‖u‖² = norm`` exactly."""
+def robot_for_env(env: str) -> Robot:
+    """The kinematic model of ``env``'s robot (with the environment's control period)."""
+    from taskexp.envs import get_env_spec
+    from taskexp.robots import load
+
+    spec = get_env_spec(env)
+    return load(spec.robot, **dict(spec.robot_options))
+
+
+def make_noise(spec: EntropySpec, robot: Robot, jacobian: np.ndarray, reference: np.ndarray | None = None
+               ) -> ActionNoise:
+    """The noise model of ``spec`` at the given Jacobians, scaled to ``E‖u‖² = norm``.
+
+    :param reference: the Jacobians whose mean ``Σ s_i^{2p}`` fixes σ_v of a Jacobian method
+        under ``mean`` scaling (the measurement's C configurations; default ``jacobian``).
+    """
     if spec.method == "joint":
         return JointSpaceNoise.for_mean_squared_norm(spec.norm, robot.n)
     if spec.method == "jacobian":
-        return TaskSpaceNoise.for_mean_squared_norm(jacobian, spec.power, spec.norm)
-    if spec.method == "taas":
-        std_old = np.sqrt(spec.norm / robot.n)  # E‖u‖² = n σ_old²
-        return TaskSpaceNoise.null_space_reduction(robot.n, robot.m, std_old, spec.nsr)
-    raise TaskexpError(f"unknown sampling method {spec.method!r}")
+        return TaskSpaceNoise.for_mean_squared_norm(jacobian, spec.power, spec.norm, spec.norm_scaling, reference)
+    std_old = np.sqrt(spec.norm / robot.n)  # taas: E‖u‖² = n σ_old²
+    return TaskSpaceNoise.null_space_reduction(robot.n, robot.m, std_old, spec.nsr)
 
 
 def _rms(actions: np.ndarray) -> float:
@@ -124,12 +239,13 @@ def measure_global(spec: EntropySpec, robot: Robot) -> EntropyRow:
     """
     starts = robot.sample_configurations(np.random.default_rng(spec.seed), spec.configs)
     noise_rng = np.random.default_rng([spec.seed, 1])
+    reference = robot.jacobian(starts)  # fixes σ_v under mean scaling
     q = np.repeat(starts[:, None, :], spec.samples, axis=1)  # (C, T, n)
     positions = np.empty((spec.horizon, *q.shape[:2], robot.m))
     squared_norms = np.empty((spec.horizon, *q.shape[:2]))
     for t in range(spec.horizon):
         jacobian = robot.jacobian(q)
-        actions = make_noise(spec, robot, jacobian).sample(jacobian, noise_rng, 1)[..., 0, :]
+        actions = make_noise(spec, robot, jacobian, reference).sample(jacobian, noise_rng, 1)[..., 0, :]
         actions = np.clip(actions, -robot.action_limits, robot.action_limits)
         squared_norms[t] = np.sum(actions**2, axis=-1)
         q = robot.step(q, actions)

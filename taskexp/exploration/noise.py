@@ -17,11 +17,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from taskexp.errors import TaskexpError
 from taskexp.kinematics import JacobianMethod
+
+NormScaling = Literal["mean", "per-config"]
+NORM_SCALINGS: tuple[NormScaling, ...] = ("mean", "per-config")
 
 
 class ActionNoise(ABC):
@@ -55,7 +59,7 @@ class JointSpaceNoise(ActionNoise):
         return np.broadcast_to(self.std**2 * np.eye(n), (*batch, n, n))
 
     @classmethod
-    def for_mean_squared_norm(cls, mean_squared_norm: float, n: int) -> "JointSpaceNoise":
+    def for_mean_squared_norm(cls, mean_squared_norm: float, n: int) -> JointSpaceNoise:
         """``σ = √(E‖u‖² / n)``."""
         return cls(float(np.sqrt(mean_squared_norm / n)))
 
@@ -92,17 +96,49 @@ class TaskSpaceNoise(ActionNoise):
         return self._task_std() ** 2 * task_part + self.null_std**2 * method.null_space_projector
 
     @classmethod
-    def for_mean_squared_norm(cls, jacobian: np.ndarray, power: float, mean_squared_norm: float) -> "TaskSpaceNoise":
-        """Pure Jacobian method of power p scaled per Jacobian so that ``E‖u‖²`` is exact:
-        ``σ_v² = E‖u‖² / Σ s_i^{2p}``."""
-        trace = JacobianMethod(jacobian, power).method_trace
-        return cls(power, np.sqrt(mean_squared_norm / trace), 0.0)
+    def for_mean_squared_norm(cls, jacobian: np.ndarray, power: float, mean_squared_norm: float,
+                              scaling: NormScaling = "per-config", reference: np.ndarray | None = None
+                              ) -> TaskSpaceNoise:
+        """Pure Jacobian method of power p with σ_v from :func:`task_std_for_norm`.
+
+        :param jacobian: the Jacobians the noise is drawn at, ``(..., m, n)``.
+        :param scaling: ``per-config`` (``E‖u‖²`` exact at every Jacobian) or ``mean`` (one σ_v,
+            ``E‖u‖²`` exact on average over ``reference``).
+        :param reference: Jacobians that fix σ_v under ``mean`` scaling (default: ``jacobian``).
+        """
+        scale_from = reference if scaling == "mean" and reference is not None else jacobian
+        return cls(power, task_std_for_norm(scale_from, power, mean_squared_norm, scaling), 0.0)
 
     @classmethod
-    def null_space_reduction(cls, n: int, m: int, std_old: float, nsr_percent: float, power: float = 0.0) -> "TaskSpaceNoise":
+    def null_space_reduction(cls, n: int, m: int, std_old: float, nsr_percent: float,
+                             power: float = 0.0) -> TaskSpaceNoise:
         """TAAS noise with NSR: σ₀ = (1 − NSR)·σ_old and σ_v from eq. 4.5."""
         task_std, null_std = nsr_standard_deviations(n, m, std_old, nsr_percent)
         return cls(power, task_std, null_std)
+
+
+def task_std_for_norm(jacobian: np.ndarray, power: float, mean_squared_norm: float,
+                      scaling: NormScaling) -> float | np.ndarray:
+    """Task-space standard deviation σ_v of the Jacobian method of power p for a requested ``E‖u‖²``.
+
+    ``u = J_p† v`` with ``v ~ N(0, σ_v² I_m)`` has ``E‖u‖² = σ_v² Σ s_i^{2p}`` (§4.1, Definition 1).
+
+    * ``per-config``: ``σ_v²(c) = E‖u‖² / Σ s_i^{2p}(c)``, one σ_v per Jacobian, so every
+      configuration gets exactly the requested mean squared norm;
+    * ``mean``: ``σ_v² = E‖u‖² / mean_c Σ s_i^{2p}(c)``, one σ_v for all the Jacobians given, so
+      the requested norm holds on average over them (thesis §4.6.1: each method is run "with
+      varying standard deviations" and compared at its realised RMS action norm; see
+      ``docs/entropy.md``). For p = 0, ``Σ s_i^0 = m`` and both readings coincide.
+
+    :param jacobian: ``(..., m, n)``.
+    :return: an array of shape ``(...)`` (``per-config``) or a float (``mean``).
+    """
+    trace = JacobianMethod(jacobian, power).method_trace
+    if scaling == "per-config":
+        return np.sqrt(mean_squared_norm / trace)
+    if scaling == "mean":
+        return float(np.sqrt(mean_squared_norm / np.mean(trace)))
+    raise TaskexpError(f"norm scaling must be one of {', '.join(NORM_SCALINGS)}, got {scaling!r}")
 
 
 def nsr_standard_deviations(n: int, m: int, std_old: float, nsr_percent: float) -> tuple[float, float]:

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import pandas as pd
 
+from taskexp.reporting.render import Report
 from taskexp.storage import Database
+
+CONFIG_FIELDS = ("env", "configs", "samples", "seed", "norm_scaling")
 
 
 def _num(value, digits=3) -> str:
@@ -15,40 +19,86 @@ def _num(value, digits=3) -> str:
     return f"{value:.{digits}f}"
 
 
-def entropy_frame(records: list[dict], fmt: str) -> pd.DataFrame:
-    """Table of entropy records (EntropyRow dicts with ``env``, ``configs``, ``samples``, ``seed`` added).
+def _optional(value) -> str:
+    return "–" if value is None or pd.isna(value) else f"{value:g}"
 
-    CSV gets raw numbers; the other formats get ``value (± ci95)`` cells.
-    """
+
+def _sorted(records: list[dict]) -> pd.DataFrame:
     frame = pd.DataFrame(records)
-    if frame.empty:
-        return pd.DataFrame(columns=["env", "scope", "method", "power", "NSR %", "E‖u‖²", "RMS ‖u‖", "entropy",
-                                     "closed form", "C × S", "seed"])
+    if "norm_scaling" not in frame:
+        frame["norm_scaling"] = None
     frame["_order"] = frame["method"].map({"joint": 0, "jacobian": 1, "taas": 2})
-    frame = frame.sort_values(["env", "scope", "norm", "_order", "power", "nsr"], na_position="first")
+    frame["_scaling"] = frame["norm_scaling"].fillna("")
+    frame = frame.sort_values(["env", "scope", "_scaling", "norm", "_order", "power", "nsr"], na_position="first")
+    return frame.drop(columns=["_order", "_scaling"]).reset_index(drop=True)
+
+
+def entropy_frame(records: list[dict], fmt: str) -> pd.DataFrame:
+    """Table of entropy records (EntropyRow dicts with :data:`CONFIG_FIELDS` added).
+
+    CSV gets raw numbers; the other formats get ``value (± ci95)`` cells. ``scaling`` is the
+    norm scaling of a Jacobian method (``–`` for joint and TAAS rows, which have none).
+    """
+    if not records:
+        return pd.DataFrame(columns=["env", "scope", "method", "power", "NSR %", "scaling", "E‖u‖²", "RMS ‖u‖",
+                                     "entropy", "closed form", "C × S", "seed"])
+    frame = _sorted(records)
     if fmt == "csv":
-        return frame.drop(columns="_order").reset_index(drop=True)
+        return frame
     return pd.DataFrame({
         "env": frame["env"],
         "scope": frame["scope"],
         "method": frame["method"],
-        "power": [("–" if p is None or pd.isna(p) else f"{p:g}") for p in frame["power"]],
-        "NSR %": [("–" if v is None or pd.isna(v) else f"{v:g}") for v in frame["nsr"]],
+        "power": [_optional(p) for p in frame["power"]],
+        "NSR %": [_optional(v) for v in frame["nsr"]],
+        "scaling": [v if isinstance(v, str) else "–" for v in frame["norm_scaling"]],
         "E‖u‖²": [f"{v:g}" for v in frame["norm"]],
         "RMS ‖u‖": [_num(v) for v in frame["rms_action_norm"]],
-        "entropy": [f"{_num(e)} (± {_num(c)})" for e, c in zip(frame["entropy"], frame["ci95"])],
+        "entropy": [f"{_num(e)} (± {_num(c)})" for e, c in zip(frame["entropy"], frame["ci95"], strict=True)],
         "closed form": [_num(v) for v in frame["analytic"]],
-        "C × S": [f"{c} × {s}" for c, s in zip(frame["configs"], frame["samples"])],
+        "C × S": [f"{c} × {s}" for c, s in zip(frame["configs"], frame["samples"], strict=True)],
         "seed": frame["seed"],
     }).reset_index(drop=True)
 
 
+def entropy_records(records: list[dict]) -> list[dict]:
+    """JSON records of entropy rows: the common report fields (``std`` is null: entropy rows have
+    no initial Std; ``ours.n`` is the number of configurations the mean is over) and the
+    measurement's own fields (``power``, ``scope``, ``norm``, ``norm_scaling``, ``rms_action_norm``,
+    ``analytic``, ``samples``, ``seed``)."""
+    out = []
+    for r in _sorted(records).to_dict("records"):
+        clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
+        out.append({"table": "entropy", "env": clean["env"], "method": clean["method"], "std": None,
+                    "nsr": clean["nsr"], "ours": {"mean": clean["entropy"], "ci95": clean["ci95"],
+                                                  "n": clean["configs"]},
+                    "thesis": None, "statistic": None, "p_value": None, "verdict": "not judged",
+                    **{k: clean[k] for k in ("power", "scope", "norm", "norm_scaling", "rms_action_norm",
+                                             "analytic", "samples", "seed")}})
+    return out
+
+
+def entropy_report(records: list[dict]) -> Report:
+    return Report(entropy_frame(records, "terminal"), entropy_records(records), "Task-space entropy (nats)",
+                  csv_frame=entropy_frame(records, "csv"))
+
+
 def stored_entropy_records(db: Database, env: str | None = None) -> list[dict]:
-    """Newest stored entropy row per configuration, with its configuration merged in."""
-    records = []
+    """Newest stored entropy row per measurement, with its configuration merged in.
+
+    Jacobian-method rows stored before the norm-scaling option existed are per-configuration
+    scaled; they are read as such (:func:`~taskexp.exploration.measure.stored_norm_scaling`) and
+    count as the same measurement as a newer row stored with ``norm_scaling = "per-config"``.
+    """
+    from taskexp.exploration.measure import stored_norm_scaling
+
+    newest: dict[str, tuple[int, dict]] = {}
     for job, result in db.latest_results("entropy", "entropy"):
-        if env and job.config.get("env") != env:
+        config = job.config
+        if env and config.get("env") != env:
             continue
-        records.append({**result.data, "env": job.config["env"], "configs": job.config["configs"],
-                        "samples": job.config["samples"], "seed": job.config["seed"]})
-    return records
+        normalised = {**config, "norm_scaling": stored_norm_scaling(config)}
+        key = json.dumps(normalised, sort_keys=True, default=str)
+        if key not in newest or newest[key][0] < job.id:
+            newest[key] = (job.id, {**result.data, **{k: normalised.get(k) for k in CONFIG_FIELDS}})
+    return [record for _, record in sorted(newest.values(), key=lambda item: item[0])]

@@ -1,98 +1,154 @@
-"""Success, performance and action-norm tables in the thesis' layout (Tables 4.1–4.3, A.1–A.6).
+"""Success, performance and action-norm tables in the thesis' layout (Tables 4.1–4.6, A.1–A.6).
 
-Rows are the initial Std (descending), columns the NSR (and a ``PPO`` column for runs of
-stock SB3 PPO). Each cell aggregates the seeds of that (Std, NSR):
+Layout, built from the methods present (no method names are assumed beyond
+:mod:`taskexp.reporting.methods`):
+
+* environments the thesis tabulates (planar and TIAGo reaching): rows are the initial Std
+  (descending); the thesis' method (TAAS) has one column per NSR, then every other method
+  present gets one column (``PPO``, ``RRL``, ``TSB (shifted)``, ...);
+* other environments (the TIAGo shelf: no Std grid in the thesis): one row per method.
+
+Each cell pools the seeds of one run group (:mod:`taskexp.reporting.runs`):
 
 * success: the percentage of seeds whose evaluation was successful (mean return ≥ 100);
-* performance and action norm: the mean over seeds with a 95 % Student-t confidence
-  interval over seeds, ``82.8 (± 10.4)``.
+* performance (the discounted return, as the thesis' "cumulative, discounted reward") and
+  action norm: the mean with a 95 % Student-t interval over seeds, ``82.8 (± 10.4)``; or, with
+  ``stat="iqm"``, the interquartile mean with a stratified-bootstrap 95 % interval,
+  ``90.9 (88.1–92.3)``.
 
-The number of seeds is shown in every cell as ``[n]``; a missing cell is ``–``. With
-``compare=True`` each column is followed by the thesis' value for the same cell.
+``[n]`` is the number of seeds; ``–`` a missing cell. With ``compare=True`` each thesis column
+is followed by the thesis' value and a verdict (:mod:`taskexp.reporting.verdicts`).
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pandas as pd
 
 from taskexp.errors import TaskexpError
-from taskexp.exploration.gaussian import mean_and_ci95
-from taskexp.reporting.thesis import thesis_value
-from taskexp.storage import Database
+from taskexp.reporting.methods import THESIS_METHOD, Cell
+from taskexp.reporting.render import Report
+from taskexp.reporting.runs import Selection
+from taskexp.reporting.thesis import THESIS_TRIALS, thesis_cells, thesis_value
+from taskexp.reporting.verdicts import LEGEND, NOT_JUDGED, Verdict, judge_mean, judge_success, summary_line
+from taskexp.stats import iqm_with_ci, mean_and_ci95
 
+TABLES = ("success", "performance", "action-norm")
 METRICS = {"success": "success", "performance": "performance", "action-norm": "rms_action_norm"}
 THESIS_METRIC = {"success": "success", "performance": "performance", "action-norm": "action_norm"}
 TITLES = {"success": "success rate", "performance": "average performance (cumulative discounted reward)",
           "action-norm": "root mean squared action norm"}
+DIGITS = {"performance": 1, "action-norm": 2}
+STATS = ("mean", "iqm")
 
 
-def run_metrics(db: Database, env: str, mode: str = "stochastic") -> pd.DataFrame:
-    """One row per finished training run of ``env``: method, std, nsr, seed and its evaluation metrics."""
-    records = []
-    for job, result in db.latest_results("train", "eval"):
-        config = job.config
-        if config["env"] != env or result.data["mode"] != mode:
-            continue
-        records.append({"method": config["method"], "std": config["std"], "nsr": config["nsr"],
-                        "power": config["power"], "seed": config["seed"], "steps": config["steps"], **result.data})
-    return pd.DataFrame(records)
+def _number(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
 
 
-def _format_cell(table: str, values: pd.Series) -> str:
-    if values.empty:
-        return "–"
+def summarise(table: str, values: np.ndarray, stat: str = "mean") -> tuple[str, dict]:
+    """Display text and ``ours`` record of one cell's values (one per seed)."""
+    count = len(values)
+    if count == 0:
+        return "–", {"mean": None, "ci95": None, "n": 0}
     if table == "success":
-        return f"{100 * values.astype(float).mean():.0f} % [{len(values)}]"
-    mean, ci = mean_and_ci95(values.to_numpy(dtype=float))
-    digits = 1 if table == "performance" else 2
-    interval = "" if len(values) < 2 else f" (± {ci:.{digits}f})"
-    return f"{mean:.{digits}f}{interval} [{len(values)}]"
+        rate = float(np.mean(values))
+        return f"{100 * rate:.0f} % [{count}]", {"mean": rate, "ci95": None, "n": count}
+    digits = DIGITS[table]
+    mean, ci = mean_and_ci95(values)
+    record = {"mean": mean, "ci95": _number(ci), "n": count}
+    if stat == "iqm":
+        iqm, low, high = iqm_with_ci([values])
+        record.update(iqm=iqm, iqm_low=_number(low), iqm_high=_number(high))
+        interval = "" if count < 2 else f" ({low:.{digits}f}–{high:.{digits}f})"
+        return f"{iqm:.{digits}f}{interval} [{count}]", record
+    interval = "" if count < 2 else f" (± {ci:.{digits}f})"
+    return f"{mean:.{digits}f}{interval} [{count}]", record
 
 
-def _format_thesis(table: str, cell: tuple[float, float] | None) -> str:
-    if cell is None:
-        return "–"
-    value, ci = cell
+def _thesis(table: str, env: str, cell: Cell, values: np.ndarray) -> tuple[dict | None, Verdict, str]:
+    """The thesis' cell (record, verdict, display text); ``None`` where the thesis has no such cell."""
+    found = thesis_value(env, THESIS_METRIC[table], cell.std, cell.nsr) if cell.method == THESIS_METHOD else None
+    if found is None:
+        return None, NOT_JUDGED, "–"
+    value, ci = found
+    record = {"mean": value, "ci95": _number(ci), "n": THESIS_TRIALS}
     if table == "success":
-        return f"{100 * value:.0f} %"
-    digits = 1 if table == "performance" else 2
-    return f"{value:.{digits}f} (± {ci:.{digits}f})"
+        verdict = judge_success(values, value)
+        return record, verdict, f"{100 * value:.0f} % {verdict.mark}"
+    verdict = judge_mean(values, value, ci)
+    digits = DIGITS[table]
+    return record, verdict, f"{value:.{digits}f} (± {ci:.{digits}f}) {verdict.mark}"
 
 
-def learning_table(metrics: pd.DataFrame, table: str, env: str, compare: bool = False) -> pd.DataFrame:
-    """Build the display table ``table`` (success, performance or action-norm) from :func:`run_metrics`."""
+def _column_order(cell: Cell) -> tuple:
+    return (cell.nsr is None, cell.method != THESIS_METHOD, cell.method, cell.nsr or 0.0, cell.bias_init or "")
+
+
+def learning_report(selection: Selection, table: str, env: str, mode: str = "stochastic", compare: bool = False,
+                    stat: str = "mean") -> Report:
+    """The report ``table`` (success, performance or action-norm) of the selected runs."""
     if table not in METRICS:
-        raise TaskexpError(f"unknown table {table!r}; choose one of: entropy, {', '.join(METRICS)}")
-    if metrics.empty:
-        raise TaskexpError(f"no finished training runs for {env}; run `taskexp sweep --env {env} ...` first")
-    column = METRICS[table]
-    taas = metrics[metrics.method == "taas"]
-    nsrs = sorted(taas.nsr.dropna().unique())
-    has_ppo = (metrics.method == "ppo").any()
-    rows = []
-    for std in sorted(metrics["std"].unique(), reverse=True):
-        row = {"Std / NSR": f"{std:g}"}
-        for nsr in nsrs:
-            cell = taas[(taas["std"] == std) & (taas.nsr == nsr)][column]
-            row[f"{nsr:g} %"] = _format_cell(table, cell)
-            if compare:
-                row[f"{nsr:g} % thesis"] = _format_thesis(table, thesis_value(env, THESIS_METRIC[table], std, nsr))
-        if has_ppo:
-            row["PPO"] = _format_cell(table, metrics[(metrics.method == "ppo") & (metrics["std"] == std)][column])
-        rows.append(row)
-    return pd.DataFrame(rows)
+        raise TaskexpError(f"unknown table {table!r}; choose one of: {', '.join(TABLES)}")
+    if stat not in STATS:
+        raise TaskexpError(f"--stat must be one of {', '.join(STATS)}, got {stat!r}")
+    if stat == "iqm" and table == "success":
+        raise TaskexpError("--stat iqm applies to the performance and action-norm tables; a success rate is a mean")
+    if stat == "iqm" and compare:
+        raise TaskexpError("--compare thesis tests means against the thesis' means; use --stat mean with it")
+    cells = selection.cells
+    tabulated = thesis_cells(env, THESIS_METRIC[table])
+    grid = bool(tabulated)
+    records, rows, csv_rows, verdicts = [], [], [], []
+    displayed: set[tuple[float | None, float | None]] = set()
+
+    def add(cell: Cell, row: dict, csv_row: dict, name: str) -> None:
+        values = selection.values(cell, METRICS[table])
+        text, ours = summarise(table, values, stat)
+        thesis, verdict, thesis_text = _thesis(table, env, cell, values) if compare else (None, NOT_JUDGED, "–")
+        row[name] = csv_row[name] = text
+        if compare and cell.method == THESIS_METHOD:
+            row[f"{name} thesis"] = csv_row[f"{name} thesis"] = thesis_text
+            csv_row[f"{name} p"] = verdict.p_value
+            csv_row[f"{name} verdict"] = verdict.verdict if thesis is not None else None
+            if thesis is not None:
+                verdicts.append(verdict)
+                displayed.add((cell.std, cell.nsr))
+        if len(values) or thesis is not None:
+            records.append({"table": table, "env": env, "method": cell.variant, "std": cell.std, "nsr": cell.nsr,
+                            "ours": ours, "thesis": thesis, "statistic": verdict.statistic,
+                            "p_value": verdict.p_value, "verdict": verdict.verdict})
+
+    if grid:
+        columns = sorted({Cell(c.method, None, c.nsr, c.bias_init) for c in cells}, key=_column_order)
+        for std in sorted({c.std for c in cells}, reverse=True):
+            row = {"Std / NSR": f"{std:g}"}
+            csv_row = dict(row)
+            for column in columns:
+                add(Cell(column.method, std, column.nsr, column.bias_init), row, csv_row, column.column)
+            rows.append(row)
+            csv_rows.append(csv_row)
+    else:
+        for cell in cells:
+            row = {"method": cell.column, "Std": f"{cell.std:g}"}
+            if any(c.nsr is not None for c in cells):
+                row["NSR %"] = "–" if cell.nsr is None else f"{cell.nsr:g}"
+            csv_row = dict(row)
+            add(cell, row, csv_row, TITLES[table].split(" (")[0])
+            rows.append(row)
+            csv_rows.append(csv_row)
+    notes = list(selection.notes)
+    if compare:
+        if grid:
+            notes += [LEGEND, summary_line(verdicts, len(tabulated - displayed))]
+        else:
+            notes.append(f"the thesis reports no {table} table for {env}: nothing to compare")
+    return Report(pd.DataFrame(rows), records, table_title(table, env, mode, stat), notes, pd.DataFrame(csv_rows))
 
 
-def table_title(table: str, env: str, mode: str) -> str:
-    return (f"{env}: {TITLES[table]} ({mode} evaluation; [n] = seeds; ± = 95 % Student-t interval over seeds)")
-
-
-def learning_curves(db: Database, env: str) -> pd.DataFrame:
-    """All stored learning-curve points of ``env``: method, std, nsr, seed, step and the metrics."""
-    records = []
-    for job, result in db.latest_results("train", "curve"):
-        config = job.config
-        if config["env"] == env:
-            records.append({"method": config["method"], "std": config["std"], "nsr": config["nsr"],
-                            "seed": config["seed"], **result.data})
-    return pd.DataFrame(records)
+def table_title(table: str, env: str, mode: str, stat: str = "mean") -> str:
+    interval = ("IQM with stratified-bootstrap 95 % interval over seeds" if stat == "iqm"
+                else "± = 95 % Student-t interval over seeds")
+    return f"{env}: {TITLES[table]} ({mode} evaluation; [n] = seeds; {interval})"

@@ -32,16 +32,24 @@ def save_figure(fig, out: str | Path) -> None:
         pyplot().close(fig)
 
 
-def _select(records: list[dict], scope: str, norm: float | None) -> list[dict]:
-    return [r for r in records if r["scope"] == scope and (norm is None or np.isclose(r["norm"], norm))]
+def _select(records: list[dict], scope: str, norm: float | None, norm_scaling: str = "mean") -> list[dict]:
+    """Records of ``scope`` (at ``norm``, if given) whose norm scaling is ``norm_scaling`` or does
+    not apply (joint, TAAS)."""
+    return [r for r in records if r["scope"] == scope and (norm is None or np.isclose(r["norm"], norm))
+            and r.get("norm_scaling") in (None, norm_scaling)]
 
 
-def plot_entropy_vs_power(records: list[dict], out: str | Path, norm: float = 0.5, title: str | None = None) -> None:
-    """Fig. 4.6: local entropy against the power p, with 95 % band, closed form and joint baseline."""
-    chosen = _select(records, "local", norm)
+def plot_entropy_vs_power(records: list[dict], out: str | Path, norm: float = 0.5, title: str | None = None,
+                          norm_scaling: str = "mean") -> None:
+    """Fig. 4.6: local entropy against the power p, with 95 % band, closed form and joint baseline.
+
+    :param norm_scaling: draw the Jacobian methods measured with this norm scaling.
+    """
+    chosen = _select(records, "local", norm, norm_scaling)
     methods = sorted((r for r in chosen if r["method"] == "jacobian"), key=lambda r: r["power"])
     if not methods:
-        raise TaskexpError(f"no stored local Jacobian-method measurements at E‖u‖² = {norm:g}; run `taskexp entropy --power ...`")
+        raise TaskexpError(f"no stored local Jacobian-method measurements at E‖u‖² = {norm:g} with norm scaling "
+                           f"{norm_scaling}; run `taskexp entropy --power ... --norm-scaling {norm_scaling}`")
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     p = np.array([r["power"] for r in methods])
@@ -62,9 +70,13 @@ def plot_entropy_vs_power(records: list[dict], out: str | Path, norm: float = 0.
     save_figure(fig, out)
 
 
-def plot_entropy_vs_norm(records: list[dict], out: str | Path, title: str | None = None) -> None:
-    """Fig. 4.5: local entropy against the realised RMS action norm, one line per method."""
-    chosen = _select(records, "local", None)
+def plot_entropy_vs_norm(records: list[dict], out: str | Path, title: str | None = None,
+                         norm_scaling: str = "mean") -> None:
+    """Fig. 4.5: local entropy against the realised RMS action norm, one line per method.
+
+    :param norm_scaling: draw the Jacobian methods measured with this norm scaling.
+    """
+    chosen = _select(records, "local", None, norm_scaling)
     groups: dict[str, list[dict]] = {}
     for r in chosen:
         if r["method"] in ("joint", "jacobian"):
@@ -97,7 +109,7 @@ def plot_entropy_vs_nsr(records: list[dict], out: str | Path, title: str | None 
     if not scopes:
         raise TaskexpError("no stored NSR measurements; run `taskexp entropy --nsr 0,50,90,99.9,100`")
     fig, axes = plt.subplots(1, len(scopes), figsize=(5 * len(scopes), 3.8), squeeze=False)
-    for ax, scope in zip(axes[0], scopes):
+    for ax, scope in zip(axes[0], scopes, strict=False):
         rows = sorted((r for r in records if r["method"] == "taas" and r["scope"] == scope), key=lambda r: r["nsr"])
         x = np.arange(len(rows))
         h = np.array([r["entropy"] for r in rows])
@@ -112,9 +124,17 @@ def plot_entropy_vs_nsr(records: list[dict], out: str | Path, title: str | None 
 
 
 def plot_sample_patterns(robot, q: np.ndarray, out: str | Path, norm: float = 0.5,
-                         powers=(-2.0, -1.0, 0.0, 1.0, 2.0), samples: int = 200, seed: int = 0) -> None:
-    """Fig. 4.7: end-effector positions after one step of each sampling method at one configuration,
-    all with ``E‖u‖² = norm``; grey lines are the principal axes of the manipulability ellipse."""
+                         powers=(-2.0, -1.0, 0.0, 1.0, 2.0), samples: int = 200, seed: int = 0,
+                         norm_scaling: str = "mean", reference: np.ndarray | None = None) -> None:
+    """Fig. 4.7: end-effector positions after one step of each sampling method at one configuration;
+    grey lines are the principal axes of the manipulability ellipse.
+
+    :param norm_scaling: ``per-config``: every method has ``E‖u‖² = norm`` at this configuration;
+        ``mean``: σ_v of each Jacobian method is the one that gives ``E‖u‖² = norm`` on average over
+        the ``reference`` configurations (as in Fig. 4.6), so the panels show what each method
+        does at this configuration with that σ_v. Each panel's title gives its ``E‖u‖²`` here.
+    :param reference: joint configurations ``(C, n)`` for ``mean`` scaling (default: ``q`` alone).
+    """
     from taskexp.exploration.noise import JointSpaceNoise, TaskSpaceNoise
 
     if robot.m != 2:
@@ -122,26 +142,33 @@ def plot_sample_patterns(robot, q: np.ndarray, out: str | Path, norm: float = 0.
     plt = pyplot()
     rng = np.random.default_rng(seed)
     jacobian = robot.jacobian(q[None])
+    reference_jacobian = robot.jacobian(q[None] if reference is None else reference)
     x0 = robot.fk(q)
     noises = [("joint space", JointSpaceNoise.for_mean_squared_norm(norm, robot.n))]
-    noises += [(f"p = {p:g}", TaskSpaceNoise.for_mean_squared_norm(jacobian, p, norm)) for p in powers]
-    fig, axes = plt.subplots(1, len(noises) + 1, figsize=(2.6 * (len(noises) + 1), 2.9))
+    noises += [(f"p = {p:g}", TaskSpaceNoise.for_mean_squared_norm(jacobian, p, norm, norm_scaling, reference_jacobian))
+               for p in powers]
+    clouds = []
+    for _, noise in noises:
+        actions = np.clip(noise.sample(jacobian, rng, samples)[0], -robot.action_limits, robot.action_limits)
+        clouds.append(robot.fk(robot.step(q, actions)) - x0)
+    fig, axes = plt.subplots(1, len(noises) + 1, figsize=(2.6 * (len(noises) + 1), 3.0))
     _draw_planar_arm(axes[0], robot, q)
     u_axes, s_axes, _ = np.linalg.svd(jacobian[0])
-    span = 1.5 * robot.control_dt * np.sqrt(norm) * s_axes.max()
-    for ax, (label, noise) in zip(axes[1:], noises):
-        actions = np.clip(noise.sample(jacobian, rng, samples)[0], -robot.action_limits, robot.action_limits)
-        x = robot.fk(robot.step(q, actions))
-        ax.scatter(x[:, 0] - x0[0], x[:, 1] - x0[1], s=4, color="tab:blue", alpha=0.6)
-        for direction, value in zip(u_axes.T, s_axes):
+    span = max(1.5 * robot.control_dt * np.sqrt(norm) * s_axes.max(),
+               1.1 * max(np.quantile(np.abs(x), 0.98) for x in clouds))
+    for ax, (label, noise), x in zip(axes[1:], noises, clouds, strict=True):
+        ax.scatter(x[:, 0], x[:, 1], s=4, color="tab:blue", alpha=0.6)
+        for direction, value in zip(u_axes.T, s_axes, strict=True):
             half = direction * value * robot.control_dt * np.sqrt(norm / robot.n)
             ax.plot([-half[0], half[0]], [-half[1], half[1]], color="grey", lw=2)
         ax.set_xlim(-span, span)
         ax.set_ylim(-span, span)
         ax.set_aspect("equal")
-        ax.set_title(label, fontsize=9)
+        ax.set_title(f"{label}\nE‖u‖² = {float(noise.mean_squared_norm(jacobian)[0]):.2g}", fontsize=8)
         ax.tick_params(labelsize=6)
-    fig.suptitle(f"Task-space sample patterns, E‖u‖² = {norm:g}, {samples} samples", fontsize=10)
+    how = ("exact at this configuration" if norm_scaling == "per-config"
+           else f"on average over {len(reference_jacobian)} random configurations")
+    fig.suptitle(f"Task-space sample patterns, E‖u‖² = {norm:g} {how}, {samples} samples", fontsize=10)
     save_figure(fig, out)
 
 
@@ -156,19 +183,22 @@ def _draw_planar_arm(ax, robot, q: np.ndarray) -> None:
     ax.tick_params(labelsize=6)
 
 
-def plot_learning_curves(curves: "pd.DataFrame", out: str | Path, metric: str = "mean_return",
-                         title: str | None = None) -> None:
-    """Mean learning curve per (method, Std, NSR) with a 95 % Student-t band over seeds.
+def plot_learning_curves(curves: pd.DataFrame, out: str | Path, metric: str = "mean_return",
+                         title: str | None = None, ylabel: str | None = None) -> None:
+    """Mean learning curve per cell with a 95 % Student-t band over seeds.
 
-    :param curves: one row per curve point with columns method, std, nsr, seed, step and ``metric``.
+    :param curves: one row per curve point with columns ``cell`` (:class:`~taskexp.reporting.methods.Cell`),
+        ``seed``, ``step`` and ``metric`` (:func:`taskexp.reporting.runs.selection_curves`).
     """
-    from taskexp.exploration.gaussian import mean_and_ci95
+    from taskexp.reporting.runs import cell_order
+    from taskexp.stats import mean_and_ci95
 
-    if curves.empty:
+    if curves.empty or metric not in curves:
         raise TaskexpError("no learning curves stored for this selection; run `taskexp sweep` or `taskexp train` first")
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for (method, std, nsr), group in curves.groupby(["method", "std", "nsr"], dropna=False, sort=True):
+    for cell in sorted(set(curves["cell"]), key=cell_order):
+        group = curves[curves["cell"] == cell]
         steps, means, bands = [], [], []
         for step, at_step in group.groupby("step"):
             mean, ci = mean_and_ci95(at_step[metric].to_numpy(dtype=float))
@@ -176,14 +206,30 @@ def plot_learning_curves(curves: "pd.DataFrame", out: str | Path, metric: str = 
             means.append(mean)
             bands.append(0.0 if np.isnan(ci) else ci)
         steps, means, bands = map(np.asarray, (steps, means, bands))
-        seeds = group.seed.nunique()
-        label = f"PPO, Std {std:g}" if method == "ppo" else f"TAAS, Std {std:g}, NSR {nsr:g} %"
-        line, = ax.plot(steps, means, label=f"{label} [{seeds}]")
+        line, = ax.plot(steps, means, label=f"{cell.label} [{group.seed.nunique()}]")
         ax.fill_between(steps, means - bands, means + bands, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("environment steps")
-    ax.set_ylabel({"mean_return": "mean return (stochastic policy)",
-                   "performance": "discounted return (stochastic policy)"}.get(metric, metric))
+    ax.set_ylabel(ylabel or {"mean_return": "mean return", "performance": "discounted return"}.get(metric, metric))
     ax.set_title(title or "Learning curves (mean and 95 % CI over seeds)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    save_figure(fig, out)
+
+
+def plot_profiles(thresholds: np.ndarray, profiles: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]],
+                  out: str | Path, xlabel: str, title: str | None = None) -> None:
+    """Performance profiles (Agarwal et al. 2021): the fraction of runs scoring above τ against τ, one
+    line per column with its stratified-bootstrap 95 % band (:func:`taskexp.reporting.aggregates.profile_curves`)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for label, (profile, low, high, runs) in profiles.items():
+        line, = ax.plot(thresholds, profile, label=f"{label} [{runs}]")
+        if np.isfinite(low).all():
+            ax.fill_between(thresholds, low, high, color=line.get_color(), alpha=0.2)
+    ax.set_xlabel(f"{xlabel} threshold τ")
+    ax.set_ylabel("fraction of runs with score > τ")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title or "Performance profiles (95 % stratified-bootstrap bands)")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     save_figure(fig, out)

@@ -14,6 +14,9 @@ from importlib import resources
 
 import pandas as pd
 
+THESIS_TRIALS = 25
+"""Trials per cell of the thesis' tables: "we accumulate the data of 25 randomly initialized trials" (§4.6.3, L833)."""
+
 
 @lru_cache(maxsize=1)
 def thesis_tables() -> pd.DataFrame:
@@ -21,8 +24,22 @@ def thesis_tables() -> pd.DataFrame:
         return pd.read_csv(handle)
 
 
-def thesis_value(env: str, metric: str, std: float, nsr: float) -> tuple[float, float] | None:
+def thesis_cells(env: str, metric: str) -> set[tuple[float, float]]:
+    """The ``(std, nsr)`` cells the thesis reports for ``env`` and ``metric`` (empty: no such table)."""
+    frame = thesis_tables()
+    rows = frame[(frame.env == env) & (frame.metric == metric)]
+    return {(float(std), float(nsr)) for std, nsr in zip(rows["std"], rows["nsr"], strict=True)}
+
+
+def thesis_stds(env: str) -> list[float]:
+    """The thesis' Std grid for ``env``, descending (empty where it reports none)."""
+    return sorted({std for std, _ in thesis_cells(env, "performance")}, reverse=True)
+
+
+def thesis_value(env: str, metric: str, std: float | None, nsr: float | None) -> tuple[float, float] | None:
     """``(value, ci95)`` of a thesis cell, or ``None`` where the thesis has no such cell."""
+    if std is None or nsr is None:
+        return None
     frame = thesis_tables()
     rows = frame[(frame.env == env) & (frame.metric == metric) & (frame["std"].sub(std).abs() < 1e-9)
                  & (frame.nsr.sub(nsr).abs() < 1e-9)]

@@ -1,0 +1,210 @@
+"""Statistics shared by the entropy measurement, the reports and the claim checks.
+
+* Student-t intervals of a mean (the thesis' "average and 95 % confidence interval").
+* Tests of agreement with a published cell: Welch's t-test from summary statistics, with the
+  standard deviation reconstructed from a published mean, 95 % half-width and n, and
+  Boschloo's exact unconditional test for two success counts.
+* Robust aggregates of Agarwal et al., "Deep Reinforcement Learning at the Edge of the
+  Statistical Precipice" (NeurIPS 2021): the interquartile mean (IQM), the probability of
+  improvement and performance profiles, each with percentile intervals from the stratified
+  bootstrap (runs are resampled with replacement within each task, independently per task).
+  ``rliable`` does not install beside our pins, so the bootstrap is :func:`scipy.stats.bootstrap`,
+  whose independent resampling of several samples (``paired=False``) *is* the stratified bootstrap.
+
+Every function is batched over its inputs; no per-sample Python loops.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+Alternative = Literal["two-sided", "less", "greater"]
+
+ALPHA = 0.05
+"""Significance level of every verdict."""
+
+BOOTSTRAP_RESAMPLES = 5000
+"""Bootstrap resamples (rliable's default is 2000 for IQM intervals; more makes the percentile
+interval's Monte-Carlo error smaller than its printed digits)."""
+
+BOOTSTRAP_SEED = 0
+"""Seed of the bootstrap, so that a report is the same every time it is printed."""
+
+
+def t_quantile_975(df: float | np.ndarray) -> np.ndarray:
+    """``t_{0.975, df}``, the two-sided 95 % quantile of Student's t."""
+    from scipy.special import stdtrit
+
+    return stdtrit(df, 0.975)
+
+
+def mean_and_ci95(values: np.ndarray | Sequence[float]) -> tuple[float, float]:
+    """Mean and half-width of the 95 % Student-t confidence interval of the mean.
+
+    :param values: the sample (any shape; flattened).
+    :return: ``(mean, t_{0.975,n-1} · s / √n)``; the half-width is NaN for fewer than two values.
+    """
+    values = np.asarray(values, dtype=float).ravel()
+    count = values.size
+    if count < 2:
+        return (float(values.mean()) if count else float("nan")), float("nan")
+    half_width = t_quantile_975(count - 1) * values.std(ddof=1) / np.sqrt(count)
+    return float(values.mean()), float(half_width)
+
+
+def sd_from_ci95(half_width: float, count: int) -> float:
+    """Sample standard deviation behind a published 95 % t half-width: ``hw · √n / t_{0.975,n−1}``."""
+    return float(half_width * np.sqrt(count) / t_quantile_975(count - 1))
+
+
+@dataclass(frozen=True)
+class TestResult:
+    """Outcome of a test: its name, the value of its statistic and the p-value."""
+
+    name: str
+    statistic: float
+    p_value: float
+
+
+def welch_from_stats(mean_a: float, sd_a: float, n_a: int, mean_b: float, sd_b: float, n_b: int,
+                     alternative: Alternative = "two-sided") -> TestResult:
+    """Welch's unequal-variance t-test of ``μ_a = μ_b`` from summary statistics.
+
+    ``t = (x̄_a − x̄_b) / √(s_a²/n_a + s_b²/n_b)`` with the Welch–Satterthwaite degrees of freedom
+    (:func:`scipy.stats.ttest_ind_from_stats` with ``equal_var=False``). Where both samples have
+    zero spread the test is decided exactly: p = 1 for equal means, 0 otherwise (in the
+    direction ``alternative`` names).
+
+    :param alternative: ``less`` tests ``μ_a < μ_b``, ``greater`` tests ``μ_a > μ_b``.
+    """
+    from scipy import stats
+
+    if sd_a == 0 and sd_b == 0:
+        difference = mean_a - mean_b
+        holds = {"two-sided": difference != 0, "less": difference < 0, "greater": difference > 0}[alternative]
+        return TestResult("welch_t", float(np.sign(difference) * np.inf) if difference else 0.0,
+                          0.0 if holds else 1.0)
+    result = stats.ttest_ind_from_stats(mean_a, sd_a, n_a, mean_b, sd_b, n_b, equal_var=False,
+                                        alternative=alternative)
+    return TestResult("welch_t", float(result.statistic), float(result.pvalue))
+
+
+def welch(a: np.ndarray, b: np.ndarray, alternative: Alternative = "two-sided") -> TestResult:
+    """Welch's t-test of two samples (see :func:`welch_from_stats`)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return welch_from_stats(a.mean(), a.std(ddof=1), a.size, b.mean(), b.std(ddof=1), b.size, alternative)
+
+
+def boschloo(successes_a: int, n_a: int, successes_b: int, n_b: int,
+             alternative: Alternative = "two-sided") -> TestResult:
+    """Boschloo's exact unconditional test of two binomial proportions ``p_a = p_b``.
+
+    Each side is a fixed number of independent trials (our seeds, the thesis' 25 trials), so
+    only the group sizes are fixed by design. Fisher's exact test conditions on the total number
+    of successes as well and is conservative in this design; Boschloo's test uses Fisher's
+    p-value as its statistic but maximises over the nuisance proportion instead of conditioning,
+    which keeps it exact (size ≤ α) and makes it uniformly more powerful than Fisher's
+    (:func:`scipy.stats.boschloo_exact`). Where both groups have only successes or only failures
+    the samples cannot differ: p = 1.
+
+    :param alternative: ``less`` tests ``p_a < p_b``, ``greater`` tests ``p_a > p_b``.
+    """
+    from scipy import stats
+
+    table = np.array([[successes_a, successes_b], [n_a - successes_a, n_b - successes_b]])
+    if (table.sum(axis=1) == 0).any():  # no successes at all, or no failures at all
+        return TestResult("boschloo", float("nan"), 1.0)
+    result = stats.boschloo_exact(table, alternative=alternative)
+    return TestResult("boschloo", float(result.statistic), float(min(1.0, result.pvalue)))
+
+
+# --- robust aggregates (Agarwal et al. 2021) ---------------------------------------------------
+
+
+def interquartile_mean(scores: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Mean of the middle 50 % of ``scores`` along ``axis``: ``⌊n/4⌋`` values are cut at each end
+    (:func:`scipy.stats.trim_mean` with proportion 0.25, as rliable's ``aggregate_iqm``)."""
+    from scipy import stats
+
+    return stats.trim_mean(scores, 0.25, axis=axis)
+
+
+def stratified_bootstrap_ci(tasks: Sequence[np.ndarray], statistic: Callable[..., np.ndarray],
+                            resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """Percentile 95 % interval of ``statistic(*tasks, axis=-1)`` under the stratified bootstrap.
+
+    :param tasks: one 1-D array of run scores per stratum (task); each is resampled with
+        replacement on its own, keeping its size.
+    :param statistic: vectorised over the resample axis ``axis``; may return an array.
+    :return: ``(low, high)``; NaN where some stratum has fewer than two runs.
+    """
+    from scipy import stats
+
+    tasks = [np.asarray(t, dtype=float) for t in tasks]
+    if any(t.size < 2 for t in tasks):
+        shape = np.shape(statistic(*tasks, axis=-1))
+        return np.full(shape, np.nan), np.full(shape, np.nan)
+    result = stats.bootstrap(tuple(tasks), statistic, n_resamples=resamples, vectorized=True, paired=False,
+                             axis=-1, confidence_level=0.95, method="percentile", rng=np.random.default_rng(seed))
+    return np.asarray(result.confidence_interval.low), np.asarray(result.confidence_interval.high)
+
+
+def _pooled_iqm(*tasks: np.ndarray, axis: int = -1) -> np.ndarray:
+    return interquartile_mean(np.concatenate(tasks, axis=axis), axis=axis)
+
+
+def iqm_with_ci(tasks: Sequence[np.ndarray]) -> tuple[float, float, float]:
+    """IQM of all runs of all tasks, with its stratified-bootstrap 95 % interval.
+
+    :return: ``(iqm, low, high)``.
+    """
+    tasks = [np.asarray(t, dtype=float) for t in tasks]
+    low, high = stratified_bootstrap_ci(tasks, _pooled_iqm)
+    return float(_pooled_iqm(*tasks)), float(low), float(high)
+
+
+def _improvement(*pairs: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Mean over tasks of ``P(X > Y) + ½ P(X = Y)``; ``pairs`` alternate ``x_1, y_1, x_2, y_2, …``."""
+    probabilities = []
+    for x, y in zip(pairs[::2], pairs[1::2], strict=True):
+        x, y = np.moveaxis(x, axis, -1)[..., :, None], np.moveaxis(y, axis, -1)[..., None, :]
+        probabilities.append(((x > y) + 0.5 * (x == y)).mean(axis=(-2, -1)))
+    return np.mean(probabilities, axis=0)
+
+
+def probability_of_improvement(x_tasks: Sequence[np.ndarray], y_tasks: Sequence[np.ndarray]
+                               ) -> tuple[float, float, float]:
+    """Probability that a run of X scores above a run of Y on a task, averaged over tasks.
+
+    Per task this is the Mann–Whitney statistic ``U / (n_x n_y)`` (ties count one half); the
+    interval resamples the runs of X and of Y within every task independently (Agarwal et al.).
+
+    :param x_tasks: X's run scores, one array per task; ``y_tasks`` likewise, in the same task order.
+    :return: ``(probability, low, high)``.
+    """
+    pairs = [np.asarray(a, dtype=float) for xy in zip(x_tasks, y_tasks, strict=True) for a in xy]
+    low, high = stratified_bootstrap_ci(pairs, _improvement)
+    return float(_improvement(*pairs)), float(low), float(high)
+
+
+def performance_profile(tasks: Sequence[np.ndarray], thresholds: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run-score distribution: the fraction of runs scoring above each threshold τ, averaged over
+    tasks, with stratified-bootstrap 95 % bands (Agarwal et al., "performance profiles").
+
+    :return: ``(profile, low, high)``, each of the shape of ``thresholds``.
+    """
+    thresholds = np.asarray(thresholds, dtype=float)
+
+    def profile(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        fractions = [(np.moveaxis(s, axis, -1)[..., None, :] > thresholds[:, None]).mean(-1) for s in samples]
+        return np.moveaxis(np.mean(fractions, axis=0), -1, 0)  # (τ, ...) as bootstrap expects
+
+    tasks = [np.asarray(t, dtype=float) for t in tasks]
+    low, high = stratified_bootstrap_ci(tasks, profile)
+    return profile(*tasks), low, high
