@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -75,22 +76,26 @@ def welch_from_stats(mean_a: float, sd_a: float, n_a: int, mean_b: float, sd_b: 
     """Welch's unequal-variance t-test of ``μ_a = μ_b`` from summary statistics.
 
     ``t = (x̄_a − x̄_b) / √(s_a²/n_a + s_b²/n_b)`` with the Welch–Satterthwaite degrees of freedom
-    (:func:`scipy.stats.ttest_ind_from_stats` with ``equal_var=False``). Where both samples have
+    ``ν = (s_a²/n_a + s_b²/n_b)² / ((s_a²/n_a)²/(n_a − 1) + (s_b²/n_b)²/(n_b − 1))``, as
+    :func:`scipy.stats.ttest_ind_from_stats` with ``equal_var=False`` (written out: it is called
+    thousands of times by the claim checks). Where both samples have
     zero spread the test is decided exactly: p = 1 for equal means, 0 otherwise (in the
     direction ``alternative`` names).
 
     :param alternative: ``less`` tests ``μ_a < μ_b``, ``greater`` tests ``μ_a > μ_b``.
     """
-    from scipy import stats
+    from scipy.special import stdtr
 
+    difference = mean_a - mean_b
     if sd_a == 0 and sd_b == 0:
-        difference = mean_a - mean_b
         holds = {"two-sided": difference != 0, "less": difference < 0, "greater": difference > 0}[alternative]
         return TestResult("welch_t", float(np.sign(difference) * np.inf) if difference else 0.0,
                           0.0 if holds else 1.0)
-    result = stats.ttest_ind_from_stats(mean_a, sd_a, n_a, mean_b, sd_b, n_b, equal_var=False,
-                                        alternative=alternative)
-    return TestResult("welch_t", float(result.statistic), float(result.pvalue))
+    var_a, var_b = sd_a**2 / n_a, sd_b**2 / n_b
+    t = difference / np.sqrt(var_a + var_b)
+    df = (var_a + var_b) ** 2 / (var_a**2 / (n_a - 1) + var_b**2 / (n_b - 1))
+    p_value = {"two-sided": 2 * stdtr(df, -abs(t)), "less": stdtr(df, t), "greater": stdtr(df, -t)}[alternative]
+    return TestResult("welch_t", float(t), float(p_value))
 
 
 def welch(a: np.ndarray, b: np.ndarray, alternative: Alternative = "two-sided") -> TestResult:
@@ -113,13 +118,18 @@ def boschloo(successes_a: int, n_a: int, successes_b: int, n_b: int,
 
     :param alternative: ``less`` tests ``p_a < p_b``, ``greater`` tests ``p_a > p_b``.
     """
+    return TestResult("boschloo", *_boschloo(int(successes_a), int(n_a), int(successes_b), int(n_b), alternative))
+
+
+@lru_cache(maxsize=4096)
+def _boschloo(successes_a: int, n_a: int, successes_b: int, n_b: int, alternative: str) -> tuple[float, float]:
     from scipy import stats
 
     table = np.array([[successes_a, successes_b], [n_a - successes_a, n_b - successes_b]])
     if (table.sum(axis=1) == 0).any():  # no successes at all, or no failures at all
-        return TestResult("boschloo", float("nan"), 1.0)
+        return float("nan"), 1.0
     result = stats.boschloo_exact(table, alternative=alternative)
-    return TestResult("boschloo", float(result.statistic), float(min(1.0, result.pvalue)))
+    return float(result.statistic), float(min(1.0, result.pvalue))
 
 
 # --- robust aggregates (Agarwal et al. 2021) ---------------------------------------------------

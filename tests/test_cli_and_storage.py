@@ -47,7 +47,8 @@ def test_entropy_json_rows(cli, tmp_db):
     rows = json.loads(out)
     assert isinstance(rows, list) and len(rows) == 1 + 5  # joint + p ∈ {-1, -0.5, 0, 0.5, 1}
     for row in rows:
-        assert set(row) == ROW_KEYS
+        assert set(row) == ROW_KEYS | {"norm_scaling"}
+        assert row["norm_scaling"] == (None if row["method"] == "joint" else "mean")  # the default
         assert row["scope"] == "local" and row["norm"] == 0.5 and row["nsr"] is None
         assert math.isfinite(row["entropy"]) and row["ci95"] > 0 and math.isfinite(row["analytic"])
         # E‖u‖² = 0.5 before clipping; clipping at π barely matters at this norm.
@@ -156,7 +157,7 @@ def test_property_ranges_are_inclusive_arithmetic_progressions(start, length, st
     (["entropy", "--norm", "-1"], "--norm"),
     (["entropy", "--norm", "0"], "--norm"),
     (["entropy", "--power", "0", "--nsr", "50"], "--power"),
-    (["entropy", "--nsr", "120"], "NSR"),
+    (["entropy", "--nsr", "120"], "--nsr"),
     (["entropy", "--scope", "sideways"], "--scope"),
     (["entropy", "--std", "0", "--nsr", "50"], "--std"),
     (["entropy", "--scope", "global", "--horizon", "0"], "--horizon"),

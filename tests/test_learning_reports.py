@@ -82,11 +82,12 @@ def test_compare_thesis_puts_the_thesis_value_beside_ours(cli, learning_db):
                        "--compare", "thesis", "--db", learning_db)
     header, _, std1, std03 = cells(out)
     assert header == ["Std / NSR", "0 %", "0 % thesis", "50 %", "50 % thesis"]
-    assert std1 == ["1", "67 % [3]", "92 %", "100 % [3]", "100 %"]  # Table A.2
-    assert std03 == ["0.3", "0 % [2]", "64 %", "–", "80 %"]
+    assert std1 == ["1", "67 % [3]", "92 % ·", "100 % [3]", "100 % ·"]  # Table A.2; 3 seeds: not judged
+    assert std03 == ["0.3", "0 % [2]", "64 % ·", "–", "80 % ·"]
+    assert "0 of 0 cells agree at α = 0.05 (4 cells with fewer than 5 seeds of ours not judged)" in out
     _, out, _ = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown",
                     "--compare", "thesis", "--db", learning_db)
-    assert cells(out)[2][2] == "82.8 (± 10.4)"  # Table A.1
+    assert cells(out)[2][2] == "82.8 (± 10.4) ·"  # Table A.1
 
 
 @pytest.mark.parametrize("fmt", ["terminal", "latex", "csv"])

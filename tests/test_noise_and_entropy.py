@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from taskexp.errors import TaskexpError
-from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy, mean_and_ci95
+from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy
 from taskexp.exploration.measure import EntropySpec, measure, measure_local
 from taskexp.exploration.noise import JointSpaceNoise, TaskSpaceNoise, nsr_standard_deviations
 from taskexp.robots import load
@@ -132,23 +132,6 @@ def test_histogram_entropy_two_equal_cells_batched_and_outside_points():
     above = np.array([[5.0, 7.0]] * 4 + [[1.0, 1.0]] * 3 + [[0.99, 0.99]] * 3)  # → cell (19, 19), edge included
     got = histogram_entropy(np.stack([two_cells, below, above]), low, high, 400)
     np.testing.assert_allclose(got, [math.log(2), 0.0, 0.0], atol=1e-12)
-
-
-# --- confidence interval ------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("count", [2, 5, 100])
-def test_mean_and_ci95_matches_student_t(count):
-    values = np.random.default_rng(count).normal(3.0, 2.0, size=count)
-    mean, half = mean_and_ci95(values)
-    low, high = scipy.stats.t.interval(0.95, count - 1, loc=values.mean(), scale=scipy.stats.sem(values))
-    assert mean == pytest.approx(values.mean())
-    assert half == pytest.approx((high - low) / 2, rel=1e-10)
-
-
-def test_mean_and_ci95_of_a_single_value_has_no_interval():
-    mean, half = mean_and_ci95(np.array([1.5]))
-    assert mean == 1.5 and math.isnan(half)
 
 
 # --- noise models: covariance and E‖u‖² ---------------------------------------------------
@@ -299,18 +282,21 @@ def test_power_minus_one_and_one_are_symmetric_for_planar_tasks():
 # --- Monte-Carlo local estimator -----------------------------------------------------------
 
 
-@pytest.mark.parametrize("method,power,nsr", [("joint", None, None), ("jacobian", -2.0, None),
-                                              ("jacobian", -1.0, None), ("jacobian", 0.0, None),
-                                              ("jacobian", 1.0, None), ("jacobian", 2.0, None),
-                                              ("taas", 0.0, 90.0)])
-def test_local_estimator_converges_to_the_closed_form_for_small_steps(method, power, nsr):
+@pytest.mark.parametrize("method,power,nsr,scaling", [
+    ("joint", None, None, None), ("jacobian", -2.0, None, "per-config"), ("jacobian", -1.0, None, "per-config"),
+    ("jacobian", 0.0, None, "per-config"), ("jacobian", 1.0, None, "per-config"), ("jacobian", 2.0, None, "per-config"),
+    ("jacobian", -1.0, None, "mean"), ("jacobian", 1.0, None, "mean"), ("taas", 0.0, 90.0, None)])
+def test_local_estimator_converges_to_the_closed_form_for_small_steps(method, power, nsr, scaling):
     """With Δt = 1e-5 the step is linear and unclipped, so per configuration the fitted
     entropy estimates ½ log det(2πe Δt² J Σ_u Jᵀ): sd ≈ √(m/2S) per configuration,
-    bias ≈ −m(m+1)/(4S); over C configurations the mean is within Z·√(m/2SC) + bias."""
+    bias ≈ −m(m+1)/(4S); over C configurations the mean is within Z·√(m/2SC) + bias.
+    Under ``mean`` scaling Σ_u = σ_v² J_p† J_p†ᵀ with one σ_v² = E‖u‖² / mean_c Σ s_i^{2p}(c)."""
     arm = PlanarArm(control_dt=1e-5)
     configs, samples = 40, 2000
-    spec = EntropySpec("planar-reach", method, power, nsr, "local", 0.5, configs, samples, seed=3)
+    spec = EntropySpec("planar-reach", method, power, nsr, "local", 0.5, configs, samples, seed=3, norm_scaling=scaling)
+    assert spec.norm_scaling == scaling
     row = measure_local(spec, arm)
+    # E‖u‖² = 0.5 at every configuration, or on average over them: the RMS over all samples is √0.5 either way.
     assert row.rms_action_norm == pytest.approx(math.sqrt(0.5), rel=0.05)
     assert abs(row.entropy - row.analytic) <= row.ci95  # as reported: within the row's own CI
     tolerance = Z * math.sqrt(2 / (2 * samples * configs)) + 2 * 3 / (4 * samples)
@@ -320,8 +306,11 @@ def test_local_estimator_converges_to_the_closed_form_for_small_steps(method, po
     jac = arm.jacobian(q)
     if method == "joint":
         cov_u = np.broadcast_to(0.5 / 4 * np.eye(4), (configs, 4, 4))
-    elif method == "jacobian":
+    elif scaling == "per-config":
         cov_u = np.stack([expected_task_noise_covariance(j, power, 0.5) for j in jac])
+    elif scaling == "mean":
+        shapes = np.stack([j.T @ spd_power(j @ j.T, power - 1) @ j for j in jac])  # J_p† J_p†ᵀ
+        cov_u = 0.5 / np.trace(shapes, axis1=1, axis2=2).mean() * shapes
     else:
         s0 = (1 - nsr / 100) * math.sqrt(0.5 / 4)
         sv2 = 2 * 0.5 / 4 - s0**2

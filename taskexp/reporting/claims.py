@@ -288,7 +288,7 @@ def nsr_raises_entropy(data: ClaimData) -> Outcome:
 
 @claim("planar-reach", "the entropy gain above 90 % NSR is marginal",
        "§4.6.2, L823: “However, the entropy gain for NSR over 90 % is only marginal”",
-       f"(H(100 %) − H(90 %)) / (H(90 %) − H(0 %)) per scope; marginal: below {SATURATION:g}")
+       f"(H(100 %) − H(90 %)) / |H(90 %) − H(0 %)| per scope; marginal: below {SATURATION:g}")
 def nsr_saturates(data: ClaimData) -> Outcome:
     ratios, missing = [], []
     for scope in ("local", "global"):
@@ -297,7 +297,8 @@ def nsr_saturates(data: ClaimData) -> Outcome:
             missing.append(f"{scope}: needs NSR 0, 90 and 100 %, stored {sorted(rows) or 'none'}")
             continue
         h = {nsr: rows[nsr]["entropy"] for nsr in (0.0, 90.0, 100.0)}
-        ratios.append((scope, (h[100.0] - h[90.0]) / (h[90.0] - h[0.0]), h))
+        gain_below, gain_above = abs(h[90.0] - h[0.0]), h[100.0] - h[90.0]
+        ratios.append((scope, gain_above / gain_below if gain_below else np.inf * np.sign(gain_above), h))
     detail = "; ".join(f"{scope}: H = {h[0.0]:.3f} / {h[90.0]:.3f} / {h[100.0]:.3f} at 0 / 90 / 100 %, "
                        f"ratio {ratio:.2f}" for scope, ratio, h in ratios)
     if any(ratio >= SATURATION for _, ratio, _ in ratios):

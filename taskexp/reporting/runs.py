@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
@@ -73,6 +74,14 @@ def load_runs(db: Database, env: str, mode: str = "stochastic") -> pd.DataFrame:
     return pd.DataFrame(records, columns=RUN_COLUMNS)
 
 
+def _rows_by_cell(runs: pd.DataFrame) -> dict[Cell, np.ndarray]:
+    """Positions of each cell's rows in ``runs``."""
+    rows: dict[Cell, list[int]] = {}
+    for position, cell in enumerate(runs["cell"]):
+        rows.setdefault(cell, []).append(position)
+    return {cell: np.array(positions) for cell, positions in rows.items()}
+
+
 def cell_order(cell: Cell) -> tuple:
     """Sort key of cells: by method, then Std descending, NSR ascending, bias initialisation."""
     return (cell.method, -(cell.std or 0.0), -1.0 if cell.nsr is None else cell.nsr, cell.bias_init or "")
@@ -85,13 +94,20 @@ class Selection:
     runs: pd.DataFrame
     notes: list[str] = field(default_factory=list)
 
+    @cached_property
+    def _rows(self) -> dict[Cell, np.ndarray]:
+        return _rows_by_cell(self.runs)
+
     @property
     def cells(self) -> list[Cell]:
-        return sorted(set(self.runs["cell"]), key=cell_order)
+        return sorted(self._rows, key=cell_order)
 
     def values(self, cell: Cell, column: str) -> np.ndarray:
         """The metric ``column`` of the cell's runs (one per seed), as floats."""
-        return self.runs.loc[self.runs["cell"] == cell, column].to_numpy(dtype=float)
+        rows = self._rows.get(cell)
+        if rows is None:
+            return np.empty(0)
+        return self.runs[column].to_numpy()[rows].astype(float)
 
     def matching(self, predicate) -> list[Cell]:
         return [cell for cell in self.cells if predicate(cell)]
@@ -114,8 +130,9 @@ def select_runs(runs: pd.DataFrame, steps: int | None = None, power: float | Non
     if trainer is not None:
         runs = runs[runs["trainer"] == trainer]
     chosen, notes = [], []
-    for cell in sorted(set(runs["cell"]), key=cell_order):
-        at_cell = runs[runs["cell"] == cell]
+    rows_by_cell = _rows_by_cell(runs)
+    for cell in sorted(rows_by_cell, key=cell_order):
+        at_cell = runs.iloc[rows_by_cell[cell]]
         groups = (at_cell.groupby("group").agg(seeds=("seed", "nunique"), steps=("steps", "max"),
                                                newest=("job_id", "max"))
                   .sort_values(["seeds", "steps", "newest"], ascending=False))
