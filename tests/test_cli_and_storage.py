@@ -161,18 +161,33 @@ def test_property_ranges_are_inclusive_arithmetic_progressions(start, length, st
     (["entropy", "--scope", "sideways"], "--scope"),
     (["entropy", "--std", "0", "--nsr", "50"], "--std"),
     (["entropy", "--scope", "global", "--horizon", "0"], "--horizon"),
+    (["entropy", "--power", "1e308"], "--power"),
+    (["entropy", "--seed", "-1"], "--seed"),
+    (["entropy", "--seed", "99999999999999999999"], "--seed"),
+    (["entropy", "--norm-scaling", "median"], "--norm-scaling"),
+    (["entropy", "--nsr", "50", "--std", "inf"], "--std"),
+    (["entropy", "--nsr", "50", "--std", "nan"], "--std"),
+    (["entropy", "--norm", "nan"], "finite"),
+    (["entropy", "--scope", "global", "--bins", "0"], "--bins"),
     (["entropy", "--configs", "many"], None),  # click usage error
     (["entropy", "--no-such-option"], None),
     (["no-such-command"], None),
     (["report", "--format", "xml"], "format"),
     (["report", "--table", "nope"], "table"),
     (["plot", "entropy"], "--out"),  # required option missing
+    (["plot", "entropy", "--out", "x.png", "--norm-scaling", "median"], "--norm-scaling"),
+    (["report", "--table", "success", "--env", "planar-reach", "--steps", "0"], "--steps"),
 ])
 def test_cli_errors_are_one_line_with_exit_code_2(cli, tmp_db_path, args, message):
     code, out, err = cli(*args, "--db", str(tmp_db_path)) if args[0] != "no-such-command" else cli(*args)
     assert_one_line_error(code, out, err, message)
     if args[0] == "entropy":  # a rejected command leaves no database behind
         assert not tmp_db_path.exists()
+
+
+@pytest.mark.parametrize("norm", ["nan", "inf", "0"])
+def test_plot_samples_rejects_bad_norms(cli, norm):
+    assert_one_line_error(*cli("plot", "samples", "--out", "x.png", "--norm", norm), "--norm")
 
 
 def test_report_without_a_database(cli, tmp_path):

@@ -421,3 +421,128 @@ def test_planar_joint_positions_end_at_the_forward_kinematics(rng):
     np.testing.assert_allclose(points[:, 0], 0.0)
     np.testing.assert_allclose(points[:, -1], arm.fk(q), atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=1), axis=-1), np.broadcast_to([1.0, 0.5, 2.0], (5, 3)))
+
+
+# --- norm scaling of the Jacobian methods (thesis §4.6.1) ---------------------------------------
+
+
+def test_task_std_for_norm_meets_the_norm_per_configuration_or_on_average():
+    from taskexp.exploration.noise import task_std_for_norm
+
+    jac = planar_jacobians(50, seed=4)
+    for p in (-1.0, 1.0, 2.0):
+        per_config = task_std_for_norm(jac, p, 0.5, "per-config")
+        mean = task_std_for_norm(jac, p, 0.5, "mean")
+        norms = TaskSpaceNoise(p, per_config).mean_squared_norm(jac)
+        np.testing.assert_allclose(norms, 0.5, rtol=1e-10)  # exact at every configuration
+        norms = TaskSpaceNoise(p, mean).mean_squared_norm(jac)
+        assert isinstance(mean, float) and norms.mean() == pytest.approx(0.5, rel=1e-10)  # exact on average
+        assert norms.std() > 0.01  # ... and not at every configuration
+    # p = 0: Σ s_i^0 = m for every Jacobian, so both readings coincide (eq. 4.4).
+    np.testing.assert_allclose(task_std_for_norm(jac, 0.0, 0.5, "per-config"), task_std_for_norm(jac, 0.0, 0.5, "mean"))
+    with pytest.raises(TaskexpError):
+        task_std_for_norm(jac, 1.0, 0.5, "median")
+
+
+@pytest.fixture(scope="module")
+def thesis_reading(planar):
+    """Local rows at E‖u‖² = 0.5, 1, 2 with the default (mean) scaling; C = 2000 configurations × 100 samples,
+    seed 0 (the margins below are checked at this seed; see docs/entropy.md for five seeds)."""
+    return {norm: {name: measure(EntropySpec("planar-reach", method, power, None, "local", norm, 2000, 100, 0), planar)
+                   for name, (method, power) in {"joint": ("joint", None), "p-1": ("jacobian", -1.0),
+                                                 "p0": ("jacobian", 0.0), "p1": ("jacobian", 1.0)}.items()}
+            for norm in (0.5, 1.0, 2.0)}
+
+
+@pytest.mark.parametrize("norm", [0.5, 1.0, 2.0])
+def test_mean_scaling_gives_the_thesis_orderings(thesis_reading, norm):
+    """§4.6.1: p = −1 "performs slightly worse than joint exploration" and p = 0 "shows the highest local
+    entropy for all reported action norms" (here: above p = 1). Margin: the two 95 % intervals do not
+    overlap (difference > sum of half-widths, so each difference is significant at well below 5 %); at
+    seed 0 the differences are 0.12–0.16 nats (joint − p(−1), half-widths 0.025) and 0.15–0.37 nats
+    (p0 − p1, half-widths ≈ 0.075)."""
+    rows = thesis_reading[norm]
+    assert rows["joint"].entropy - rows["p-1"].entropy > rows["joint"].ci95 + rows["p-1"].ci95
+    assert rows["p0"].entropy - rows["p1"].entropy > rows["p0"].ci95 + rows["p1"].ci95
+
+
+def test_per_config_scaling_reverses_the_inverse_ordering(planar):
+    """The other reading: with E‖u‖² exact at every configuration, p = −1 is above joint sampling
+    (Fig. 4.5 would contradict the thesis' text); p = 0 is unchanged."""
+    def at(method, power, scaling):
+        return measure(EntropySpec("planar-reach", method, power, None, "local", 2.0, 400, 100, 0,
+                                   norm_scaling=scaling), planar)
+
+    joint, inverse = at("joint", None, None), at("jacobian", -1.0, "per-config")
+    assert inverse.entropy - joint.entropy > 0
+    assert at("jacobian", 0.0, "per-config").entropy == at("jacobian", 0.0, "mean").entropy
+
+
+def test_global_mean_scaling_fixes_one_task_std(planar):
+    from taskexp.exploration.measure import make_noise
+
+    spec = EntropySpec("planar-reach", "jacobian", -1.0, None, "global", 0.5, 10, 2, 0, 5, 400)
+    starts = planar.jacobian(planar.sample_configurations(np.random.default_rng(0), 10))
+    later = planar.jacobian(planar.sample_configurations(np.random.default_rng(1), 10))
+    assert make_noise(spec, planar, later, starts).task_std == make_noise(spec, planar, starts, starts).task_std
+    per_config = EntropySpec("planar-reach", "jacobian", -1.0, None, "global", 0.5, 10, 2, 0, 5, 400,
+                             norm_scaling="per-config")
+    assert np.shape(make_noise(per_config, planar, later, starts).task_std) == (10,)
+    assert 0 < measure(spec, planar).entropy <= math.log(400)
+
+
+# --- EntropySpec validation -----------------------------------------------------------------------
+
+
+GOOD = dict(env="planar-reach", method="jacobian", power=1.0, nsr=None, scope="local", norm=0.5, configs=10,
+            samples=10, seed=0)
+
+
+@pytest.mark.parametrize("changes,field", [
+    ({"norm": float("nan")}, "norm"), ({"norm": float("inf")}, "norm"), ({"norm": 0.0}, "norm"),
+    ({"norm": -1.0}, "norm"), ({"configs": 0}, "configs"), ({"configs": 2.5}, "configs"),
+    ({"configs": True}, "configs"), ({"samples": 1}, "samples"), ({"seed": -1}, "seed"), ({"seed": 2**32}, "seed"),
+    ({"seed": 99999999999999999999}, "seed"), ({"scope": "sideways"}, "scope"), ({"method": "random"}, "method"),
+    ({"power": float("nan")}, "power"), ({"power": 1e308}, "power"), ({"power": None}, "power"),
+    ({"nsr": 50.0}, "nsr"), ({"method": "joint"}, "power"), ({"method": "taas", "nsr": None}, "nsr"),
+    ({"method": "taas", "nsr": 120.0}, "nsr"), ({"method": "taas", "nsr": float("nan")}, "nsr"),
+    ({"horizon": 10}, "horizon"), ({"scope": "global"}, "horizon"), ({"scope": "global", "horizon": 10}, "bins"),
+    ({"norm_scaling": "median"}, "norm_scaling"), ({"env": "moon"}, None),
+])
+def test_entropy_spec_rejects_bad_values_where_it_is_built(changes, field):
+    from taskexp.exploration.measure import InvalidEntropySpec
+
+    with pytest.raises(TaskexpError) as caught:
+        EntropySpec(**{**GOOD, **changes})
+    assert "\n" not in str(caught.value)
+    if field is not None:
+        assert isinstance(caught.value, InvalidEntropySpec) and caught.value.field == field
+
+
+def test_entropy_spec_normalises_options_that_do_not_apply():
+    assert EntropySpec(**GOOD).norm_scaling == "mean"  # the default of a Jacobian method
+    joint = EntropySpec(**{**GOOD, "method": "joint", "power": None, "norm_scaling": "per-config"})
+    assert joint.norm_scaling is None and "norm_scaling" not in joint.to_config()  # keys of older rows kept
+    taas = EntropySpec(**{**GOOD, "method": "taas", "power": None, "nsr": 90.0})
+    assert taas.power == 0.0 and taas.norm_scaling is None
+    assert EntropySpec(**GOOD).to_config()["norm_scaling"] == "mean"
+
+
+def test_stored_rows_without_the_option_are_per_config():
+    from taskexp.exploration.measure import stored_norm_scaling
+
+    assert stored_norm_scaling({"method": "jacobian", "power": 1.0}) == "per-config"
+    assert stored_norm_scaling({"method": "jacobian", "norm_scaling": "mean"}) == "mean"
+    assert stored_norm_scaling({"method": "joint"}) is None
+
+
+def test_run_entropy_builds_each_robot_once(monkeypatch, tmp_db):
+    import taskexp.jobs.entropy as jobs
+    from taskexp.storage import Database
+
+    built = []
+    real = jobs.robot_for_env
+    monkeypatch.setattr(jobs, "robot_for_env", lambda env: built.append(env) or real(env))
+    specs = jobs.power_specs("planar-reach", [0.0, 1.0], [0.5, 1.0], "local", 5, 5, 0)
+    results = jobs.run_entropy(Database(tmp_db), specs)
+    assert len(results) == 6 and built == ["planar-reach"]

@@ -41,7 +41,8 @@ def entropy(
     """Local entropy against the Jacobian power p (thesis Fig. 4.6)."""
     from taskexp.reporting.plots import plot_entropy_vs_power
 
-    plot_entropy_vs_power(_records(db, env), out, norm, norm_scaling=_norm_scaling(norm_scaling),
+    norm_scaling = _norm_scaling(norm_scaling)
+    plot_entropy_vs_power(_records(db, env), out, norm, norm_scaling=norm_scaling,
                           title=f"{env}: local entropy vs. power (E‖u‖² = {norm:g}, {norm_scaling} scaling)")
     typer.echo(f"wrote {out}")
 
@@ -56,7 +57,8 @@ def norm_curve(
     """Local entropy against the RMS action norm, one line per method (thesis Fig. 4.5)."""
     from taskexp.reporting.plots import plot_entropy_vs_norm
 
-    plot_entropy_vs_norm(_records(db, env), out, norm_scaling=_norm_scaling(norm_scaling),
+    norm_scaling = _norm_scaling(norm_scaling)
+    plot_entropy_vs_norm(_records(db, env), out, norm_scaling=norm_scaling,
                          title=f"{env}: local entropy vs. action norm ({norm_scaling} scaling)")
     typer.echo(f"wrote {out}")
 
