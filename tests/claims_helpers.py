@@ -35,7 +35,8 @@ def train_config(env: str, method: str, std: float, nsr: float | None, seed: int
 
 def add_runs(db: Database, env: str, method: str, std: float, nsr: float | None, *,
              performance: Sequence[float] | None = None, success: Sequence[bool] | None = None,
-             norm: Sequence[float] | None = None, curves: Sequence[tuple[Sequence[float], Sequence[float]]] | None = None,
+             norm: Sequence[float] | None = None,
+             curves: Sequence[tuple[Sequence[float], Sequence[float]]] | None = None,
              bias_init: str | None = None, steps: int = 1000, power: float | None = None, first_seed: int = 0) -> None:
     """Store one finished run per seed; metrics not given get neutral values."""
     n = len(next(v for v in (performance, success, norm, curves) if v is not None))

@@ -46,8 +46,8 @@ def nsr_grid(db, env, metric: str, values: dict[float, float], sd: float = 1.0, 
 # --- entropy claims (planar) ---------------------------------------------------------------------
 
 
-def test_power_zero_maximises_local_entropy(make_db):
-    check = claims.power_zero_maximises_local_entropy
+@pytest.mark.parametrize("check", [claims.power_zero_maximises_local_entropy, claims.power_zero_is_the_peak])
+def test_power_zero_maximises_local_entropy(make_db, check):
     good, bad, old = make_db(), make_db(), make_db()
     for norm in (0.5, 2.0):
         add_entropy(good, "planar-reach", "joint", norm, -3.0 + norm, 0.05, norm_scaling=None)
@@ -169,7 +169,7 @@ STEPS = np.arange(0, 3_000_001, 10_000, dtype=float)
 def ramp(start: float, end: float, at: float, plateau: float) -> np.ndarray:
     """A learning curve: ``start`` at step 0, linear to ``end`` at step ``at``, then ``plateau``."""
     rising = start + (end - start) * np.minimum(STEPS / at, 1.0)
-    return np.where(STEPS <= at, rising, plateau)
+    return np.where(at >= STEPS, rising, plateau)
 
 
 def shelf(db, method, final, initial, bias_init=None, n=N, curve=None):
@@ -227,7 +227,7 @@ def test_initial_ordering(make_db):
 def test_bias_initialisation_claims(make_db, check):
     good, bad, few = make_db(), make_db(), make_db()
     for db, n in ((good, N), (bad, N), (few, 3)):
-        shelf(db, "tsb", 150.0, 20.0, "well-informed")
+        shelf(db, "tsb", 150.0, 20.0, "well-informed", n=n)
     for init in ("shifted", "wide"):
         shelf(good, "tsb", 150.0, 5.0, init)  # same end, lower start
         shelf(bad, "tsb", 60.0 if init == "shifted" else 150.0, 40.0, init)  # lower end, higher start

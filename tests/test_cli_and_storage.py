@@ -258,7 +258,7 @@ def test_round_trip_reuse_and_force(cli, tmp_db):
     stored = _csv_rows(report)
     assert len(stored) == 3
     assert [(r["method"], r["power"]) for r in stored] == [("joint", ""), ("jacobian", "0.0"), ("jacobian", "1.0")]
-    for row, measured in zip(stored, first):
+    for row, measured in zip(stored, first, strict=True):
         assert float(row["entropy"]) == pytest.approx(measured["entropy"], abs=1e-12)
         assert float(row["ci95"]) == pytest.approx(measured["ci95"], abs=1e-12)
         assert row["env"] == "planar-reach" and row["configs"] == "8" and row["samples"] == "10"

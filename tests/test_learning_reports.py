@@ -39,7 +39,8 @@ def learning_db(tmp_db):
         curve = [("curve", {"step": step, "mode": "stochastic", "mean_return": ret * step / 1000,
                             "performance": perf * step / 1000}) for step in (0, 500, 1000)]
         db.mark_running(job_id)
-        db.finish_job(job_id, [eval_row("stochastic", ret, perf, norm), eval_row("deterministic", ret + 1, perf + 1, norm / 2),
+        db.finish_job(job_id, [eval_row("stochastic", ret, perf, norm),
+                               eval_row("deterministic", ret + 1, perf + 1, norm / 2),
                                *curve])
     return tmp_db
 
@@ -54,7 +55,8 @@ def cells(text: str) -> list[list[str]]:
 
 
 def test_success_table_in_thesis_format(cli, learning_db):
-    code, out, err = cli("report", "--table", "success", "--env", "planar-reach", "--format", "markdown", "--db", learning_db)
+    code, out, err = cli("report", "--table", "success", "--env", "planar-reach", "--format", "markdown",
+                    "--db", learning_db)
     assert code == 0, err
     header, _, std1, std03 = cells(out)
     assert header == ["Std / NSR", "0 %", "50 %"]
@@ -63,10 +65,12 @@ def test_success_table_in_thesis_format(cli, learning_db):
 
 
 def test_performance_and_action_norm_cells_are_mean_and_t_interval(cli, learning_db):
-    _, out, _ = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown", "--db", learning_db)
+    _, out, _ = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown",
+                    "--db", learning_db)
     values = [80.0, 20.0, 90.0]
     assert cells(out)[2][1] == f"{np.mean(values):.1f} (± {t_interval(values):.1f}) [3]"
-    _, out, _ = cli("report", "--table", "action-norm", "--env", "planar-reach", "--format", "markdown", "--db", learning_db)
+    _, out, _ = cli("report", "--table", "action-norm", "--env", "planar-reach", "--format", "markdown",
+                    "--db", learning_db)
     norms = [0.90, 0.95, 0.85]
     assert cells(out)[2][2] == f"{np.mean(norms):.2f} (± {t_interval(norms):.2f}) [3]"
 
@@ -78,7 +82,7 @@ def test_deterministic_evaluation_is_selectable(cli, learning_db):
 
 
 def test_compare_thesis_puts_the_thesis_value_beside_ours(cli, learning_db):
-    code, out, _ = cli("report", "--table", "success", "--env", "planar-reach", "--format", "markdown",
+    _code, out, _ = cli("report", "--table", "success", "--env", "planar-reach", "--format", "markdown",
                        "--compare", "thesis", "--db", learning_db)
     header, _, std1, std03 = cells(out)
     assert header == ["Std / NSR", "0 %", "0 % thesis", "50 %", "50 % thesis"]
@@ -103,9 +107,10 @@ def test_report_errors_are_one_line(cli, learning_db, tmp_path):
                  ["--table", "speed", "--env", "planar-reach"],
                  ["--table", "success", "--env", "planar-reach", "--compare", "paper"],
                  ["--table", "success", "--env", "planar-reach", "--eval", "greedy"]):
-        code, out, err = cli("report", *argv, "--db", learning_db)
+        code, _out, err = cli("report", *argv, "--db", learning_db)
         assert code == 2 and err.startswith("error:") and len(err.strip().splitlines()) == 1, (argv, err)
-    code, _, err = cli("report", "--table", "success", "--env", "planar-reach", "--db", str(tmp_path / "missing.sqlite"))
+    code, _, err = cli("report", "--table", "success", "--env", "planar-reach",
+                       "--db", str(tmp_path / "missing.sqlite"))
     assert code == 2 and "no database" in err
 
 
@@ -143,9 +148,10 @@ def test_jobs_lists_statuses_and_failures(cli, learning_db):
 
 
 def test_plot_curves_writes_a_png(cli, learning_db):
-    code, out, err = cli("plot", "curves", "--env", "planar-reach", "--out", "curves.png", "--db", learning_db)
+    code, _out, err = cli("plot", "curves", "--env", "planar-reach", "--out", "curves.png", "--db", learning_db)
     assert code == 0, err
     with open("curves.png", "rb") as handle:
         assert handle.read(8) == b"\x89PNG\r\n\x1a\n"
-    code, _, err = cli("plot", "curves", "--env", "planar-reach", "--nsr", "90", "--out", "none.png", "--db", learning_db)
+    code, _, err = cli("plot", "curves", "--env", "planar-reach", "--nsr", "90", "--out", "none.png",
+                       "--db", learning_db)
     assert code == 2 and "no learning curves" in err

@@ -63,7 +63,7 @@ def test_gaussian_entropy_matches_scipy(d):
     covariances = np.stack([random_spd(d, rng) for _ in range(4)])
     got = gaussian_entropy(covariances)
     assert got.shape == (4,)
-    for value, cov in zip(got, covariances):
+    for value, cov in zip(got, covariances, strict=True):
         assert value == pytest.approx(scipy.stats.multivariate_normal(np.zeros(d), cov).entropy(), abs=1e-10)
 
 
@@ -163,7 +163,7 @@ def test_task_space_noise_covariance_and_norm_for_every_power(p):
     np.testing.assert_allclose(noise.mean_squared_norm(jacobians), norm, rtol=1e-12)
     count = 100_000
     u = noise.sample(jacobians, np.random.default_rng(1), count)
-    for batch, cov in zip(u, expected):
+    for batch, cov in zip(u, expected, strict=True):
         np.testing.assert_array_less(np.abs(batch.T @ batch / count - cov), sample_covariance_tolerance(cov, count))
         # Var‖u‖² = 2 Tr Σ² for a zero-mean Gaussian.
         sd = math.sqrt(2 * np.trace(cov @ cov) / count)
@@ -178,14 +178,14 @@ def test_null_space_reduction_keeps_the_mean_squared_norm(nsr):
     noise = TaskSpaceNoise.null_space_reduction(n, m, std_old, nsr)
     sigma_0 = (1 - nsr / 100) * std_old
     sigma_v = math.sqrt(n / m * std_old**2 - (n - m) / m * sigma_0**2)
-    for jacobian, cov in zip(jacobians, noise.covariance(jacobians)):
+    for jacobian, cov in zip(jacobians, noise.covariance(jacobians), strict=True):
         task_projector = np.linalg.pinv(jacobian) @ jacobian
         expected = sigma_v**2 * task_projector + sigma_0**2 * (np.eye(n) - task_projector)
         np.testing.assert_allclose(cov, expected, atol=1e-10)
     np.testing.assert_allclose(noise.mean_squared_norm(jacobians), n * std_old**2, rtol=1e-12)
     count = 100_000
     u = noise.sample(jacobians, np.random.default_rng(2), count)
-    for batch, cov in zip(u, noise.covariance(jacobians)):
+    for batch, cov in zip(u, noise.covariance(jacobians), strict=True):
         np.testing.assert_array_less(np.abs(batch.T @ batch / count - cov), sample_covariance_tolerance(cov, count))
         sd = math.sqrt(2 * np.trace(cov @ cov) / count)
         assert np.mean(np.sum(batch**2, -1)) == pytest.approx(n * std_old**2, abs=Z * sd)
@@ -194,7 +194,7 @@ def test_null_space_reduction_keeps_the_mean_squared_norm(nsr):
 def test_full_null_space_reduction_has_no_null_space_component():
     jacobians = planar_jacobians(4, seed=3)
     u = TaskSpaceNoise.null_space_reduction(4, 2, 1.0, 100.0).sample(jacobians, np.random.default_rng(3), 1000)
-    for jacobian, batch in zip(jacobians, u):
+    for jacobian, batch in zip(jacobians, u, strict=True):
         null_projector = np.eye(4) - np.linalg.pinv(jacobian) @ jacobian
         assert np.abs(batch @ null_projector).max() < 1e-12 * max(1.0, np.abs(batch).max())
     # ... while 0 % NSR does move in the null space.
@@ -226,7 +226,7 @@ def test_power_zero_widens_task_covariance_by_n_over_m():
     np.testing.assert_allclose(task_cov(nsr100), n / m * joint, atol=1e-10)
     count = 100_000
     u = nsr100.sample(jacobians, np.random.default_rng(5), count)
-    for jacobian, batch, cov in zip(jacobians, u, n / m * joint):
+    for jacobian, batch, cov in zip(jacobians, u, n / m * joint, strict=True):
         v = batch @ jacobian.T
         np.testing.assert_array_less(np.abs(v.T @ v / count - cov), sample_covariance_tolerance(cov, count))
 
@@ -257,7 +257,7 @@ def test_property_linearised_entropy_is_maximal_at_power_zero(jacobian, norm):
     grid = np.round(np.linspace(-2, 2, 17), 12)
     values = np.array([entropy(TaskSpaceNoise.for_mean_squared_norm(jacobian, p, norm)) for p in grid])
     at_zero = values[grid == 0][0]
-    assert np.all(values <= at_zero + 1e-9), dict(zip(grid, values))
+    assert np.all(values <= at_zero + 1e-9), dict(zip(grid, values, strict=True))
     joint = entropy(JointSpaceNoise.for_mean_squared_norm(norm, n))
     assert at_zero - joint == pytest.approx(m / 2 * math.log(n / m), abs=1e-9)
     # Direct closed form: ½ log det(2πe E/m J Jᵀ).
@@ -317,7 +317,7 @@ def test_local_estimator_converges_to_the_closed_form_for_small_steps(method, po
         tp = np.stack([np.linalg.pinv(j) @ j for j in jac])
         cov_u = sv2 * tp + s0**2 * (np.eye(4) - tp)
     closed = np.mean([0.5 * (2 * math.log(2 * math.pi * math.e) + np.linalg.slogdet(1e-10 * j @ c @ j.T)[1])
-                      for j, c in zip(jac, cov_u)])
+                      for j, c in zip(jac, cov_u, strict=True)])
     assert row.analytic == pytest.approx(closed, abs=1e-8)
 
 
@@ -420,7 +420,8 @@ def test_planar_joint_positions_end_at_the_forward_kinematics(rng):
     assert points.shape == (5, 4, 2)
     np.testing.assert_allclose(points[:, 0], 0.0)
     np.testing.assert_allclose(points[:, -1], arm.fk(q), atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=1), axis=-1), np.broadcast_to([1.0, 0.5, 2.0], (5, 3)))
+    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=1), axis=-1),
+                               np.broadcast_to([1.0, 0.5, 2.0], (5, 3)))
 
 
 # --- norm scaling of the Jacobian methods (thesis §4.6.1) ---------------------------------------

@@ -139,7 +139,7 @@ def test_entropy_report_json(cli, tmp_path):
     code, out, _ = cli("report", "--format", "json", "--db", db.url)
     assert code == 0
     records = json.loads(out)
-    assert all(RECORD_KEYS <= set(r) for r in records)
+    assert all(set(r) >= RECORD_KEYS for r in records)
     assert [(r["method"], r["power"], r["norm_scaling"], r["ours"]["mean"]) for r in records] == [
         ("joint", None, None, -3.0), ("jacobian", -1.0, "mean", -3.1), ("jacobian", -1.0, "per-config", -2.9)]
     assert records[1]["ours"] == {"mean": -3.1, "ci95": 0.01, "n": 100}
@@ -216,7 +216,7 @@ def test_iqm_cells(cli, grid_db):
                        "--format", "json", "--db", grid_db)
     assert code == 0
     record = {(r["method"], r["std"], r["nsr"]): r for r in json.loads(out)}[("taas", 1.0, 50.0)]
-    iqm, low, high = iqm_with_ci([spread(40.0, 6, 3.0)])
+    iqm, low, _high = iqm_with_ci([spread(40.0, 6, 3.0)])
     assert record["ours"]["iqm"] == pytest.approx(iqm) and record["ours"]["iqm_low"] == pytest.approx(low)
     assert record["ours"]["mean"] == pytest.approx(40.0)  # "mean" stays the mean
     for argv in (["--table", "success", "--stat", "iqm"], ["--table", "performance", "--stat", "iqm", "--compare",
@@ -241,7 +241,7 @@ def test_improvement_table(cli, grid_db):
 
 
 def test_plot_profiles(cli, grid_db):
-    code, out, err = cli("plot", "profiles", "--env", "planar-reach", "--out", "profiles.png", "--db", grid_db)
+    code, _out, err = cli("plot", "profiles", "--env", "planar-reach", "--out", "profiles.png", "--db", grid_db)
     assert code == 0, err
     with open("profiles.png", "rb") as handle:
         assert handle.read(8) == b"\x89PNG\r\n\x1a\n"

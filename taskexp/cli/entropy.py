@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict
-from typing import Optional
 
 import typer
 
@@ -20,22 +19,47 @@ SPEC_FLAGS = {"norm_scaling": "norm-scaling"}
 
 @app.callback(invoke_without_command=True)
 def entropy(
-    env: str = typer.Option("planar-reach", help="Environment whose robot is measured (planar-reach, tiago-reach, tiago-shelf)."),
-    power: Optional[str] = typer.Option(None, help="Jacobian powers p: a..b, a..b:step or a comma list (default: -1..2). The joint-space baseline is always added.", show_default=False),
+    env: str = typer.Option("planar-reach", help=(
+        "Environment whose robot is measured (planar-reach, tiago-reach, tiago-shelf)."
+        )),
+    power: str | None = typer.Option(None, help=(
+        "Jacobian powers p: a..b, a..b:step or a comma list (default: -1..2). The joint-space baseline is always added."
+        ), show_default=False),
     step: float = typer.Option(0.5, help="Step for a..b ranges without :step."),
-    norm: Optional[str] = typer.Option(None, help="Mean squared action norm E‖u‖² (value, list or range) (default: 0.5 with --power; n·std² with --nsr).", show_default=False),
-    nsr: Optional[str] = typer.Option(None, help="Measure TAAS (p = 0) at these Null Space Reductions in percent, e.g. 0,50,90,99.9,100 (Fig. 4.8).", show_default=False),
-    std: float = typer.Option(1.0, help="Baseline joint std σ_old for --nsr (thesis: 1.0); sets E‖u‖² = n·σ_old² unless --norm is given."),
-    scope: str = typer.Option("local", help="local: one step from each configuration; global: random-policy rollouts with a histogram estimate."),
+    norm: str | None = typer.Option(None, help=(
+        "Mean squared action norm E‖u‖² (value, list or range) (default: 0.5 with --power; n·std² with --nsr)."
+        ), show_default=False),
+    nsr: str | None = typer.Option(None, help=(
+        "Measure TAAS (p = 0) at these Null Space Reductions in percent, e.g. 0,50,90,99.9,100 (Fig. 4.8)."
+        ), show_default=False),
+    std: float = typer.Option(1.0, help=(
+        "Baseline joint std σ_old for --nsr (thesis: 1.0); sets E‖u‖² = n·σ_old² unless --norm is given."
+        )),
+    scope: str = typer.Option("local", help=(
+        "local: one step from each configuration; global: random-policy rollouts with a histogram estimate."
+        )),
     configs: int = typer.Option(100, help="Random joint configurations (local) or start configurations (global)."),
-    samples: Optional[int] = typer.Option(None, help="Actions per configuration (local, default 100) or trajectories per start (global, default 3).", show_default=False),
-    horizon: Optional[int] = typer.Option(None, help="Steps per trajectory for --scope global (default: the env's horizon).", show_default=False),
-    bins: int = typer.Option(400, help="Histogram cells over the workspace for --scope global (400 → 20×20 in the plane)."),
-    seed: int = typer.Option(0, help="Seed of configurations and noise (same seed → same configurations for every method)."),
-    norm_scaling: str = typer.Option("mean", "--norm-scaling", help="How a Jacobian method's σ_v meets E‖u‖²: mean (one σ_v per method, E‖u‖² exact on average over the configurations: the thesis' reading) or per-config (exact at every configuration)."),
-    db: Optional[str] = DbOption,
+    samples: int | None = typer.Option(None, help=(
+        "Actions per configuration (local, default 100) or trajectories per start (global, default 3)."
+        ), show_default=False),
+    horizon: int | None = typer.Option(None, help=(
+        "Steps per trajectory for --scope global (default: the env's horizon)."
+        ), show_default=False),
+    bins: int = typer.Option(400, help=(
+        "Histogram cells over the workspace for --scope global (400 → 20×20 in the plane)."
+        )),
+    seed: int = typer.Option(0, help=(
+        "Seed of configurations and noise (same seed → same configurations for every method)."
+        )),
+    norm_scaling: str = typer.Option("mean", "--norm-scaling", help=(
+        "How a Jacobian method's σ_v meets E‖u‖²: mean (one σ_v per method, E‖u‖² exact on average over the "
+        "configurations: the thesis' reading) or per-config (exact at every configuration)."
+        )),
+    db: str | None = DbOption,
     json_output: bool = typer.Option(False, "--json", help="Print a JSON list of rows instead of the table."),
-    force: bool = typer.Option(False, "--force", help="Measure again even if an identical measurement is stored (the old one is kept)."),
+    force: bool = typer.Option(False, "--force", help=(
+        "Measure again even if an identical measurement is stored (the old one is kept)."
+        )),
 ) -> None:
     """Measure task-space entropy of joint-space noise, Jacobian methods of power p, or TAAS with NSR.
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Optional
-
 import typer
 
 from taskexp.cli.common import DbOption, EnvOption
@@ -12,7 +10,10 @@ from taskexp.errors import TaskexpError
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Draw figures from the results database.")
 
 OutOption = typer.Option(..., "--out", help="Output image file (PNG, PDF or SVG).")
-NormScalingOption = typer.Option("mean", "--norm-scaling", help="Jacobian methods measured with this norm scaling: mean (one σ_v per method, E‖u‖² exact on average over configurations; the thesis' reading) or per-config.")
+NormScalingOption = typer.Option("mean", "--norm-scaling", help=(
+    "Jacobian methods measured with this norm scaling: mean (one σ_v per method, E‖u‖² exact on average over "
+    "configurations; the thesis' reading) or per-config."
+    ))
 
 
 def _norm_scaling(value: str) -> str:
@@ -23,11 +24,13 @@ def _norm_scaling(value: str) -> str:
     return value
 
 
-def _records(db: str | None, env: str) -> list[dict]:
-    from taskexp.reporting.entropy_table import stored_entropy_records
+def _records(db: str | None, env: str, norm_scaling: str | None = None) -> list[dict]:
+    """Stored entropy rows of ``env`` (at ``norm_scaling``, or with none), one series of configurations per scope."""
+    from taskexp.reporting.entropy_table import one_series, stored_entropy_records
     from taskexp.storage import Database
 
-    return stored_entropy_records(Database(db, create=False), env)
+    records = stored_entropy_records(Database(db, create=False), env)
+    return one_series([r for r in records if norm_scaling is None or r["norm_scaling"] in (None, norm_scaling)])
 
 
 @app.command("entropy")
@@ -36,13 +39,13 @@ def entropy(
     env: str = EnvOption,
     norm: float = typer.Option(0.5, help="Mean squared action norm of the curve."),
     norm_scaling: str = NormScalingOption,
-    db: Optional[str] = DbOption,
+    db: str | None = DbOption,
 ) -> None:
     """Local entropy against the Jacobian power p (thesis Fig. 4.6)."""
     from taskexp.reporting.plots import plot_entropy_vs_power
 
     norm_scaling = _norm_scaling(norm_scaling)
-    plot_entropy_vs_power(_records(db, env), out, norm, norm_scaling=norm_scaling,
+    plot_entropy_vs_power(_records(db, env, norm_scaling), out, norm, norm_scaling=norm_scaling,
                           title=f"{env}: local entropy vs. power (E‖u‖² = {norm:g}, {norm_scaling} scaling)")
     typer.echo(f"wrote {out}")
 
@@ -52,13 +55,13 @@ def norm_curve(
     out: str = OutOption,
     env: str = EnvOption,
     norm_scaling: str = NormScalingOption,
-    db: Optional[str] = DbOption,
+    db: str | None = DbOption,
 ) -> None:
     """Local entropy against the RMS action norm, one line per method (thesis Fig. 4.5)."""
     from taskexp.reporting.plots import plot_entropy_vs_norm
 
     norm_scaling = _norm_scaling(norm_scaling)
-    plot_entropy_vs_norm(_records(db, env), out, norm_scaling=norm_scaling,
+    plot_entropy_vs_norm(_records(db, env, norm_scaling), out, norm_scaling=norm_scaling,
                          title=f"{env}: local entropy vs. action norm ({norm_scaling} scaling)")
     typer.echo(f"wrote {out}")
 
@@ -67,7 +70,7 @@ def norm_curve(
 def nsr_curve(
     out: str = OutOption,
     env: str = EnvOption,
-    db: Optional[str] = DbOption,
+    db: str | None = DbOption,
 ) -> None:
     """Local and global entropy against Null Space Reduction (thesis Fig. 4.8)."""
     from taskexp.reporting.plots import plot_entropy_vs_nsr
@@ -80,13 +83,16 @@ def nsr_curve(
 def curves(
     out: str = OutOption,
     env: str = EnvOption,
-    std: Optional[str] = typer.Option(None, help="Only these initial Stds (list or range).", show_default=False),
-    nsr: Optional[str] = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
-    method: Optional[str] = typer.Option(None, help="Only runs of these methods (comma list, e.g. ppo,taas).", show_default=False),
+    std: str | None = typer.Option(None, help="Only these initial Stds (list or range).", show_default=False),
+    nsr: str | None = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
+    method: str | None = typer.Option(None, help=("Only runs of these methods (comma list, e.g. ppo,taas)."
+        ), show_default=False),
     metric: str = typer.Option("mean_return", help="mean_return (undiscounted) or performance (discounted)."),
-    curve: str = typer.Option("curve", help="curve: the periodic evaluation (stochastic policy); train_curve: the training episodes of every update."),
-    steps: Optional[int] = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
-    db: Optional[str] = DbOption,
+    curve: str = typer.Option("curve", help=(
+        "curve: the periodic evaluation (stochastic policy); train_curve: the training episodes of every update."
+        )),
+    steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+    db: str | None = DbOption,
 ) -> None:
     """Mean learning curves with 95 % confidence bands over seeds."""
     from taskexp.reporting.plots import plot_learning_curves
@@ -131,13 +137,14 @@ def _filtered(selection, std: str | None, nsr: str | None, method: str | None):
 def profiles(
     out: str = OutOption,
     env: str = EnvOption,
-    std: Optional[str] = typer.Option(None, help="Only these initial Stds (the tasks pooled; list or range).", show_default=False),
-    nsr: Optional[str] = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
-    method: Optional[str] = typer.Option(None, help="Only runs of these methods (comma list).", show_default=False),
+    std: str | None = typer.Option(None, help=("Only these initial Stds (the tasks pooled; list or range)."
+        ), show_default=False),
+    nsr: str | None = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
+    method: str | None = typer.Option(None, help="Only runs of these methods (comma list).", show_default=False),
     metric: str = typer.Option("performance", help="Score: performance (discounted return), success or action-norm."),
     eval_mode: str = typer.Option("stochastic", "--eval", help="stochastic or deterministic evaluation."),
-    steps: Optional[int] = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
-    db: Optional[str] = DbOption,
+    steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+    db: str | None = DbOption,
 ) -> None:
     """Performance profiles: fraction of runs above a score threshold, with stratified-bootstrap 95 % bands
     (Agarwal et al. 2021); one line per method and NSR, its Stds pooled as tasks."""
@@ -161,12 +168,18 @@ def profiles(
 def samples(
     out: str = OutOption,
     env: str = typer.Option("planar-reach", help="Environment (planar robots only)."),
-    q: Optional[str] = typer.Option(None, help="Joint configuration as a comma list (default: a seeded random one).", show_default=False),
+    q: str | None = typer.Option(None, help=("Joint configuration as a comma list (default: a seeded random one)."
+        ), show_default=False),
     norm: float = typer.Option(0.5, help="Mean squared action norm of every method."),
     count: int = typer.Option(200, "--samples", help="Samples per method."),
     seed: int = typer.Option(0, help="Seed of the configuration and the noise."),
-    norm_scaling: str = typer.Option("mean", "--norm-scaling", help="mean: each Jacobian method's σ_v gives E‖u‖² = --norm on average over --configs random configurations (as in `taskexp entropy --seed S`); per-config: exactly at this configuration."),
-    configs: int = typer.Option(100, help="Random configurations (seeded like `taskexp entropy --seed`) that fix σ_v under mean scaling."),
+    norm_scaling: str = typer.Option("mean", "--norm-scaling", help=(
+        "mean: each Jacobian method's σ_v gives E‖u‖² = --norm on average over --configs random configurations (as in "
+        "`taskexp entropy --seed S`); per-config: exactly at this configuration."
+        )),
+    configs: int = typer.Option(100, help=(
+        "Random configurations (seeded like `taskexp entropy --seed`) that fix σ_v under mean scaling."
+        )),
 ) -> None:
     """Task-space sample patterns of joint noise and Jacobian methods at one configuration (thesis Fig. 4.7)."""
     import numpy as np
@@ -193,11 +206,17 @@ def samples(
 @app.command("traces")
 def traces(
     out: str = OutOption,
-    env: str = typer.Option("planar-reach", help="Environment whose robot is rolled out (planar-reach, tiago-reach, tiago-shelf)."),
+    env: str = typer.Option("planar-reach", help=(
+        "Environment whose robot is rolled out (planar-reach, tiago-reach, tiago-shelf)."
+        )),
     nsr: str = typer.Option("0,90", help="Null Space Reductions in percent, one trace each (thesis: 0,90)."),
-    steps: Optional[int] = typer.Option(None, help="Control steps per trace (default: the env's horizon).", show_default=False),
+    steps: int | None = typer.Option(None, help=("Control steps per trace (default: the env's horizon)."
+        ), show_default=False),
     std: float = typer.Option(1.0, help="Joint-space standard deviation σ_old the NSR is relative to (thesis: 1.0)."),
-    q: Optional[str] = typer.Option(None, help="Start configuration as a comma list (default: a seeded draw as in the env: full joint space for planar, central 80 % for TIAGo).", show_default=False),
+    q: str | None = typer.Option(None, help=(
+        "Start configuration as a comma list (default: a seeded draw as in the env: full joint space for planar, "
+        "central 80 % for TIAGo)."
+        ), show_default=False),
     seed: int = typer.Option(0, help="Seed of the start configuration and of the noise (the same for every NSR)."),
 ) -> None:
     """End-effector traces of the kinematic random policy for several NSR values from one start (thesis Fig. 4.9)."""

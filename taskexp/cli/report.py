@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Optional
-
 import typer
 
 from taskexp.cli.common import DB_HELP
@@ -12,40 +10,51 @@ from taskexp.errors import TaskexpError
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims")
+DbsOption = typer.Option(None, "--db", show_default=False,
+                         help=DB_HELP + " --table claims reads several: --db a.sqlite --db b.sqlite.")
 
 
 @app.callback(invoke_without_command=True)
 def report(
     table: str = typer.Option("entropy", help=f"Which report: {', '.join(TABLES)}."),
-    env: Optional[str] = typer.Option(None, help="Environment (required for learning tables and claims; filters the entropy table).", show_default=False),
-    fmt: str = typer.Option("terminal", "--format", help="terminal, markdown, latex, csv or json (one record per cell; fields in docs/reproduction.md)."),
-    compare: Optional[str] = typer.Option(None, help="'thesis': show the thesis' value and a verdict (agree/disagree at α = 0.05) beside each of ours (learning tables).", show_default=False),
-    eval_mode: str = typer.Option("stochastic", "--eval", help="Learning tables: stochastic (actions sampled, as the thesis' action norms indicate) or deterministic (mean action)."),
-    stat: str = typer.Option("mean", help="performance / action-norm cells: mean (95 % t-interval) or iqm (interquartile mean, stratified-bootstrap 95 % interval)."),
-    a: Optional[str] = typer.Option(None, "--a", help="improvement: the runs X, as method[:option=value,...], e.g. taas:nsr=50.", show_default=False),
-    b: Optional[str] = typer.Option(None, "--b", help="improvement: the runs Y, e.g. ppo.", show_default=False),
-    metric: str = typer.Option("performance", help="improvement: the score compared (performance, success or action-norm)."),
-    steps: Optional[int] = typer.Option(None, help="Only runs of this many training steps (where a cell has run groups of several).", show_default=False),
-    power: Optional[float] = typer.Option(None, help="Only runs of this Jacobian power (methods that have one).", show_default=False),
-    trainer: Optional[str] = typer.Option(None, help="Only runs of this trainer (sb3, batched).", show_default=False),
-    db: Optional[list[str]] = typer.Option(None, "--db", help=DB_HELP + " --table claims reads several: --db a.sqlite --db b.sqlite.", show_default=False),
-    out: Optional[str] = typer.Option(None, help="Write to this file instead of standard output.", show_default=False),
+    env: str | None = typer.Option(None, help=(
+        "Environment (required for learning tables and claims; filters the entropy table)."
+        ), show_default=False),
+    fmt: str = typer.Option("terminal", "--format", help=(
+        "terminal, markdown, latex, csv or json (one record per cell; fields in docs/reproduction.md)."
+        )),
+    compare: str | None = typer.Option(None, help=(
+        "'thesis': show the thesis' value and a verdict (agree/disagree at α = 0.05) beside each of ours (learning "
+        "tables)."
+        ), show_default=False),
+    eval_mode: str = typer.Option("stochastic", "--eval", help=(
+        "Learning tables: stochastic (actions sampled, as the thesis' action norms indicate) or deterministic (mean "
+        "action)."
+        )),
+    stat: str = typer.Option("mean", help=(
+        "performance / action-norm cells: mean (95 % t-interval) or iqm (interquartile mean, stratified-bootstrap 95 % "
+        "interval)."
+        )),
+    a: str | None = typer.Option(None, "--a", help=(
+        "improvement: the runs X, as method[:option=value,...], e.g. taas:nsr=50."
+        ), show_default=False),
+    b: str | None = typer.Option(None, "--b", help="improvement: the runs Y, e.g. ppo.", show_default=False),
+    metric: str = typer.Option("performance", help=(
+        "improvement: the score compared (performance, success or action-norm)."
+        )),
+    steps: int | None = typer.Option(None, help=(
+        "Only runs of this many training steps (where a cell has run groups of several)."
+        ), show_default=False),
+    power: float | None = typer.Option(None, help=("Only runs of this Jacobian power (methods that have one)."
+        ), show_default=False),
+    trainer: str | None = typer.Option(None, help="Only runs of this trainer (sb3, batched).", show_default=False),
+    db: list[str] | None = DbsOption,
+    out: str | None = typer.Option(None, help="Write to this file instead of standard output.", show_default=False),
 ) -> None:
     """Render stored measurements or learning runs from the results database."""
-    from taskexp.reporting.render import FORMATS, render_report
+    from taskexp.reporting.render import render_report
 
-    if fmt not in FORMATS:
-        raise TaskexpError(f"unknown format {fmt!r}; choose one of: {', '.join(FORMATS)}")
-    if table not in TABLES:
-        raise TaskexpError(f"unknown table {table!r}; choose one of: {', '.join(TABLES)}")
-    if compare not in (None, "thesis"):
-        raise TaskexpError(f"--compare takes 'thesis', got {compare!r}")
-    if eval_mode not in ("stochastic", "deterministic"):
-        raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
-    if steps is not None and steps <= 0:
-        raise TaskexpError(f"--steps must be positive, got {steps}")
-    if power is not None and power != power:
-        raise TaskexpError("--power must be a number")
+    _check(table, fmt, compare, eval_mode, steps, power)
     databases = _open(db or [None], several=table == "claims")
     filters = {"steps": steps, "power": power, "trainer": trainer}
     if table == "entropy":
@@ -66,6 +75,23 @@ def report(
     _write(text, out)
     if notes:
         typer.echo(notes, nl=False, err=True)
+
+
+def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int | None, power: float | None) -> None:
+    from taskexp.reporting.render import FORMATS
+
+    if fmt not in FORMATS:
+        raise TaskexpError(f"unknown format {fmt!r}; choose one of: {', '.join(FORMATS)}")
+    if table not in TABLES:
+        raise TaskexpError(f"unknown table {table!r}; choose one of: {', '.join(TABLES)}")
+    if compare not in (None, "thesis"):
+        raise TaskexpError(f"--compare takes 'thesis', got {compare!r}")
+    if eval_mode not in ("stochastic", "deterministic"):
+        raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
+    if steps is not None and steps <= 0:
+        raise TaskexpError(f"--steps must be positive, got {steps}")
+    if power is not None and power != power:
+        raise TaskexpError("--power must be a number")
 
 
 def _open(locations: list[str | None], several: bool):

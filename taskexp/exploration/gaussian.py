@@ -40,7 +40,7 @@ def histogram_entropy(points: np.ndarray, low: np.ndarray, high: np.ndarray, bin
     :return: shape ``(...)``, one entropy per batch entry.
     """
     dim = points.shape[-1]
-    per_axis = max(1, int(round(bins ** (1.0 / dim))))
+    per_axis = max(1, round(bins ** (1.0 / dim)))
     cell = np.floor((points - low) / (high - low) * per_axis).astype(np.int64).clip(0, per_axis - 1)
     flat = (cell * per_axis ** np.arange(dim)).sum(-1)  # (..., N)
     batch_shape, count = flat.shape[:-1], flat.shape[-1]

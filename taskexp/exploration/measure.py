@@ -125,18 +125,24 @@ class EntropySpec:
         if self.method == "jacobian" and self.nsr is not None:
             raise InvalidEntropySpec("nsr", "applies to taas only, not to a pure Jacobian method")
         if self.method == "taas":
-            if self.nsr is None:
-                raise InvalidEntropySpec("nsr", "is required for taas")
-            _finite("nsr", self.nsr)
-            if not 0 <= self.nsr <= 100:
-                raise InvalidEntropySpec("nsr", f"must lie in [0, 100] percent, got {self.nsr:g}")
-            if self.power is None:
-                object.__setattr__(self, "power", 0.0)
+            self._check_nsr()
         if self.method != "joint":
             _finite("power", self.power)
             if abs(self.power) > MAX_ABS_POWER:
                 raise InvalidEntropySpec("power", f"must lie in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], "
                                                   f"got {self.power:g}")
+        self._check_norm_scaling()
+
+    def _check_nsr(self) -> None:
+        if self.nsr is None:
+            raise InvalidEntropySpec("nsr", "is required for taas")
+        _finite("nsr", self.nsr)
+        if not 0 <= self.nsr <= 100:
+            raise InvalidEntropySpec("nsr", f"must lie in [0, 100] percent, got {self.nsr:g}")
+        if self.power is None:
+            object.__setattr__(self, "power", 0.0)
+
+    def _check_norm_scaling(self) -> None:
         if self.method != "jacobian":
             object.__setattr__(self, "norm_scaling", None)
         elif self.norm_scaling is None:
@@ -199,7 +205,8 @@ def make_noise(spec: EntropySpec, robot: Robot, jacobian: np.ndarray, reference:
     if spec.method == "joint":
         return JointSpaceNoise.for_mean_squared_norm(spec.norm, robot.n)
     if spec.method == "jacobian":
-        return TaskSpaceNoise.for_mean_squared_norm(jacobian, spec.power, spec.norm, spec.norm_scaling, reference)
+        return TaskSpaceNoise.for_mean_squared_norm(jacobian, spec.power, spec.norm, spec.norm_scaling,
+                                                    reference)
     std_old = np.sqrt(spec.norm / robot.n)  # taas: E‖u‖² = n σ_old²
     return TaskSpaceNoise.null_space_reduction(robot.n, robot.m, std_old, spec.nsr)
 

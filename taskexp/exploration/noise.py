@@ -87,7 +87,8 @@ class TaskSpaceNoise(ActionNoise):
         actions = method.apply(task)
         if self.null_std > 0:
             # The projector is symmetric, so u₀ @ Pᵀ = u₀ @ P.
-            actions = actions + self.null_std * rng.standard_normal((*batch, num_samples, n)) @ method.null_space_projector
+            null = rng.standard_normal((*batch, num_samples, n))
+            actions = actions + self.null_std * null @ method.null_space_projector
         return actions
 
     def covariance(self, jacobian):

@@ -35,7 +35,8 @@ def nsr_specs(env: str, nsrs: Iterable[float], norms: Iterable[float], scope: st
 
 
 def run_entropy(db: Database, specs: list[EntropySpec], force: bool = False,
-                on_row: Callable[[EntropySpec, bool], None] | None = None) -> list[tuple[EntropySpec, EntropyRow, bool]]:
+                on_row: Callable[[EntropySpec, bool], None] | None = None
+                ) -> list[tuple[EntropySpec, EntropyRow, bool]]:
     """Measure every spec (or reuse its stored row); each environment's robot is built once.
 
     :param on_row: called after each row with ``(spec, reused)`` (for progress display).

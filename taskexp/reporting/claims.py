@@ -17,11 +17,13 @@ Welch's test from their mean, 95 % half-width and number of configurations):
   or differences within the noise (more seeds would decide them).
 
 Learning claims read the run groups a report would show (:mod:`taskexp.reporting.runs`);
-entropy claims read local and global measurements at the thesis' norm scaling (``mean``).
+entropy claims read local and global measurements at the thesis' norm scaling (``mean``), one
+series of configurations per scope (:attr:`ClaimData.entropy`).
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -117,19 +119,13 @@ class ClaimData:
 
     @cached_property
     def entropy(self) -> list[dict]:
-        """Local and global entropy rows of ``env`` at the thesis' norm scaling: per (scope, method,
-        power, NSR, E‖u‖²) the row over the most configurations (then the newest)."""
-        from taskexp.reporting.entropy_table import stored_entropy_records
+        """Entropy rows of ``env`` at the thesis' norm scaling (``mean``; joint and TAAS rows have none),
+        one measurement series per scope: the rows of the (C, S, seed) with the most rows (then the
+        most configurations), so that every comparison is made at the same configurations."""
+        from taskexp.reporting.entropy_table import one_series, stored_entropy_records
 
-        best: dict[tuple, dict] = {}
-        for db in self.databases:
-            for record in stored_entropy_records(db, self.env):
-                if record["norm_scaling"] not in (None, "mean"):
-                    continue
-                key = (record["scope"], record["method"], record["power"], record["nsr"], record["norm"])
-                if key not in best or record["configs"] >= best[key]["configs"]:
-                    best[key] = record
-        return list(best.values())
+        return one_series([r for db in self.databases for r in stored_entropy_records(db, self.env)
+                           if r["norm_scaling"] in (None, "mean")])
 
 
 @dataclass(frozen=True)
@@ -235,21 +231,32 @@ def _entropy_side(data: ClaimData, scope: str, method: str, norm: float, power=N
 # --- planar reaching (thesis §4.6) --------------------------------------------------------------
 
 
-@claim("planar-reach", "p = 0 has the highest local task-space entropy at every action norm",
-       "§4.6.1, L771: “the green p = 0 line shows the highest local entropy for all reported action norms”; "
-       "L773: “the peak is at p = 0”",
-       "one-sided Welch t-test of p = 0 above each other stored method (joint, p ≠ 0) at each E‖u‖², local, "
-       "norm scaling mean")
-def power_zero_maximises_local_entropy(data: ClaimData) -> Outcome:
-    local = [r for r in data.entropy if r["scope"] == "local" and r["method"] in ("joint", "jacobian")]
+def _above_all(data: ClaimData, norms: set[float] | None, others) -> Outcome:
+    """p = 0 against every local row ``others(record)`` selects, at each E‖u‖² (of ``norms``, if given)."""
+    local = [r for r in data.entropy if r["scope"] == "local" and r["method"] in ("joint", "jacobian")
+             and (norms is None or r["norm"] in norms)]
     pairs = []
     for norm in sorted({r["norm"] for r in local}):
         p0 = _entropy_side(data, "local", "jacobian", norm, power=0.0)
-        others = [_entropy_side(data, "local", r["method"], norm, power=r["power"]) for r in local
-                  if r["norm"] == norm and r["power"] != 0.0]
-        pairs += [(f"E‖u‖² = {norm:g}", p0, other) for other in others]
+        pairs += [(f"E‖u‖² = {norm:g}", p0, Side.of_entropy(_entropy_name(r), r)) for r in local
+                  if r["norm"] == norm and r["power"] != 0.0 and others(r)]
     return judge_pairs(pairs, nothing="no local entropy rows at norm scaling mean; run `taskexp entropy --power "
-                                      "-2..2 --norm 0.1..2:0.1`")
+                                      "-1,0,1 --norm 0.1..2:0.1`")
+
+
+@claim("planar-reach", "p = 0 has the highest local entropy of joint sampling and p = −1, 0, 1 at every action norm",
+       "§4.6.1, L771: “the green p = 0 line shows the highest local entropy for all reported action norms” (Fig. 4.5)",
+       "one-sided Welch t-test (from each row's mean, 95 % half-width and C configurations) of p = 0 above joint, "
+       "p = −1 and p = 1 at each E‖u‖², local, norm scaling mean")
+def power_zero_maximises_local_entropy(data: ClaimData) -> Outcome:
+    return _above_all(data, None, lambda r: r["method"] == "joint" or r["power"] in (-1.0, 1.0))
+
+
+@claim("planar-reach", "local entropy peaks at p = 0 over the powers measured (E‖u‖² = 0.5)",
+       "§4.6.1, L773: “In accordance with the maximum entropy derivation, the peak is at p = 0” (Fig. 4.6)",
+       "one-sided Welch t-test of p = 0 above every other stored power at E‖u‖² = 0.5, local, norm scaling mean")
+def power_zero_is_the_peak(data: ClaimData) -> Outcome:
+    return _above_all(data, {0.5}, lambda r: r["method"] == "jacobian")
 
 
 @claim("planar-reach", "the Jacobian inverse method (p = −1) has lower local entropy than joint-space sampling",
@@ -279,8 +286,8 @@ def nsr_raises_entropy(data: ClaimData) -> Outcome:
     for scope in ("local", "global"):
         rows = _nsr_rows(data, scope)
         levels = sorted(nsr for nsr in rows if nsr <= 90)
-        pairs += [(scope, Side.of_entropy(_entropy_name(rows[hi]), rows[hi]), Side.of_entropy(_entropy_name(rows[lo]), rows[lo]))
-                  for lo, hi in zip(levels, levels[1:], strict=False)]
+        pairs += [(scope, Side.of_entropy(_entropy_name(rows[hi]), rows[hi]),
+                   Side.of_entropy(_entropy_name(rows[lo]), rows[lo])) for lo, hi in itertools.pairwise(levels)]
         if len(levels) < 2:
             pairs.append((f"{scope}: NSR levels ≤ 90 % stored: {levels or 'none'}", None, None))
     return judge_pairs(pairs)

@@ -83,6 +83,20 @@ def entropy_report(records: list[dict]) -> Report:
                   csv_frame=entropy_frame(records, "csv"))
 
 
+def one_series(records: list[dict]) -> list[dict]:
+    """Per scope, the records of one measurement series: the (C, S, seed) with the most records (then
+    the most configurations). Figures and claims compare methods at the same configurations."""
+    from collections import Counter
+
+    chosen = []
+    for scope in ("local", "global"):
+        series = Counter((r["configs"], r["samples"], r["seed"]) for r in records if r["scope"] == scope)
+        if series:
+            best = max(series, key=lambda key: (series[key], key[0]))
+            chosen += [r for r in records if r["scope"] == scope and (r["configs"], r["samples"], r["seed"]) == best]
+    return chosen
+
+
 def stored_entropy_records(db: Database, env: str | None = None) -> list[dict]:
     """Newest stored entropy row per measurement, with its configuration merged in.
 

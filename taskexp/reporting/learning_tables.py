@@ -23,6 +23,7 @@ is followed by the thesis' value and a verdict (:mod:`taskexp.reporting.verdicts
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -87,9 +88,7 @@ def _column_order(cell: Cell) -> tuple:
     return (cell.nsr is None, cell.method != THESIS_METHOD, cell.method, cell.nsr or 0.0, cell.bias_init or "")
 
 
-def learning_report(selection: Selection, table: str, env: str, mode: str = "stochastic", compare: bool = False,
-                    stat: str = "mean") -> Report:
-    """The report ``table`` (success, performance or action-norm) of the selected runs."""
+def _check_options(table: str, compare: bool, stat: str) -> None:
     if table not in METRICS:
         raise TaskexpError(f"unknown table {table!r}; choose one of: {', '.join(TABLES)}")
     if stat not in STATS:
@@ -98,54 +97,76 @@ def learning_report(selection: Selection, table: str, env: str, mode: str = "sto
         raise TaskexpError("--stat iqm applies to the performance and action-norm tables; a success rate is a mean")
     if stat == "iqm" and compare:
         raise TaskexpError("--compare thesis tests means against the thesis' means; use --stat mean with it")
-    cells = selection.cells
-    tabulated = thesis_cells(env, THESIS_METRIC[table])
-    grid = bool(tabulated)
-    records, rows, csv_rows, verdicts = [], [], [], []
-    displayed: set[tuple[float | None, float | None]] = set()
 
-    def add(cell: Cell, row: dict, csv_row: dict, name: str) -> None:
-        values = selection.values(cell, METRICS[table])
-        text, ours = summarise(table, values, stat)
-        thesis, verdict, thesis_text = _thesis(table, env, cell, values) if compare else (None, NOT_JUDGED, "–")
+
+@dataclass
+class _TableBuilder:
+    """Fills the display rows, CSV rows and JSON records of one learning table, cell by cell."""
+
+    selection: Selection
+    table: str
+    env: str
+    compare: bool
+    stat: str
+    rows: list[dict] = field(default_factory=list)
+    csv_rows: list[dict] = field(default_factory=list)
+    records: list[dict] = field(default_factory=list)
+    verdicts: list[Verdict] = field(default_factory=list)
+    compared: set[tuple[float | None, float | None]] = field(default_factory=set)
+
+    def add_row(self, row: dict, cells: list[tuple[str, Cell]]) -> None:
+        csv_row = dict(row)
+        for name, cell in cells:
+            self._add_cell(cell, row, csv_row, name)
+        self.rows.append(row)
+        self.csv_rows.append(csv_row)
+
+    def _add_cell(self, cell: Cell, row: dict, csv_row: dict, name: str) -> None:
+        values = self.selection.values(cell, METRICS[self.table])
+        text, ours = summarise(self.table, values, self.stat)
+        thesis, verdict, thesis_text = (_thesis(self.table, self.env, cell, values) if self.compare
+                                        else (None, NOT_JUDGED, "–"))
         row[name] = csv_row[name] = text
-        if compare and cell.method == THESIS_METHOD:
+        if self.compare and cell.method == THESIS_METHOD:
             row[f"{name} thesis"] = csv_row[f"{name} thesis"] = thesis_text
             csv_row[f"{name} p"] = verdict.p_value
             csv_row[f"{name} verdict"] = verdict.verdict if thesis is not None else None
             if thesis is not None:
-                verdicts.append(verdict)
-                displayed.add((cell.std, cell.nsr))
+                self.verdicts.append(verdict)
+                self.compared.add((cell.std, cell.nsr))
         if len(values) or thesis is not None:
-            records.append({"table": table, "env": env, "method": cell.variant, "std": cell.std, "nsr": cell.nsr,
-                            "ours": ours, "thesis": thesis, "statistic": verdict.statistic,
-                            "p_value": verdict.p_value, "verdict": verdict.verdict})
+            self.records.append({"table": self.table, "env": self.env, "method": cell.variant, "std": cell.std,
+                                 "nsr": cell.nsr, "ours": ours, "thesis": thesis, "statistic": verdict.statistic,
+                                 "p_value": verdict.p_value, "verdict": verdict.verdict})
 
-    if grid:
+
+def learning_report(selection: Selection, table: str, env: str, mode: str = "stochastic", compare: bool = False,
+                    stat: str = "mean") -> Report:
+    """The report ``table`` (success, performance or action-norm) of the selected runs."""
+    _check_options(table, compare, stat)
+    cells = selection.cells
+    tabulated = thesis_cells(env, THESIS_METRIC[table])
+    build = _TableBuilder(selection, table, env, compare, stat)
+    if tabulated:  # the thesis' grid: Std rows, one column per NSR of its method, then the other methods
         columns = sorted({Cell(c.method, None, c.nsr, c.bias_init) for c in cells}, key=_column_order)
         for std in sorted({c.std for c in cells}, reverse=True):
-            row = {"Std / NSR": f"{std:g}"}
-            csv_row = dict(row)
-            for column in columns:
-                add(Cell(column.method, std, column.nsr, column.bias_init), row, csv_row, column.column)
-            rows.append(row)
-            csv_rows.append(csv_row)
-    else:
+            build.add_row({"Std / NSR": f"{std:g}"},
+                          [(column.column, Cell(column.method, std, column.nsr, column.bias_init))
+                           for column in columns])
+    else:  # one row per method
+        with_nsr = any(c.nsr is not None for c in cells)
         for cell in cells:
             row = {"method": cell.column, "Std": f"{cell.std:g}"}
-            if any(c.nsr is not None for c in cells):
+            if with_nsr:
                 row["NSR %"] = "–" if cell.nsr is None else f"{cell.nsr:g}"
-            csv_row = dict(row)
-            add(cell, row, csv_row, TITLES[table].split(" (")[0])
-            rows.append(row)
-            csv_rows.append(csv_row)
+            build.add_row(row, [(TITLES[table].split(" (")[0], cell)])
     notes = list(selection.notes)
-    if compare:
-        if grid:
-            notes += [LEGEND, summary_line(verdicts, len(tabulated - displayed))]
-        else:
-            notes.append(f"the thesis reports no {table} table for {env}: nothing to compare")
-    return Report(pd.DataFrame(rows), records, table_title(table, env, mode, stat), notes, pd.DataFrame(csv_rows))
+    if compare and tabulated:
+        notes += [LEGEND, summary_line(build.verdicts, len(tabulated - build.compared))]
+    elif compare:
+        notes.append(f"the thesis reports no {table} table for {env}: nothing to compare")
+    return Report(pd.DataFrame(build.rows), build.records, table_title(table, env, mode, stat), notes,
+                  pd.DataFrame(build.csv_rows))
 
 
 def table_title(table: str, env: str, mode: str, stat: str = "mean") -> str:

@@ -10,8 +10,8 @@ kinematic (``robot.step``: action and joint limits, no collisions).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -71,10 +71,10 @@ def plot_nsr_traces(robot: Robot, start: np.ndarray, traces: np.ndarray, nsrs: S
     fig, axes = plt.subplots(1, len(projections), figsize=(5.2 * len(projections), 4.8), squeeze=False)
     arm = _arm_points(robot, start)
     colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, max(len(nsrs), 2)))
-    for ax, (i, j, xlabel, ylabel, subtitle) in zip(axes[0], projections):
+    for ax, (i, j, xlabel, ylabel, subtitle) in zip(axes[0], projections, strict=True):
         if arm is not None:
             ax.plot(arm[:, i], arm[:, j], "-o", color="0.35", lw=2.5, ms=4, zorder=3, label="arm at start")
-        for trace, nsr, colour in zip(traces, nsrs, colours):
+        for trace, nsr, colour in zip(traces, nsrs, colours, strict=False):
             ax.plot(trace[:, i], trace[:, j], "-", color=colour, lw=1.0, alpha=0.9, label=f"NSR {nsr:g} %")
         ax.plot(traces[0, 0, i], traces[0, 0, j], "*", color="tab:red", ms=12, zorder=4, label="start")
         ax.set_xlabel(xlabel)
