@@ -381,7 +381,7 @@ def no_full_success(data: ClaimData) -> Outcome:
     cells = [(c, data.values(c, "success")) for c in data.cells(method="taas")]
     judged = [(c, v) for c, v in cells if v.size >= MIN_SEEDS]
     if not judged:
-        return Outcome(NOT_ENOUGH, _no_runs(data, f"TAAS cells with {MIN_SEEDS} seeds of"))
+        return Outcome(NOT_ENOUGH, f"no TAAS cell of {data.env} has {MIN_SEEDS} seeds ({len(cells)} cells stored)")
     full = [c.label for c, v in judged if v.all()]
     if full:
         return Outcome(REFUTED, f"100 % success in {len(full)} of {len(judged)} cells: {'; '.join(full[:5])}")

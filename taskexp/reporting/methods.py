@@ -14,6 +14,7 @@ the method registry (``taskexp.methods``) once that exists:
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 
@@ -91,6 +92,13 @@ class Selector:
                                             for k, v in self.options)
 
 
+def _finite_number(text: str) -> float | None:
+    with contextlib.suppress(ValueError):
+        number = float(text)
+        return number if math.isfinite(number) else None
+    return None
+
+
 def parse_selector(text: str) -> Selector:
     """Parse ``method[:option=value,...]`` (options: std, nsr, bias_init)."""
     method, _, rest = text.strip().partition(":")
@@ -105,11 +113,8 @@ def parse_selector(text: str) -> Selector:
         if name == "bias_init":
             options.append((name, value))
             continue
-        try:
-            number = float(value)
-        except ValueError:
-            raise TaskexpError(f"malformed selector {text!r}: {name} needs a number, got {value!r}") from None
-        if not math.isfinite(number):
-            raise TaskexpError(f"malformed selector {text!r}: {name} must be finite")
+        number = _finite_number(value)
+        if number is None:
+            raise TaskexpError(f"malformed selector {text!r}: {name} needs a finite number, got {value!r}")
         options.append((name, number))
     return Selector(method, tuple(options))
