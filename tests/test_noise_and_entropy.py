@@ -511,13 +511,13 @@ GOOD = dict(env="planar-reach", method="jacobian", power=1.0, nsr=None, scope="l
     ({"norm_scaling": "median"}, "norm_scaling"), ({"env": "moon"}, None),
 ])
 def test_entropy_spec_rejects_bad_values_where_it_is_built(changes, field):
-    from taskexp.exploration.measure import InvalidEntropySpec
+    from taskexp.errors import ConfigError
 
     with pytest.raises(TaskexpError) as caught:
         EntropySpec(**{**GOOD, **changes})
     assert "\n" not in str(caught.value)
     if field is not None:
-        assert isinstance(caught.value, InvalidEntropySpec) and caught.value.field == field
+        assert isinstance(caught.value, ConfigError) and caught.value.field == field
 
 
 def test_entropy_spec_normalises_options_that_do_not_apply():

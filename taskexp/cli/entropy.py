@@ -13,8 +13,6 @@ from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
-SPEC_FLAGS = {"norm_scaling": "norm-scaling"}
-"""EntropySpec field → flag, where they differ (every other field has the flag of its name)."""
 
 
 @app.callback(invoke_without_command=True)
@@ -66,7 +64,8 @@ def entropy(
     Every row is stored in the results database; identical measurements are reused.
     """
     from taskexp.envs import get_env_spec
-    from taskexp.exploration.measure import InvalidEntropySpec, robot_for_env
+    from taskexp.errors import ConfigError
+    from taskexp.exploration.measure import robot_for_env
     from taskexp.exploration.noise import NORM_SCALINGS
     from taskexp.jobs.entropy import nsr_specs, power_specs, run_entropy
     from taskexp.reporting.entropy_table import entropy_frame
@@ -92,8 +91,8 @@ def entropy(
             norms = parse_values(norm, step) if norm else [0.5]
             specs = power_specs(env, parse_values(power or "-1..2", step), norms, scope, configs, samples, seed,
                                 *global_args, norm_scaling=norm_scaling)
-    except InvalidEntropySpec as exc:  # rejected before a database is created or a progress bar drawn
-        raise TaskexpError(f"--{SPEC_FLAGS.get(exc.field, exc.field)} {exc.problem}") from None
+    except ConfigError as exc:  # rejected before a database is created or a progress bar drawn
+        raise TaskexpError(exc.for_flag()) from None
     database = Database(db)
 
     from rich.progress import Progress

@@ -23,7 +23,7 @@ from typing import Literal
 
 import numpy as np
 
-from taskexp.errors import TaskexpError
+from taskexp.errors import ConfigError
 from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy
 from taskexp.exploration.noise import NORM_SCALINGS, ActionNoise, JointSpaceNoise, NormScaling, TaskSpaceNoise
 from taskexp.robots import Robot
@@ -40,24 +40,14 @@ MAX_ABS_POWER = 20.0
 floor 1e-6 (``2·20·ln 1e6 ≈ 553 < 709``), and the rows would be NaN."""
 
 
-class InvalidEntropySpec(TaskexpError):
-    """An :class:`EntropySpec` field has a bad value. ``field`` names it, ``problem`` says what is wrong,
-    so that the CLI can name its own flag: ``f"--{flag} {problem}"``."""
-
-    def __init__(self, field: str, problem: str):
-        super().__init__(f"{field} {problem}")
-        self.field = field
-        self.problem = problem
-
-
 def _count(name: str, value, minimum: int = 1) -> None:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise InvalidEntropySpec(name, f"must be a whole number of at least {minimum}, got {value}")
+        raise ConfigError(name, f"must be a whole number of at least {minimum}, got {value}")
 
 
 def _finite(name: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise InvalidEntropySpec(name, f"must be a finite number, got {value}")
+        raise ConfigError(name, f"must be a finite number, got {value}")
 
 
 @dataclass(frozen=True)
@@ -101,44 +91,44 @@ class EntropySpec:
 
         get_env_spec(self.env)
         if self.method not in SAMPLING_METHODS:
-            raise InvalidEntropySpec("method", f"must be one of {', '.join(SAMPLING_METHODS)}, got {self.method!r}")
+            raise ConfigError("method", f"must be one of {', '.join(SAMPLING_METHODS)}, got {self.method!r}")
         if self.scope not in SCOPES:
-            raise InvalidEntropySpec("scope", f"must be local or global, got {self.scope!r}")
+            raise ConfigError("scope", f"must be local or global, got {self.scope!r}")
         _finite("norm", self.norm)
         if self.norm <= 0:
-            raise InvalidEntropySpec("norm", f"must be positive, got {self.norm:g}")
+            raise ConfigError("norm", f"must be positive, got {self.norm:g}")
         _count("configs", self.configs)
         _count("samples", self.samples, 2 if self.scope == "local" else 1)
         _count("seed", self.seed, 0)
         if self.seed > MAX_SEED:
-            raise InvalidEntropySpec("seed", f"must lie in [0, {MAX_SEED}], got {self.seed}")
+            raise ConfigError("seed", f"must lie in [0, {MAX_SEED}], got {self.seed}")
         if self.scope == "global":
             _count("horizon", self.horizon)
             _count("bins", self.bins)
         elif self.horizon is not None or self.bins is not None:
-            raise InvalidEntropySpec("horizon", "and bins apply to the global scope only")
+            raise ConfigError("horizon", "and bins apply to the global scope only")
         self._check_method_options()
 
     def _check_method_options(self) -> None:
         if self.method == "joint" and (self.power is not None or self.nsr is not None):
-            raise InvalidEntropySpec("power", "and nsr do not apply to joint-space sampling")
+            raise ConfigError("power", "and nsr do not apply to joint-space sampling")
         if self.method == "jacobian" and self.nsr is not None:
-            raise InvalidEntropySpec("nsr", "applies to taas only, not to a pure Jacobian method")
+            raise ConfigError("nsr", "applies to taas only, not to a pure Jacobian method")
         if self.method == "taas":
             self._check_nsr()
         if self.method != "joint":
             _finite("power", self.power)
             if abs(self.power) > MAX_ABS_POWER:
-                raise InvalidEntropySpec("power", f"must lie in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], "
+                raise ConfigError("power", f"must lie in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], "
                                                   f"got {self.power:g}")
         self._check_norm_scaling()
 
     def _check_nsr(self) -> None:
         if self.nsr is None:
-            raise InvalidEntropySpec("nsr", "is required for taas")
+            raise ConfigError("nsr", "is required for taas")
         _finite("nsr", self.nsr)
         if not 0 <= self.nsr <= 100:
-            raise InvalidEntropySpec("nsr", f"must lie in [0, 100] percent, got {self.nsr:g}")
+            raise ConfigError("nsr", f"must lie in [0, 100] percent, got {self.nsr:g}")
         if self.power is None:
             object.__setattr__(self, "power", 0.0)
 
@@ -148,7 +138,7 @@ class EntropySpec:
         elif self.norm_scaling is None:
             object.__setattr__(self, "norm_scaling", "mean")
         elif self.norm_scaling not in NORM_SCALINGS:
-            raise InvalidEntropySpec("norm_scaling", f"must be one of {', '.join(NORM_SCALINGS)}, "
+            raise ConfigError("norm_scaling", f"must be one of {', '.join(NORM_SCALINGS)}, "
                                                      f"got {self.norm_scaling!r}")
 
     def to_config(self) -> dict:
