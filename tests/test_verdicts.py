@@ -253,3 +253,21 @@ def test_plot_profiles(cli, grid_db):
     assert runs == 9 and thresholds[0] == 0.0
     # Two tasks (Std 1.0 and 0.3), each weighted equally: at τ = 0 every run is above.
     assert profile[0] == 1.0 and np.all(low <= profile + 1e-12) and np.all(profile <= high + 1e-12)
+
+
+def test_shelf_tables_have_one_row_per_method(cli, tmp_path):
+    """No Std grid in the thesis for the shelf: one row per method (and bias initialisation)."""
+    db = Database(str(tmp_path / "shelf.sqlite"))
+    add_runs(db, "tiago-shelf", "ppo", 1.0, None, performance=spread(10.0, 5, 1.0))
+    add_runs(db, "tiago-shelf", "tsb", 1.0, None, performance=spread(150.0, 5, 1.0), bias_init="well-informed")
+    add_runs(db, "tiago-shelf", "tsb", 1.0, None, performance=spread(140.0, 3, 1.0), bias_init="shifted")
+    code, out, err = cli("report", "--table", "performance", "--env", "tiago-shelf", "--compare", "thesis",
+                         "--format", "markdown", "--db", db.url)
+    assert code == 0, err
+    header, _, *rows = cells(out)
+    assert header == ["method", "Std", "average performance"]
+    assert [row[0] for row in rows] == ["PPO", "TSB (shifted)", "TSB (well-informed)"]
+    assert rows[2][2] == "150.0 (± 1.2) [5]"
+    assert "no performance table for tiago-shelf" in out
+    _, out, _ = cli("report", "--table", "success", "--env", "tiago-shelf", "--format", "json", "--db", db.url)
+    assert {r["method"] for r in json.loads(out)} == {"ppo", "tsb:bias_init=well-informed", "tsb:bias_init=shifted"}
