@@ -47,7 +47,8 @@ def test_entropy_json_rows(cli, tmp_db):
     rows = json.loads(out)
     assert isinstance(rows, list) and len(rows) == 1 + 5  # joint + p ∈ {-1, -0.5, 0, 0.5, 1}
     for row in rows:
-        assert set(row) == ROW_KEYS
+        assert set(row) == ROW_KEYS | {"norm_scaling"}
+        assert row["norm_scaling"] == (None if row["method"] == "joint" else "mean")  # the default
         assert row["scope"] == "local" and row["norm"] == 0.5 and row["nsr"] is None
         assert math.isfinite(row["entropy"]) and row["ci95"] > 0 and math.isfinite(row["analytic"])
         # E‖u‖² = 0.5 before clipping; clipping at π barely matters at this norm.
@@ -156,22 +157,37 @@ def test_property_ranges_are_inclusive_arithmetic_progressions(start, length, st
     (["entropy", "--norm", "-1"], "--norm"),
     (["entropy", "--norm", "0"], "--norm"),
     (["entropy", "--power", "0", "--nsr", "50"], "--power"),
-    (["entropy", "--nsr", "120"], "NSR"),
+    (["entropy", "--nsr", "120"], "--nsr"),
     (["entropy", "--scope", "sideways"], "--scope"),
     (["entropy", "--std", "0", "--nsr", "50"], "--std"),
     (["entropy", "--scope", "global", "--horizon", "0"], "--horizon"),
+    (["entropy", "--power", "1e308"], "--power"),
+    (["entropy", "--seed", "-1"], "--seed"),
+    (["entropy", "--seed", "99999999999999999999"], "--seed"),
+    (["entropy", "--norm-scaling", "median"], "--norm-scaling"),
+    (["entropy", "--nsr", "50", "--std", "inf"], "--std"),
+    (["entropy", "--nsr", "50", "--std", "nan"], "--std"),
+    (["entropy", "--norm", "nan"], "finite"),
+    (["entropy", "--scope", "global", "--bins", "0"], "--bins"),
     (["entropy", "--configs", "many"], None),  # click usage error
     (["entropy", "--no-such-option"], None),
     (["no-such-command"], None),
     (["report", "--format", "xml"], "format"),
     (["report", "--table", "nope"], "table"),
     (["plot", "entropy"], "--out"),  # required option missing
+    (["plot", "entropy", "--out", "x.png", "--norm-scaling", "median"], "--norm-scaling"),
+    (["report", "--table", "success", "--env", "planar-reach", "--steps", "0"], "--steps"),
 ])
 def test_cli_errors_are_one_line_with_exit_code_2(cli, tmp_db_path, args, message):
     code, out, err = cli(*args, "--db", str(tmp_db_path)) if args[0] != "no-such-command" else cli(*args)
     assert_one_line_error(code, out, err, message)
     if args[0] == "entropy":  # a rejected command leaves no database behind
         assert not tmp_db_path.exists()
+
+
+@pytest.mark.parametrize("norm", ["nan", "inf", "0"])
+def test_plot_samples_rejects_bad_norms(cli, norm):
+    assert_one_line_error(*cli("plot", "samples", "--out", "x.png", "--norm", norm), "--norm")
 
 
 def test_report_without_a_database(cli, tmp_path):
@@ -242,7 +258,7 @@ def test_round_trip_reuse_and_force(cli, tmp_db):
     stored = _csv_rows(report)
     assert len(stored) == 3
     assert [(r["method"], r["power"]) for r in stored] == [("joint", ""), ("jacobian", "0.0"), ("jacobian", "1.0")]
-    for row, measured in zip(stored, first):
+    for row, measured in zip(stored, first, strict=True):
         assert float(row["entropy"]) == pytest.approx(measured["entropy"], abs=1e-12)
         assert float(row["ci95"]) == pytest.approx(measured["ci95"], abs=1e-12)
         assert row["env"] == "planar-reach" and row["configs"] == "8" and row["samples"] == "10"

@@ -40,7 +40,8 @@ def learning_db(tmp_db):
         curve = [("curve", {"step": step, "mode": "stochastic", "mean_return": ret * step / 1000,
                             "performance": perf * step / 1000}) for step in (0, 500, 1000)]
         db.mark_running(job_id)
-        db.finish_job(job_id, [eval_row("stochastic", ret, perf, norm), eval_row("deterministic", ret + 1, perf + 1, norm / 2),
+        db.finish_job(job_id, [eval_row("stochastic", ret, perf, norm),
+                               eval_row("deterministic", ret + 1, perf + 1, norm / 2),
                                *curve])
     return tmp_db
 
@@ -55,7 +56,8 @@ def cells(text: str) -> list[list[str]]:
 
 
 def test_success_table_in_thesis_format(cli, learning_db):
-    code, out, err = cli("report", "--table", "success", "--env", "planar-reach", "--format", "markdown", "--db", learning_db)
+    code, out, err = cli("report", "--table", "success", "--env", "planar-reach", "--format", "markdown",
+                    "--db", learning_db)
     assert code == 0, err
     header, _, std1, std03 = cells(out)
     assert header == ["Std / NSR", "0 %", "50 %"]
@@ -64,10 +66,12 @@ def test_success_table_in_thesis_format(cli, learning_db):
 
 
 def test_performance_and_action_norm_cells_are_mean_and_t_interval(cli, learning_db):
-    _, out, _ = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown", "--db", learning_db)
+    _, out, _ = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown",
+                    "--db", learning_db)
     values = [80.0, 20.0, 90.0]
     assert cells(out)[2][1] == f"{np.mean(values):.1f} (± {t_interval(values):.1f}) [3]"
-    _, out, _ = cli("report", "--table", "action-norm", "--env", "planar-reach", "--format", "markdown", "--db", learning_db)
+    _, out, _ = cli("report", "--table", "action-norm", "--env", "planar-reach", "--format", "markdown",
+                    "--db", learning_db)
     norms = [0.90, 0.95, 0.85]
     assert cells(out)[2][2] == f"{np.mean(norms):.2f} (± {t_interval(norms):.2f}) [3]"
 
@@ -79,15 +83,16 @@ def test_deterministic_evaluation_is_selectable(cli, learning_db):
 
 
 def test_compare_thesis_puts_the_thesis_value_beside_ours(cli, learning_db):
-    code, out, _ = cli("report", "--table", "success", "--env", "planar-reach", "--format", "markdown",
+    _code, out, _ = cli("report", "--table", "success", "--env", "planar-reach", "--format", "markdown",
                        "--compare", "thesis", "--db", learning_db)
     header, _, std1, std03 = cells(out)
     assert header == ["Std / NSR", "0 %", "0 % thesis", "50 %", "50 % thesis"]
-    assert std1 == ["1", "67 % [3]", "92 %", "100 % [3]", "100 %"]  # Table A.2
-    assert std03 == ["0.3", "0 % [2]", "64 %", "–", "80 %"]
+    assert std1 == ["1", "67 % [3]", "92 % ·", "100 % [3]", "100 % ·"]  # Table A.2; 3 seeds: not judged
+    assert std03 == ["0.3", "0 % [2]", "64 % ·", "–", "80 % ·"]
+    assert "0 of 0 cells agree at α = 0.05 (4 cells with fewer than 5 seeds of ours not judged)" in out
     _, out, _ = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown",
                     "--compare", "thesis", "--db", learning_db)
-    assert cells(out)[2][2] == "82.8 (± 10.4)"  # Table A.1
+    assert cells(out)[2][2] == "82.8 (± 10.4) ·"  # Table A.1
 
 
 @pytest.mark.parametrize("fmt", ["terminal", "latex", "csv"])
@@ -103,9 +108,10 @@ def test_report_errors_are_one_line(cli, learning_db, tmp_path):
                  ["--table", "speed", "--env", "planar-reach"],
                  ["--table", "success", "--env", "planar-reach", "--compare", "paper"],
                  ["--table", "success", "--env", "planar-reach", "--eval", "greedy"]):
-        code, out, err = cli("report", *argv, "--db", learning_db)
+        code, _out, err = cli("report", *argv, "--db", learning_db)
         assert code == 2 and err.startswith("error:") and len(err.strip().splitlines()) == 1, (argv, err)
-    code, _, err = cli("report", "--table", "success", "--env", "planar-reach", "--db", str(tmp_path / "missing.sqlite"))
+    code, _, err = cli("report", "--table", "success", "--env", "planar-reach",
+                       "--db", str(tmp_path / "missing.sqlite"))
     assert code == 2 and "no database" in err
 
 
@@ -143,9 +149,10 @@ def test_jobs_lists_statuses_and_failures(cli, learning_db):
 
 
 def test_plot_curves_writes_a_png(cli, learning_db):
-    code, out, err = cli("plot", "curves", "--env", "planar-reach", "--out", "curves.png", "--db", learning_db)
+    code, _out, err = cli("plot", "curves", "--env", "planar-reach", "--out", "curves.png", "--db", learning_db)
     assert code == 0, err
     with open("curves.png", "rb") as handle:
         assert handle.read(8) == b"\x89PNG\r\n\x1a\n"
-    code, _, err = cli("plot", "curves", "--env", "planar-reach", "--nsr", "90", "--out", "none.png", "--db", learning_db)
+    code, _, err = cli("plot", "curves", "--env", "planar-reach", "--nsr", "90", "--out", "none.png",
+                       "--db", learning_db)
     assert code == 2 and "no learning curves" in err

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from taskexp.errors import TaskexpError
-from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy, mean_and_ci95
+from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy
 from taskexp.exploration.measure import EntropySpec, measure, measure_local
 from taskexp.exploration.noise import JointSpaceNoise, TaskSpaceNoise, nsr_standard_deviations
 from taskexp.robots import load
@@ -63,7 +63,7 @@ def test_gaussian_entropy_matches_scipy(d):
     covariances = np.stack([random_spd(d, rng) for _ in range(4)])
     got = gaussian_entropy(covariances)
     assert got.shape == (4,)
-    for value, cov in zip(got, covariances):
+    for value, cov in zip(got, covariances, strict=True):
         assert value == pytest.approx(scipy.stats.multivariate_normal(np.zeros(d), cov).entropy(), abs=1e-10)
 
 
@@ -134,23 +134,6 @@ def test_histogram_entropy_two_equal_cells_batched_and_outside_points():
     np.testing.assert_allclose(got, [math.log(2), 0.0, 0.0], atol=1e-12)
 
 
-# --- confidence interval ------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("count", [2, 5, 100])
-def test_mean_and_ci95_matches_student_t(count):
-    values = np.random.default_rng(count).normal(3.0, 2.0, size=count)
-    mean, half = mean_and_ci95(values)
-    low, high = scipy.stats.t.interval(0.95, count - 1, loc=values.mean(), scale=scipy.stats.sem(values))
-    assert mean == pytest.approx(values.mean())
-    assert half == pytest.approx((high - low) / 2, rel=1e-10)
-
-
-def test_mean_and_ci95_of_a_single_value_has_no_interval():
-    mean, half = mean_and_ci95(np.array([1.5]))
-    assert mean == 1.5 and math.isnan(half)
-
-
 # --- noise models: covariance and E‖u‖² ---------------------------------------------------
 
 
@@ -180,7 +163,7 @@ def test_task_space_noise_covariance_and_norm_for_every_power(p):
     np.testing.assert_allclose(noise.mean_squared_norm(jacobians), norm, rtol=1e-12)
     count = 100_000
     u = noise.sample(jacobians, np.random.default_rng(1), count)
-    for batch, cov in zip(u, expected):
+    for batch, cov in zip(u, expected, strict=True):
         np.testing.assert_array_less(np.abs(batch.T @ batch / count - cov), sample_covariance_tolerance(cov, count))
         # Var‖u‖² = 2 Tr Σ² for a zero-mean Gaussian.
         sd = math.sqrt(2 * np.trace(cov @ cov) / count)
@@ -195,14 +178,14 @@ def test_null_space_reduction_keeps_the_mean_squared_norm(nsr):
     noise = TaskSpaceNoise.null_space_reduction(n, m, std_old, nsr)
     sigma_0 = (1 - nsr / 100) * std_old
     sigma_v = math.sqrt(n / m * std_old**2 - (n - m) / m * sigma_0**2)
-    for jacobian, cov in zip(jacobians, noise.covariance(jacobians)):
+    for jacobian, cov in zip(jacobians, noise.covariance(jacobians), strict=True):
         task_projector = np.linalg.pinv(jacobian) @ jacobian
         expected = sigma_v**2 * task_projector + sigma_0**2 * (np.eye(n) - task_projector)
         np.testing.assert_allclose(cov, expected, atol=1e-10)
     np.testing.assert_allclose(noise.mean_squared_norm(jacobians), n * std_old**2, rtol=1e-12)
     count = 100_000
     u = noise.sample(jacobians, np.random.default_rng(2), count)
-    for batch, cov in zip(u, noise.covariance(jacobians)):
+    for batch, cov in zip(u, noise.covariance(jacobians), strict=True):
         np.testing.assert_array_less(np.abs(batch.T @ batch / count - cov), sample_covariance_tolerance(cov, count))
         sd = math.sqrt(2 * np.trace(cov @ cov) / count)
         assert np.mean(np.sum(batch**2, -1)) == pytest.approx(n * std_old**2, abs=Z * sd)
@@ -211,7 +194,7 @@ def test_null_space_reduction_keeps_the_mean_squared_norm(nsr):
 def test_full_null_space_reduction_has_no_null_space_component():
     jacobians = planar_jacobians(4, seed=3)
     u = TaskSpaceNoise.null_space_reduction(4, 2, 1.0, 100.0).sample(jacobians, np.random.default_rng(3), 1000)
-    for jacobian, batch in zip(jacobians, u):
+    for jacobian, batch in zip(jacobians, u, strict=True):
         null_projector = np.eye(4) - np.linalg.pinv(jacobian) @ jacobian
         assert np.abs(batch @ null_projector).max() < 1e-12 * max(1.0, np.abs(batch).max())
     # ... while 0 % NSR does move in the null space.
@@ -243,7 +226,7 @@ def test_power_zero_widens_task_covariance_by_n_over_m():
     np.testing.assert_allclose(task_cov(nsr100), n / m * joint, atol=1e-10)
     count = 100_000
     u = nsr100.sample(jacobians, np.random.default_rng(5), count)
-    for jacobian, batch, cov in zip(jacobians, u, n / m * joint):
+    for jacobian, batch, cov in zip(jacobians, u, n / m * joint, strict=True):
         v = batch @ jacobian.T
         np.testing.assert_array_less(np.abs(v.T @ v / count - cov), sample_covariance_tolerance(cov, count))
 
@@ -274,7 +257,7 @@ def test_property_linearised_entropy_is_maximal_at_power_zero(jacobian, norm):
     grid = np.round(np.linspace(-2, 2, 17), 12)
     values = np.array([entropy(TaskSpaceNoise.for_mean_squared_norm(jacobian, p, norm)) for p in grid])
     at_zero = values[grid == 0][0]
-    assert np.all(values <= at_zero + 1e-9), dict(zip(grid, values))
+    assert np.all(values <= at_zero + 1e-9), dict(zip(grid, values, strict=True))
     joint = entropy(JointSpaceNoise.for_mean_squared_norm(norm, n))
     assert at_zero - joint == pytest.approx(m / 2 * math.log(n / m), abs=1e-9)
     # Direct closed form: ½ log det(2πe E/m J Jᵀ).
@@ -299,18 +282,21 @@ def test_power_minus_one_and_one_are_symmetric_for_planar_tasks():
 # --- Monte-Carlo local estimator -----------------------------------------------------------
 
 
-@pytest.mark.parametrize("method,power,nsr", [("joint", None, None), ("jacobian", -2.0, None),
-                                              ("jacobian", -1.0, None), ("jacobian", 0.0, None),
-                                              ("jacobian", 1.0, None), ("jacobian", 2.0, None),
-                                              ("taas", 0.0, 90.0)])
-def test_local_estimator_converges_to_the_closed_form_for_small_steps(method, power, nsr):
+@pytest.mark.parametrize("method,power,nsr,scaling", [
+    ("joint", None, None, None), ("jacobian", -2.0, None, "per-config"), ("jacobian", -1.0, None, "per-config"),
+    ("jacobian", 0.0, None, "per-config"), ("jacobian", 1.0, None, "per-config"), ("jacobian", 2.0, None, "per-config"),
+    ("jacobian", -1.0, None, "mean"), ("jacobian", 1.0, None, "mean"), ("taas", 0.0, 90.0, None)])
+def test_local_estimator_converges_to_the_closed_form_for_small_steps(method, power, nsr, scaling):
     """With Δt = 1e-5 the step is linear and unclipped, so per configuration the fitted
     entropy estimates ½ log det(2πe Δt² J Σ_u Jᵀ): sd ≈ √(m/2S) per configuration,
-    bias ≈ −m(m+1)/(4S); over C configurations the mean is within Z·√(m/2SC) + bias."""
+    bias ≈ −m(m+1)/(4S); over C configurations the mean is within Z·√(m/2SC) + bias.
+    Under ``mean`` scaling Σ_u = σ_v² J_p† J_p†ᵀ with one σ_v² = E‖u‖² / mean_c Σ s_i^{2p}(c)."""
     arm = PlanarArm(control_dt=1e-5)
     configs, samples = 40, 2000
-    spec = EntropySpec("planar-reach", method, power, nsr, "local", 0.5, configs, samples, seed=3)
+    spec = EntropySpec("planar-reach", method, power, nsr, "local", 0.5, configs, samples, seed=3, norm_scaling=scaling)
+    assert spec.norm_scaling == scaling
     row = measure_local(spec, arm)
+    # E‖u‖² = 0.5 at every configuration, or on average over them: the RMS over all samples is √0.5 either way.
     assert row.rms_action_norm == pytest.approx(math.sqrt(0.5), rel=0.05)
     assert abs(row.entropy - row.analytic) <= row.ci95  # as reported: within the row's own CI
     tolerance = Z * math.sqrt(2 / (2 * samples * configs)) + 2 * 3 / (4 * samples)
@@ -320,15 +306,18 @@ def test_local_estimator_converges_to_the_closed_form_for_small_steps(method, po
     jac = arm.jacobian(q)
     if method == "joint":
         cov_u = np.broadcast_to(0.5 / 4 * np.eye(4), (configs, 4, 4))
-    elif method == "jacobian":
+    elif scaling == "per-config":
         cov_u = np.stack([expected_task_noise_covariance(j, power, 0.5) for j in jac])
+    elif scaling == "mean":
+        shapes = np.stack([j.T @ spd_power(j @ j.T, power - 1) @ j for j in jac])  # J_p† J_p†ᵀ
+        cov_u = 0.5 / np.trace(shapes, axis1=1, axis2=2).mean() * shapes
     else:
         s0 = (1 - nsr / 100) * math.sqrt(0.5 / 4)
         sv2 = 2 * 0.5 / 4 - s0**2
         tp = np.stack([np.linalg.pinv(j) @ j for j in jac])
         cov_u = sv2 * tp + s0**2 * (np.eye(4) - tp)
     closed = np.mean([0.5 * (2 * math.log(2 * math.pi * math.e) + np.linalg.slogdet(1e-10 * j @ c @ j.T)[1])
-                      for j, c in zip(jac, cov_u)])
+                      for j, c in zip(jac, cov_u, strict=True)])
     assert row.analytic == pytest.approx(closed, abs=1e-8)
 
 
@@ -431,4 +420,130 @@ def test_planar_joint_positions_end_at_the_forward_kinematics(rng):
     assert points.shape == (5, 4, 2)
     np.testing.assert_allclose(points[:, 0], 0.0)
     np.testing.assert_allclose(points[:, -1], arm.fk(q), atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=1), axis=-1), np.broadcast_to([1.0, 0.5, 2.0], (5, 3)))
+    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=1), axis=-1),
+                               np.broadcast_to([1.0, 0.5, 2.0], (5, 3)))
+
+
+# --- norm scaling of the Jacobian methods (thesis §4.6.1) ---------------------------------------
+
+
+def test_task_std_for_norm_meets_the_norm_per_configuration_or_on_average():
+    from taskexp.exploration.noise import task_std_for_norm
+
+    jac = planar_jacobians(50, seed=4)
+    for p in (-1.0, 1.0, 2.0):
+        per_config = task_std_for_norm(jac, p, 0.5, "per-config")
+        mean = task_std_for_norm(jac, p, 0.5, "mean")
+        norms = TaskSpaceNoise(p, per_config).mean_squared_norm(jac)
+        np.testing.assert_allclose(norms, 0.5, rtol=1e-10)  # exact at every configuration
+        norms = TaskSpaceNoise(p, mean).mean_squared_norm(jac)
+        assert isinstance(mean, float) and norms.mean() == pytest.approx(0.5, rel=1e-10)  # exact on average
+        assert norms.std() > 0.01  # ... and not at every configuration
+    # p = 0: Σ s_i^0 = m for every Jacobian, so both readings coincide (eq. 4.4).
+    np.testing.assert_allclose(task_std_for_norm(jac, 0.0, 0.5, "per-config"), task_std_for_norm(jac, 0.0, 0.5, "mean"))
+    with pytest.raises(TaskexpError):
+        task_std_for_norm(jac, 1.0, 0.5, "median")
+
+
+@pytest.fixture(scope="module")
+def thesis_reading(planar):
+    """Local rows at E‖u‖² = 0.5, 1, 2 with the default (mean) scaling; C = 2000 configurations × 100 samples,
+    seed 0 (the margins below are checked at this seed; see docs/entropy.md for five seeds)."""
+    return {norm: {name: measure(EntropySpec("planar-reach", method, power, None, "local", norm, 2000, 100, 0), planar)
+                   for name, (method, power) in {"joint": ("joint", None), "p-1": ("jacobian", -1.0),
+                                                 "p0": ("jacobian", 0.0), "p1": ("jacobian", 1.0)}.items()}
+            for norm in (0.5, 1.0, 2.0)}
+
+
+@pytest.mark.parametrize("norm", [0.5, 1.0, 2.0])
+def test_mean_scaling_gives_the_thesis_orderings(thesis_reading, norm):
+    """§4.6.1: p = −1 "performs slightly worse than joint exploration" and p = 0 "shows the highest local
+    entropy for all reported action norms" (here: above p = 1). Margin: the two 95 % intervals do not
+    overlap (difference > sum of half-widths, so each difference is significant at well below 5 %); at
+    seed 0 the differences are 0.12–0.16 nats (joint − p(−1), half-widths 0.025) and 0.15–0.37 nats
+    (p0 − p1, half-widths ≈ 0.075)."""
+    rows = thesis_reading[norm]
+    assert rows["joint"].entropy - rows["p-1"].entropy > rows["joint"].ci95 + rows["p-1"].ci95
+    assert rows["p0"].entropy - rows["p1"].entropy > rows["p0"].ci95 + rows["p1"].ci95
+
+
+def test_per_config_scaling_reverses_the_inverse_ordering(planar):
+    """The other reading: with E‖u‖² exact at every configuration, p = −1 is above joint sampling
+    (Fig. 4.5 would contradict the thesis' text); p = 0 is unchanged."""
+    def at(method, power, scaling):
+        return measure(EntropySpec("planar-reach", method, power, None, "local", 2.0, 400, 100, 0,
+                                   norm_scaling=scaling), planar)
+
+    joint, inverse = at("joint", None, None), at("jacobian", -1.0, "per-config")
+    assert inverse.entropy - joint.entropy > 0
+    assert at("jacobian", 0.0, "per-config").entropy == at("jacobian", 0.0, "mean").entropy
+
+
+def test_global_mean_scaling_fixes_one_task_std(planar):
+    from taskexp.exploration.measure import make_noise
+
+    spec = EntropySpec("planar-reach", "jacobian", -1.0, None, "global", 0.5, 10, 2, 0, 5, 400)
+    starts = planar.jacobian(planar.sample_configurations(np.random.default_rng(0), 10))
+    later = planar.jacobian(planar.sample_configurations(np.random.default_rng(1), 10))
+    assert make_noise(spec, planar, later, starts).task_std == make_noise(spec, planar, starts, starts).task_std
+    per_config = EntropySpec("planar-reach", "jacobian", -1.0, None, "global", 0.5, 10, 2, 0, 5, 400,
+                             norm_scaling="per-config")
+    assert np.shape(make_noise(per_config, planar, later, starts).task_std) == (10,)
+    assert 0 < measure(spec, planar).entropy <= math.log(400)
+
+
+# --- EntropySpec validation -----------------------------------------------------------------------
+
+
+GOOD = dict(env="planar-reach", method="jacobian", power=1.0, nsr=None, scope="local", norm=0.5, configs=10,
+            samples=10, seed=0)
+
+
+@pytest.mark.parametrize("changes,field", [
+    ({"norm": float("nan")}, "norm"), ({"norm": float("inf")}, "norm"), ({"norm": 0.0}, "norm"),
+    ({"norm": -1.0}, "norm"), ({"configs": 0}, "configs"), ({"configs": 2.5}, "configs"),
+    ({"configs": True}, "configs"), ({"samples": 1}, "samples"), ({"seed": -1}, "seed"), ({"seed": 2**32}, "seed"),
+    ({"seed": 99999999999999999999}, "seed"), ({"scope": "sideways"}, "scope"), ({"method": "random"}, "method"),
+    ({"power": float("nan")}, "power"), ({"power": 1e308}, "power"), ({"power": None}, "power"),
+    ({"nsr": 50.0}, "nsr"), ({"method": "joint"}, "power"), ({"method": "taas", "nsr": None}, "nsr"),
+    ({"method": "taas", "nsr": 120.0}, "nsr"), ({"method": "taas", "nsr": float("nan")}, "nsr"),
+    ({"horizon": 10}, "horizon"), ({"scope": "global"}, "horizon"), ({"scope": "global", "horizon": 10}, "bins"),
+    ({"norm_scaling": "median"}, "norm_scaling"), ({"env": "moon"}, None),
+])
+def test_entropy_spec_rejects_bad_values_where_it_is_built(changes, field):
+    from taskexp.errors import ConfigError
+
+    with pytest.raises(TaskexpError) as caught:
+        EntropySpec(**{**GOOD, **changes})
+    assert "\n" not in str(caught.value)
+    if field is not None:
+        assert isinstance(caught.value, ConfigError) and caught.value.field == field
+
+
+def test_entropy_spec_normalises_options_that_do_not_apply():
+    assert EntropySpec(**GOOD).norm_scaling == "mean"  # the default of a Jacobian method
+    joint = EntropySpec(**{**GOOD, "method": "joint", "power": None, "norm_scaling": "per-config"})
+    assert joint.norm_scaling is None and "norm_scaling" not in joint.to_config()  # keys of older rows kept
+    taas = EntropySpec(**{**GOOD, "method": "taas", "power": None, "nsr": 90.0})
+    assert taas.power == 0.0 and taas.norm_scaling is None
+    assert EntropySpec(**GOOD).to_config()["norm_scaling"] == "mean"
+
+
+def test_stored_rows_without_the_option_are_per_config():
+    from taskexp.exploration.measure import stored_norm_scaling
+
+    assert stored_norm_scaling({"method": "jacobian", "power": 1.0}) == "per-config"
+    assert stored_norm_scaling({"method": "jacobian", "norm_scaling": "mean"}) == "mean"
+    assert stored_norm_scaling({"method": "joint"}) is None
+
+
+def test_run_entropy_builds_each_robot_once(monkeypatch, tmp_db):
+    import taskexp.jobs.entropy as jobs
+    from taskexp.storage import Database
+
+    built = []
+    real = jobs.robot_for_env
+    monkeypatch.setattr(jobs, "robot_for_env", lambda env: built.append(env) or real(env))
+    specs = jobs.power_specs("planar-reach", [0.0, 1.0], [0.5, 1.0], "local", 5, 5, 0)
+    results = jobs.run_entropy(Database(tmp_db), specs)
+    assert len(results) == 6 and built == ["planar-reach"]

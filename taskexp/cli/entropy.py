@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict
-from typing import Optional
 
 import typer
 
@@ -15,30 +14,60 @@ from taskexp.errors import TaskexpError
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 
+
 @app.callback(invoke_without_command=True)
 def entropy(
-    env: str = typer.Option("planar-reach", help="Environment whose robot is measured (planar-reach, tiago-reach, tiago-shelf)."),
-    power: Optional[str] = typer.Option(None, help="Jacobian powers p: a..b, a..b:step or a comma list (default: -1..2). The joint-space baseline is always added.", show_default=False),
+    env: str = typer.Option("planar-reach", help=(
+        "Environment whose robot is measured (planar-reach, tiago-reach, tiago-shelf)."
+        )),
+    power: str | None = typer.Option(None, help=(
+        "Jacobian powers p: a..b, a..b:step or a comma list (default: -1..2). The joint-space baseline is always added."
+        ), show_default=False),
     step: float = typer.Option(0.5, help="Step for a..b ranges without :step."),
-    norm: Optional[str] = typer.Option(None, help="Mean squared action norm E‖u‖² (value, list or range) (default: 0.5 with --power; n·std² with --nsr).", show_default=False),
-    nsr: Optional[str] = typer.Option(None, help="Measure TAAS (p = 0) at these Null Space Reductions in percent, e.g. 0,50,90,99.9,100 (Fig. 4.8).", show_default=False),
-    std: float = typer.Option(1.0, help="Baseline joint std σ_old for --nsr (thesis: 1.0); sets E‖u‖² = n·σ_old² unless --norm is given."),
-    scope: str = typer.Option("local", help="local: one step from each configuration; global: random-policy rollouts with a histogram estimate."),
+    norm: str | None = typer.Option(None, help=(
+        "Mean squared action norm E‖u‖² (value, list or range) (default: 0.5 with --power; n·std² with --nsr)."
+        ), show_default=False),
+    nsr: str | None = typer.Option(None, help=(
+        "Measure TAAS (p = 0) at these Null Space Reductions in percent, e.g. 0,50,90,99.9,100 (Fig. 4.8)."
+        ), show_default=False),
+    std: float = typer.Option(1.0, help=(
+        "Baseline joint std σ_old for --nsr (thesis: 1.0); sets E‖u‖² = n·σ_old² unless --norm is given."
+        )),
+    scope: str = typer.Option("local", help=(
+        "local: one step from each configuration; global: random-policy rollouts with a histogram estimate."
+        )),
     configs: int = typer.Option(100, help="Random joint configurations (local) or start configurations (global)."),
-    samples: Optional[int] = typer.Option(None, help="Actions per configuration (local, default 100) or trajectories per start (global, default 3).", show_default=False),
-    horizon: Optional[int] = typer.Option(None, help="Steps per trajectory for --scope global (default: the env's horizon).", show_default=False),
-    bins: int = typer.Option(400, help="Histogram cells over the workspace for --scope global (400 → 20×20 in the plane)."),
-    seed: int = typer.Option(0, help="Seed of configurations and noise (same seed → same configurations for every method)."),
-    db: Optional[str] = DbOption,
+    samples: int | None = typer.Option(None, help=(
+        "Actions per configuration (local, default 100) or trajectories per start (global, default 3)."
+        ), show_default=False),
+    horizon: int | None = typer.Option(None, help=(
+        "Steps per trajectory for --scope global (default: the env's horizon)."
+        ), show_default=False),
+    bins: int = typer.Option(400, help=(
+        "Histogram cells over the workspace for --scope global (400 → 20×20 in the plane)."
+        )),
+    seed: int = typer.Option(0, help=(
+        "Seed of configurations and noise (same seed → same configurations for every method)."
+        )),
+    norm_scaling: str = typer.Option("mean", "--norm-scaling", help=(
+        "How a Jacobian method's σ_v meets E‖u‖²: mean (one σ_v per method, E‖u‖² exact on average over the "
+        "configurations: the thesis' reading) or per-config (exact at every configuration)."
+        )),
+    db: str | None = DbOption,
     json_output: bool = typer.Option(False, "--json", help="Print a JSON list of rows instead of the table."),
-    force: bool = typer.Option(False, "--force", help="Measure again even if an identical measurement is stored (the old one is kept)."),
+    force: bool = typer.Option(False, "--force", help=(
+        "Measure again even if an identical measurement is stored (the old one is kept)."
+        )),
 ) -> None:
     """Measure task-space entropy of joint-space noise, Jacobian methods of power p, or TAAS with NSR.
 
     Every row is stored in the results database; identical measurements are reused.
     """
     from taskexp.envs import get_env_spec
-    from taskexp.exploration.runner import nsr_specs, power_specs, robot_for_env, run_entropy, validate
+    from taskexp.errors import ConfigError
+    from taskexp.exploration.measure import robot_for_env
+    from taskexp.exploration.noise import NORM_SCALINGS
+    from taskexp.jobs.entropy import nsr_specs, power_specs, run_entropy
     from taskexp.reporting.entropy_table import entropy_frame
     from taskexp.reporting.render import render
     from taskexp.storage import Database
@@ -46,22 +75,24 @@ def entropy(
     env_spec = get_env_spec(env)
     if power is not None and nsr is not None:
         raise TaskexpError("give either --power or --nsr, not both")
-    if scope not in ("local", "global"):
-        raise TaskexpError(f"--scope must be local or global, got {scope!r}")
-    if std <= 0:
-        raise TaskexpError(f"--std must be positive, got {std:g}")
-    samples = samples if samples is not None else (100 if scope == "local" else 3)
+    if norm_scaling not in NORM_SCALINGS:
+        raise TaskexpError(f"--norm-scaling must be one of {', '.join(NORM_SCALINGS)}, got {norm_scaling!r}")
+    if not (std > 0 and std < float("inf")):
+        raise TaskexpError(f"--std must be a finite positive number, got {std:g}")
+    if samples is None:
+        samples = 100 if scope == "local" else 3
     global_args = (env_spec.horizon if horizon is None else horizon, bins) if scope == "global" else (None, None)
     robot = robot_for_env(env)
-    if nsr is not None:
-        norms = parse_values(norm, step) if norm else [robot.n * std**2]
-        specs = nsr_specs(env, parse_values(nsr, step), norms, scope, configs, samples, seed, *global_args)
-    else:
-        norms = parse_values(norm, step) if norm else [0.5]
-        specs = power_specs(env, parse_values(power or "-1..2", step), norms, scope, configs, samples, seed,
-                            *global_args)
-    for spec in specs:  # reject bad counts/norms before a database is created or a progress bar drawn
-        validate(spec)
+    try:
+        if nsr is not None:
+            norms = parse_values(norm, step) if norm else [robot.n * std**2]
+            specs = nsr_specs(env, parse_values(nsr, step), norms, scope, configs, samples, seed, *global_args)
+        else:
+            norms = parse_values(norm, step) if norm else [0.5]
+            specs = power_specs(env, parse_values(power or "-1..2", step), norms, scope, configs, samples, seed,
+                                *global_args, norm_scaling=norm_scaling)
+    except ConfigError as exc:  # rejected before a database is created or a progress bar drawn
+        raise TaskexpError(exc.for_flag()) from None
     database = Database(db)
 
     from rich.progress import Progress
@@ -71,9 +102,11 @@ def entropy(
         results = run_entropy(database, specs, force=force, on_row=lambda *_: progress.advance(task))
     reused = sum(r for _, _, r in results)
     if json_output:
-        typer.echo(json.dumps([row.to_dict() for _, row, _ in results], indent=2))
+        typer.echo(json.dumps([{**row.to_dict(), "norm_scaling": spec.norm_scaling} for spec, row, _ in results],
+                              indent=2))
     else:
-        records = [{**row.to_dict(), **{k: asdict(spec)[k] for k in ("env", "configs", "samples", "seed")}}
+        records = [{**row.to_dict(), **{k: asdict(spec)[k] for k in ("env", "configs", "samples", "seed",
+                                                                     "norm_scaling")}}
                    for spec, row, _ in results]
         typer.echo(render(entropy_frame(records, "terminal"), "terminal",
                           title=f"Task-space entropy (nats), {env}, {scope}"), nl=False)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Optional
-
 import typer
 
 from taskexp.cli.common import DbOption, EnvOption
@@ -12,13 +10,27 @@ from taskexp.errors import TaskexpError
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Draw figures from the results database.")
 
 OutOption = typer.Option(..., "--out", help="Output image file (PNG, PDF or SVG).")
+NormScalingOption = typer.Option("mean", "--norm-scaling", help=(
+    "Jacobian methods measured with this norm scaling: mean (one σ_v per method, E‖u‖² exact on average over "
+    "configurations; the thesis' reading) or per-config."
+    ))
 
 
-def _records(db: str | None, env: str) -> list[dict]:
-    from taskexp.reporting.entropy_table import stored_entropy_records
+def _norm_scaling(value: str) -> str:
+    from taskexp.exploration.noise import NORM_SCALINGS
+
+    if value not in NORM_SCALINGS:
+        raise TaskexpError(f"--norm-scaling must be one of {', '.join(NORM_SCALINGS)}, got {value!r}")
+    return value
+
+
+def _records(db: str | None, env: str, norm_scaling: str | None = None) -> list[dict]:
+    """Stored entropy rows of ``env`` (at ``norm_scaling``, or with none), one series of configurations per scope."""
+    from taskexp.reporting.entropy_table import one_series, stored_entropy_records
     from taskexp.storage import Database
 
-    return stored_entropy_records(Database(db, create=False), env)
+    records = stored_entropy_records(Database(db, create=False), env)
+    return one_series([r for r in records if norm_scaling is None or r["norm_scaling"] in (None, norm_scaling)])
 
 
 @app.command("entropy")
@@ -26,12 +38,15 @@ def entropy(
     out: str = OutOption,
     env: str = EnvOption,
     norm: float = typer.Option(0.5, help="Mean squared action norm of the curve."),
-    db: Optional[str] = DbOption,
+    norm_scaling: str = NormScalingOption,
+    db: str | None = DbOption,
 ) -> None:
     """Local entropy against the Jacobian power p (thesis Fig. 4.6)."""
     from taskexp.reporting.plots import plot_entropy_vs_power
 
-    plot_entropy_vs_power(_records(db, env), out, norm, title=f"{env}: local entropy vs. power (E‖u‖² = {norm:g})")
+    norm_scaling = _norm_scaling(norm_scaling)
+    plot_entropy_vs_power(_records(db, env, norm_scaling), out, norm, norm_scaling=norm_scaling,
+                          title=f"{env}: local entropy vs. power (E‖u‖² = {norm:g}, {norm_scaling} scaling)")
     typer.echo(f"wrote {out}")
 
 
@@ -39,12 +54,15 @@ def entropy(
 def norm_curve(
     out: str = OutOption,
     env: str = EnvOption,
-    db: Optional[str] = DbOption,
+    norm_scaling: str = NormScalingOption,
+    db: str | None = DbOption,
 ) -> None:
     """Local entropy against the RMS action norm, one line per method (thesis Fig. 4.5)."""
     from taskexp.reporting.plots import plot_entropy_vs_norm
 
-    plot_entropy_vs_norm(_records(db, env), out, title=f"{env}: local entropy vs. action norm")
+    norm_scaling = _norm_scaling(norm_scaling)
+    plot_entropy_vs_norm(_records(db, env, norm_scaling), out, norm_scaling=norm_scaling,
+                         title=f"{env}: local entropy vs. action norm ({norm_scaling} scaling)")
     typer.echo(f"wrote {out}")
 
 
@@ -52,7 +70,7 @@ def norm_curve(
 def nsr_curve(
     out: str = OutOption,
     env: str = EnvOption,
-    db: Optional[str] = DbOption,
+    db: str | None = DbOption,
 ) -> None:
     """Local and global entropy against Null Space Reduction (thesis Fig. 4.8)."""
     from taskexp.reporting.plots import plot_entropy_vs_nsr
@@ -65,31 +83,84 @@ def nsr_curve(
 def curves(
     out: str = OutOption,
     env: str = EnvOption,
-    std: Optional[str] = typer.Option(None, help="Only these initial Stds (list or range).", show_default=False),
-    nsr: Optional[str] = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
-    method: Optional[str] = typer.Option(None, help="Only runs of this method (taas or ppo).", show_default=False),
+    std: str | None = typer.Option(None, help="Only these initial Stds (list or range).", show_default=False),
+    nsr: str | None = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
+    method: str | None = typer.Option(None, help=("Only runs of these methods (comma list, e.g. ppo,taas)."
+        ), show_default=False),
     metric: str = typer.Option("mean_return", help="mean_return (undiscounted) or performance (discounted)."),
-    db: Optional[str] = DbOption,
+    curve: str = typer.Option("curve", help=(
+        "curve: the periodic evaluation (stochastic policy); train_curve: the training episodes of every update."
+        )),
+    steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+    db: str | None = DbOption,
 ) -> None:
     """Mean learning curves with 95 % confidence bands over seeds."""
-    import numpy as np
-
-    from taskexp.cli.ranges import parse_values
-    from taskexp.reporting.learning_tables import learning_curves
     from taskexp.reporting.plots import plot_learning_curves
+    from taskexp.reporting.runs import load_selection, selection_curves
     from taskexp.storage import Database
 
     if metric not in ("mean_return", "performance"):
         raise TaskexpError(f"--metric must be mean_return or performance, got {metric!r}")
-    frame = learning_curves(Database(db, create=False), env)
-    if not frame.empty:
-        if std:
-            frame = frame[np.isin(frame["std"], parse_values(std))]
-        if nsr:
-            frame = frame[np.isin(frame["nsr"].astype(float), parse_values(nsr))]
-        if method:
-            frame = frame[frame["method"] == method]
-    plot_learning_curves(frame, out, metric, title=f"{env}: learning curves (mean and 95 % CI over seeds)")
+    database = Database(db, create=False)
+    selection = _filtered(load_selection(database, env, steps=steps), std, nsr, method)
+    frame = selection_curves(database, selection, curve)
+    source = "periodic evaluation" if curve == "curve" else "training episodes"
+    plot_learning_curves(frame, out, metric, title=f"{env}: learning curves, {source} (mean and 95 % CI over seeds)",
+                         ylabel=f"{'discounted' if metric == 'performance' else 'mean'} return ({source})")
+    for note in selection.notes:
+        typer.echo(note, err=True)
+    typer.echo(f"wrote {out}")
+
+
+def _filtered(selection, std: str | None, nsr: str | None, method: str | None):
+    """``selection`` restricted to the given Stds, NSRs (of methods that have one) and methods."""
+    import math
+
+    from taskexp.cli.ranges import parse_values
+    from taskexp.reporting.runs import Selection
+
+    stds = parse_values(std) if std else None
+    nsrs = parse_values(nsr) if nsr else None
+    methods = [m.strip() for m in method.split(",")] if method else None
+
+    def among(value, values) -> bool:  # an option a method does not have (None) passes its filter
+        return values is None or value is None or any(math.isclose(value, v) for v in values)
+
+    def keep(cell) -> bool:
+        return among(cell.std, stds) and among(cell.nsr, nsrs) and (methods is None or cell.method in methods)
+
+    runs = selection.runs[[keep(cell) for cell in selection.runs["cell"]]]
+    return Selection(runs.reset_index(drop=True), selection.notes)
+
+
+@app.command("profiles")
+def profiles(
+    out: str = OutOption,
+    env: str = EnvOption,
+    std: str | None = typer.Option(None, help=("Only these initial Stds (the tasks pooled; list or range)."
+        ), show_default=False),
+    nsr: str | None = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
+    method: str | None = typer.Option(None, help="Only runs of these methods (comma list).", show_default=False),
+    metric: str = typer.Option("performance", help="Score: performance (discounted return), success or action-norm."),
+    eval_mode: str = typer.Option("stochastic", "--eval", help="stochastic or deterministic evaluation."),
+    steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+    db: str | None = DbOption,
+) -> None:
+    """Performance profiles: fraction of runs above a score threshold, with stratified-bootstrap 95 % bands
+    (Agarwal et al. 2021); one line per method and NSR, its Stds pooled as tasks."""
+    from taskexp.reporting.aggregates import profile_curves
+    from taskexp.reporting.plots import plot_profiles
+    from taskexp.reporting.runs import load_selection
+    from taskexp.storage import Database
+
+    if eval_mode not in ("stochastic", "deterministic"):
+        raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
+    selection = _filtered(load_selection(Database(db, create=False), env, eval_mode, steps=steps), std, nsr, method)
+    thresholds, curves_by_column = profile_curves(selection, metric)
+    plot_profiles(thresholds, curves_by_column, out, metric,
+                  title=f"{env}: performance profiles ({eval_mode} evaluation, 95 % stratified-bootstrap bands)")
+    for note in selection.notes:
+        typer.echo(note, err=True)
     typer.echo(f"wrote {out}")
 
 
@@ -97,39 +168,55 @@ def curves(
 def samples(
     out: str = OutOption,
     env: str = typer.Option("planar-reach", help="Environment (planar robots only)."),
-    q: Optional[str] = typer.Option(None, help="Joint configuration as a comma list (default: a seeded random one).", show_default=False),
+    q: str | None = typer.Option(None, help=("Joint configuration as a comma list (default: a seeded random one)."
+        ), show_default=False),
     norm: float = typer.Option(0.5, help="Mean squared action norm of every method."),
     count: int = typer.Option(200, "--samples", help="Samples per method."),
     seed: int = typer.Option(0, help="Seed of the configuration and the noise."),
+    norm_scaling: str = typer.Option("mean", "--norm-scaling", help=(
+        "mean: each Jacobian method's σ_v gives E‖u‖² = --norm on average over --configs random configurations (as in "
+        "`taskexp entropy --seed S`); per-config: exactly at this configuration."
+        )),
+    configs: int = typer.Option(100, help=(
+        "Random configurations (seeded like `taskexp entropy --seed`) that fix σ_v under mean scaling."
+        )),
 ) -> None:
     """Task-space sample patterns of joint noise and Jacobian methods at one configuration (thesis Fig. 4.7)."""
     import numpy as np
 
     from taskexp.cli.ranges import parse_values
-    from taskexp.exploration.runner import robot_for_env
+    from taskexp.exploration.measure import robot_for_env
     from taskexp.reporting.plots import plot_sample_patterns
 
     robot = robot_for_env(env)
-    if count < 2 or norm <= 0:
-        raise TaskexpError("--samples must be at least 2 and --norm positive")
+    if count < 2 or not 0 < norm < float("inf") or configs < 1:
+        raise TaskexpError("--samples must be at least 2, --configs at least 1 and --norm finite and positive")
+    reference = robot.sample_configurations(np.random.default_rng(seed), configs)
     if q is None:
         configuration = robot.sample_configurations(np.random.default_rng(seed), 1)[0]
     else:
         configuration = np.array(parse_values(q))
         if configuration.shape != (robot.n,):
             raise TaskexpError(f"--q needs {robot.n} joint angles, got {configuration.size}")
-    plot_sample_patterns(robot, configuration, out, norm=norm, samples=count, seed=seed)
+    plot_sample_patterns(robot, configuration, out, norm=norm, samples=count, seed=seed,
+                         norm_scaling=_norm_scaling(norm_scaling), reference=reference)
     typer.echo(f"wrote {out}")
 
 
 @app.command("traces")
 def traces(
     out: str = OutOption,
-    env: str = typer.Option("planar-reach", help="Environment whose robot is rolled out (planar-reach, tiago-reach, tiago-shelf)."),
+    env: str = typer.Option("planar-reach", help=(
+        "Environment whose robot is rolled out (planar-reach, tiago-reach, tiago-shelf)."
+        )),
     nsr: str = typer.Option("0,90", help="Null Space Reductions in percent, one trace each (thesis: 0,90)."),
-    steps: Optional[int] = typer.Option(None, help="Control steps per trace (default: the env's horizon).", show_default=False),
+    steps: int | None = typer.Option(None, help=("Control steps per trace (default: the env's horizon)."
+        ), show_default=False),
     std: float = typer.Option(1.0, help="Joint-space standard deviation σ_old the NSR is relative to (thesis: 1.0)."),
-    q: Optional[str] = typer.Option(None, help="Start configuration as a comma list (default: a seeded draw as in the env: full joint space for planar, central 80 % for TIAGo).", show_default=False),
+    q: str | None = typer.Option(None, help=(
+        "Start configuration as a comma list (default: a seeded draw as in the env: full joint space for planar, "
+        "central 80 % for TIAGo)."
+        ), show_default=False),
     seed: int = typer.Option(0, help="Seed of the start configuration and of the noise (the same for every NSR)."),
 ) -> None:
     """End-effector traces of the kinematic random policy for several NSR values from one start (thesis Fig. 4.9)."""
@@ -137,7 +224,7 @@ def traces(
 
     from taskexp.cli.ranges import parse_values
     from taskexp.envs import get_env_spec
-    from taskexp.exploration.runner import robot_for_env
+    from taskexp.exploration.measure import robot_for_env
     from taskexp.reporting.traces import nsr_traces, plot_nsr_traces
 
     spec = get_env_spec(env)

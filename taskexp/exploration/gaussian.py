@@ -40,7 +40,7 @@ def histogram_entropy(points: np.ndarray, low: np.ndarray, high: np.ndarray, bin
     :return: shape ``(...)``, one entropy per batch entry.
     """
     dim = points.shape[-1]
-    per_axis = max(1, int(round(bins ** (1.0 / dim))))
+    per_axis = max(1, round(bins ** (1.0 / dim)))
     cell = np.floor((points - low) / (high - low) * per_axis).astype(np.int64).clip(0, per_axis - 1)
     flat = (cell * per_axis ** np.arange(dim)).sum(-1)  # (..., N)
     batch_shape, count = flat.shape[:-1], flat.shape[-1]
@@ -53,13 +53,6 @@ def histogram_entropy(points: np.ndarray, low: np.ndarray, high: np.ndarray, bin
     return -terms.sum(-1).reshape(batch_shape)
 
 
-def mean_and_ci95(values: np.ndarray) -> tuple[float, float]:
-    """Mean and half-width of the 95 % Student-t confidence interval of the mean."""
-    from scipy.special import stdtrit
 
-    values = np.asarray(values, dtype=float)
-    count = values.size
-    if count < 2:
-        return float(values.mean()), float("nan")
-    half_width = stdtrit(count - 1, 0.975) * values.std(ddof=1) / np.sqrt(count)
-    return float(values.mean()), float(half_width)
+# Moved to taskexp.stats; re-exported until every caller imports it from there (reporting/ch5_figures.py on main).
+from taskexp.stats import mean_and_ci95  # noqa: E402, F401
