@@ -52,7 +52,3 @@ def histogram_entropy(points: np.ndarray, low: np.ndarray, high: np.ndarray, bin
         terms = np.where(probabilities > 0, probabilities * np.log(probabilities), 0.0)
     return -terms.sum(-1).reshape(batch_shape)
 
-
-
-# Moved to taskexp.stats; re-exported until every caller imports it from there (reporting/ch5_figures.py on main).
-from taskexp.stats import mean_and_ci95  # noqa: E402, F401

@@ -79,7 +79,7 @@ def train_curve_frame(db: Database, env: str, methods: Sequence[str] | None = No
 
 def mean_curves(curves: pd.DataFrame, metric: str) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
     """Per label: ``(steps, mean, 95 % half-width, seeds)`` over the seeds at each step (NaN band: one seed)."""
-    from taskexp.exploration.gaussian import mean_and_ci95
+    from taskexp.stats import mean_and_ci95
 
     result = {}
     for label, group in curves.groupby("label", sort=False):
