@@ -22,3 +22,69 @@ def crash(config, progress):
 
 def interrupt(config, progress):
     raise KeyboardInterrupt
+
+
+def succeed_group(configs, progress):
+    """A task of several ``call`` jobs (``group_target``): one value row per member."""
+    if progress:
+        progress(sum(config.get("steps", 0) for config in configs))
+    return [[("value", {"x": config["x"], "group": len(configs)})] for config in configs]
+
+
+def crash_group(configs, progress):
+    os._exit(3)  # a worker killed mid-task
+
+
+def logged(config, progress):
+    """Append this job's ``x`` and pid to ``config["log"]`` (one line per execution), then succeed."""
+    with open(config["log"], "a") as handle:
+        handle.write(f"{config['x']} {os.getpid()}\n")
+    return succeed(config, progress)
+
+
+def block(config, progress):
+    """Write ``config["marker"]`` (this pid), then wait until ``config["release"]`` exists (at most 120 s)."""
+    from pathlib import Path
+
+    Path(config["marker"]).write_text(str(os.getpid()))
+    deadline = time.monotonic() + 120
+    while not Path(config["release"]).exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return [("value", {"x": config["x"]})]
+
+
+def hold_lock_then_succeed(config, progress):
+    """Start another process that holds the database's write lock for ``config["hold"]`` seconds, then succeed.
+
+    The job returns once the lock is taken, so storing its result meets the locked database.
+    """
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    ready = Path(config["ready"])
+    subprocess.Popen([sys.executable, __file__, "hold-lock", config["db"], str(config["hold"]), str(ready)])
+    deadline = time.monotonic() + 30
+    while not ready.exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return [("value", {"x": config["x"]})]
+
+
+def hold_write_lock(db_path: str, seconds: float, ready: str) -> None:
+    """Hold SQLite's write lock on ``db_path`` (BEGIN IMMEDIATE) for ``seconds``; create ``ready`` once held."""
+    import sqlite3
+    from pathlib import Path
+
+    connection = sqlite3.connect(db_path, isolation_level=None)
+    connection.execute("BEGIN IMMEDIATE")
+    Path(ready).write_text("locked")
+    time.sleep(seconds)
+    connection.execute("ROLLBACK")
+    connection.close()
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1] == "hold-lock":
+        hold_write_lock(sys.argv[2], float(sys.argv[3]), sys.argv[4])

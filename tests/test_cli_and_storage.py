@@ -302,11 +302,13 @@ def test_failed_job_is_recorded_and_not_reused(tmp_db):
 
     with pytest.raises(RuntimeError):
         run_cached(db, config, boom, seed=3)
+    [failed] = db.jobs(kind="test")
+    assert failed.status == "failed" and "boom" in failed.error
     rows, reused = run_cached(db, config, lambda: [("r", {"v": 1})], seed=3)
     assert (rows, reused) == ([("r", {"v": 1})], False)
     assert run_cached(db, config, lambda: [("r", {"v": 2})], seed=3) == ([("r", {"v": 1})], True)
-    assert [j.status for j in db.jobs(kind="test")] == ["failed", "done"]
-    assert "boom" in db.jobs(status="failed")[0].error
+    # The failed job's row is reused (a plain key has one job), now done and without the old error.
+    assert [(j.id, j.status, j.error) for j in db.jobs(kind="test")] == [(failed.id, "done", None)]
 
 
 @pytest.fixture

@@ -1,12 +1,17 @@
 """The ``taskexp`` command: one module per command, joined here.
 
 Errors of the user's making (:class:`TaskexpError`, usage errors) are printed as one
-line on stderr with exit status 2; Ctrl-C exits with 130.
+line on stderr with exit status 2; Ctrl-C exits with 130. SIGTERM is handled like Ctrl-C
+(running jobs go back to pending, workers are stopped) and exits with 143.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import typer
 
@@ -29,10 +34,43 @@ app.add_typer(jobs.app, name="jobs")
 app.add_typer(show.app, name="show")
 
 
+INTERRUPTED = "interrupted; finished results are stored and the run can be resumed"
+
+
+class Terminated(BaseException):
+    """Raised in the main thread by SIGTERM (a BaseException, so every cleanup path that
+    handles Ctrl-C runs for it too, and the CLI framework does not swallow it)."""
+
+
+@contextmanager
+def sigterm_as_exception() -> Iterator[None]:
+    """While active, SIGTERM raises :class:`Terminated` in the main thread (once; repeats are ignored)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = False
+
+    def handler(_signum, _frame) -> None:
+        nonlocal received
+        if not received:
+            received = True
+            raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
     try:
-        status = app(args=argv, prog_name="taskexp", standalone_mode=False)
+        with sigterm_as_exception():
+            status = app(args=argv, prog_name="taskexp", standalone_mode=False)
+    except Terminated:
+        typer.echo(f"error: terminated (SIGTERM); {INTERRUPTED}", err=True)
+        sys.exit(143)
     except typer.TyperException as exc:  # click usage errors (bad option, missing value, ...)
         if type(exc).__name__ == "NoArgsIsHelpError":  # a command group called without a command
             typer.echo(exc.format_message())
@@ -41,13 +79,13 @@ def main(argv: list[str] | None = None) -> None:
         typer.echo(f"error: {message}", err=True)
         sys.exit(2)
     except (typer.Abort, KeyboardInterrupt):
-        typer.echo("error: interrupted; finished results are stored and the run can be resumed", err=True)
+        typer.echo(f"error: {INTERRUPTED}", err=True)
         sys.exit(130)
     except TaskexpError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)
     if status == 130:  # Ctrl-C inside a command (the CLI framework turns it into exit code 130)
-        typer.echo("error: interrupted; finished results are stored and the run can be resumed", err=True)
+        typer.echo(f"error: {INTERRUPTED}", err=True)
     sys.exit(status if isinstance(status, int) else 0)
 
 

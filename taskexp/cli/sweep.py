@@ -27,22 +27,27 @@ def sweep(
 ) -> None:
     """Train every (Std, NSR, seed) of the grid; finished jobs are kept, the rest run (again).
 
-    Ctrl-C or a killed worker loses no finished job; run the same command to resume.
+    Ctrl-C, SIGTERM or a killed worker loses no finished job; run the same command to resume.
+    Several sweeps may share a database: each job runs once, in the sweep that claims it.
     """
     from taskexp.cli.ranges import parse_values
-    from taskexp.jobs.sweep import expand_grid, plan_sweep
-    from taskexp.storage import Database
+    from taskexp.jobs.sweep import Plan, expand_grid, plan_sweep
+    from taskexp.storage import Database, MissingDatabaseError
 
     if seeds <= 0:
         raise TaskexpError(f"--seeds must be a positive count, got {seeds}")
     if workers < 0:
         raise TaskexpError(f"--workers must be 0 or more, got {workers}")
     configs = expand_grid(env, method, parse_values(std), parse_values(nsr), range(seeds), steps, power)
-    database = Database(db)
-    plan = plan_sweep(database, [c.to_config() for c in configs], record=not dry_run)
-    if dry_run:
+    if dry_run:  # only reads: creates and changes nothing, not even a missing database
+        try:
+            plan = plan_sweep(Database(db, create=False), [c.to_config() for c in configs], record=False)
+        except MissingDatabaseError:
+            plan = Plan(total=len(configs), done=0, todo=[(-1, c.to_config()) for c in configs])
         typer.echo(f"{len(plan.todo)} jobs to run ({plan.done} of {plan.total} stored)")
         return
+    database = Database(db)
+    plan = plan_sweep(database, [c.to_config() for c in configs])
     if not plan.todo:
         typer.echo(f"0 jobs to run: all {plan.total} are stored in {database.url}")
         return
@@ -50,7 +55,8 @@ def sweep(
 
     executor = ProcessPoolJobExecutor(workers) if workers > 0 else InlineExecutor()
     status = _run_with_display(database, plan, executor, steps)
-    typer.echo(f"sweep finished: {status.done} of {status.total} done, {status.failed} failed "
+    elsewhere = f"; {status.elsewhere} of them by another process" if status.elsewhere else ""
+    typer.echo(f"sweep finished: {status.done} of {status.total} done, {status.failed} failed{elsewhere} "
                f"({status.steps_per_second:,.0f} env steps/s)")
     if status.failed:
         typer.echo("failed jobs: `taskexp jobs --failed` shows their errors; run the sweep again to retry", err=True)
@@ -63,15 +69,17 @@ def _run_with_display(database, plan, executor, steps_per_job: int):
     from taskexp.jobs.sweep import run_sweep
 
     columns = (TextColumn("jobs"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("running {task.fields[running]} · failed {task.fields[failed]} · {task.fields[rate]} steps/s"),
+               TextColumn("running {task.fields[running]} · waiting {task.fields[waiting]} · "
+                          "failed {task.fields[failed]} · {task.fields[rate]} steps/s"),
                TimeRemainingColumn())
     with Progress(*columns, console=stderr_console()) as progress:
-        task = progress.add_task("sweep", total=plan.total, completed=plan.done, running=0, failed=0, rate="–")
+        task = progress.add_task("sweep", total=plan.total, completed=plan.done, running=0, waiting=0, failed=0,
+                                 rate="–")  # noqa: RUF001 - an en dash for "no rate yet"
 
         def update(status) -> None:
             # Progress in job units, refined by the steps of running jobs for a smooth ETA.
             partial = min(status.running_steps / steps_per_job, len(status.running))
             progress.update(task, completed=status.done + status.failed + partial, running=len(status.running),
-                            failed=status.failed, rate=f"{status.steps_per_second:,.0f}")
+                            waiting=len(status.waiting), failed=status.failed, rate=f"{status.steps_per_second:,.0f}")
 
         return run_sweep(database, plan, executor, on_update=update)

@@ -1,22 +1,34 @@
-"""Executors: where jobs run. A small interface so a distributed engine can serve it later.
+"""Executors: where jobs run. A small interface that local processes and a distributed engine serve.
 
-An executor takes ``(job_id, config)`` pairs and hands back :class:`JobOutcome` objects as
-jobs finish. Workers never touch the database; they return result rows and report
-progress (environment steps) through a queue.
+An executor takes *tasks* — lists of one or more ``(job_id, config)`` members — and hands
+back one :class:`JobOutcome` per job as tasks finish. Workers run :func:`run_task`; they
+never touch the database: they return result rows and report progress (environment steps
+per job) to the coordinating process.
+
+Worker processes of :class:`ProcessPoolJobExecutor` watch their parent: when the
+coordinating process dies (``kill -9``, a crash) they exit within about
+:data:`WATCHDOG_SECONDS` instead of computing a result nobody will store.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue as queue_module
+import threading
+import time
 import traceback
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from functools import partial
 
 ResultRows = list[tuple[str, dict]]
+Member = tuple[int, dict]  # (job id, job configuration)
+ReportFn = Callable[[int, int], None]  # report(job id, environment steps done)
+WATCHDOG_SECONDS = 0.5
 
 
 @dataclass
@@ -41,47 +53,95 @@ def run_job(config: dict, progress: Callable[[int], None] | None = None) -> Resu
 
         return train(RunConfig.from_config(config), progress)
     if config["kind"] == "call":
-        import importlib
-
-        module, _, function = config["target"].partition(":")
-        return getattr(importlib.import_module(module), function)(config, progress)
+        return _function(config["target"])(config, progress)
     raise ValueError(f"unknown job kind {config['kind']!r}")
 
 
+def _function(target: str) -> Callable:
+    import importlib
+
+    module, _, function = target.partition(":")
+    return getattr(importlib.import_module(module), function)
+
+
+def run_group(configs: list[dict], progress: Callable[[int], None] | None = None) -> list[ResultRows]:
+    """Run several jobs as one task (e.g. lock-step training); one list of rows per configuration.
+
+    ``train`` jobs go to ``taskexp.trainers.batched.train_group(configs, progress)``; ``call``
+    jobs to the function named by their common ``config["group_target"]``, called the same way.
+    """
+    kinds = {config["kind"] for config in configs}
+    if kinds == {"train"}:
+        try:
+            from taskexp.trainers.batched import train_group
+        except ImportError as exc:
+            raise RuntimeError(f"a task of {len(configs)} train jobs needs the batched trainer "
+                               f"(taskexp.trainers.batched.train_group), which is not available: {exc}") from None
+        return train_group(configs, progress)
+    if kinds == {"call"} and len({config.get("group_target") for config in configs}) == 1 and configs[0].get(
+            "group_target"):
+        return _function(configs[0]["group_target"])(configs, progress)
+    raise ValueError(f"jobs of kind {', '.join(sorted(kinds))} cannot run as one task of {len(configs)}")
+
+
+def run_task(members: list[Member], report: ReportFn | None = None) -> list[JobOutcome]:
+    """Run one task in this process; one outcome per member.
+
+    A task of one runs :func:`run_job`; a task of several runs :func:`run_group` (its members
+    share one progress count). An error is a failed outcome of every member, not a crash.
+
+    :param members: ``(job_id, config)`` pairs; a single job is a task of one.
+    :param report: called as ``report(job_id, steps)`` with each job's progress.
+    """
+    ids = [job_id for job_id, _ in members]
+    try:
+        if len(members) == 1:
+            progress = None if report is None else partial(report, ids[0])
+            return [JobOutcome(ids[0], rows=run_job(members[0][1], progress))]
+
+        def progress_all(steps: int) -> None:
+            for job_id in ids:
+                report(job_id, steps)
+
+        rows = run_group([config for _, config in members], None if report is None else progress_all)
+        if len(rows) != len(members):
+            raise RuntimeError(f"a task of {len(members)} jobs returned {len(rows)} results")
+        return [JobOutcome(job_id, rows=job_rows) for job_id, job_rows in zip(ids, rows, strict=True)]
+    except Exception as exc:  # a failing job is an outcome, not a crash
+        return [JobOutcome(job_id, error=_describe(exc)) for job_id in ids]
+
+
 class Executor(ABC):
-    """Runs jobs; at most :attr:`capacity` at once are worth submitting."""
+    """Runs tasks; at most :attr:`capacity` tasks at once are worth submitting."""
 
     capacity: int = 1
 
     @abstractmethod
-    def submit(self, job_id: int, config: dict) -> None:
-        """Start a job."""
+    def submit(self, members: list[Member]) -> None:
+        """Start a task of one or more ``(job_id, config)`` members."""
 
     @abstractmethod
     def wait(self, timeout: float) -> Iterator[JobOutcome]:
-        """Outcomes of jobs that finished within ``timeout`` seconds (possibly none)."""
+        """Outcomes (one per job) of tasks that finished within ``timeout`` seconds (possibly none)."""
 
     def progress(self) -> dict[int, int]:
         """Latest environment-step count reported by each running job."""
         return {}
 
     def shutdown(self, kill: bool = False) -> None:
-        """Release workers; ``kill`` terminates running jobs."""
+        """Release workers; ``kill`` terminates running tasks."""
+        return None
 
 
 class InlineExecutor(Executor):
-    """Runs each job synchronously in the calling process (tests, debugging, ``--workers 0``)."""
+    """Runs each task synchronously in the calling process (tests, debugging, ``--workers 0``)."""
 
     def __init__(self):
         self._done: list[JobOutcome] = []
         self._steps: dict[int, int] = {}
 
-    def submit(self, job_id: int, config: dict) -> None:
-        try:
-            rows = run_job(config, lambda steps: self._steps.__setitem__(job_id, steps))
-            self._done.append(JobOutcome(job_id, rows=rows))
-        except Exception as exc:  # a failing job is an outcome, not a crash
-            self._done.append(JobOutcome(job_id, error=_describe(exc)))
+    def submit(self, members: list[Member]) -> None:
+        self._done += run_task(members, self._steps.__setitem__)
 
     def wait(self, timeout: float) -> Iterator[JobOutcome]:
         done, self._done = self._done, []
@@ -94,20 +154,33 @@ class InlineExecutor(Executor):
 _progress_queue = None
 
 
-def _init_worker(progress_queue) -> None:
-    global _progress_queue
-    import torch
+def _watch_parent(parent: int, interval: float = WATCHDOG_SECONDS) -> None:
+    """Exit this worker as soon as its parent (the coordinating process) is gone."""
+    while True:
+        time.sleep(interval)
+        if os.getppid() != parent:
+            os._exit(70)
 
-    torch.set_num_threads(1)  # two workers, one core each
+
+def _init_worker(progress_queue, parent: int) -> None:
+    global _progress_queue
+    # One torch thread per worker: set before anything imports torch (the trainers also call
+    # torch.set_num_threads(1)); not importing torch here keeps non-training workers light.
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
+    threading.Thread(target=_watch_parent, args=(parent,), name="taskexp-watchdog", daemon=True).start()
+    if os.getppid() != parent:
+        os._exit(70)
     _progress_queue = progress_queue
 
 
-def _worker_run(job_id: int, config: dict) -> ResultRows:
-    def report(steps: int) -> None:
-        if _progress_queue is not None:
-            _progress_queue.put((job_id, steps))
+def _report_to_queue(job_id: int, steps: int) -> None:
+    if _progress_queue is not None:
+        _progress_queue.put((job_id, steps))
 
-    return run_job(config, report)
+
+def _worker_run(members: list[Member]) -> list[JobOutcome]:
+    return run_task(members, _report_to_queue)
 
 
 def _describe(exc: BaseException) -> str:
@@ -117,10 +190,10 @@ def _describe(exc: BaseException) -> str:
 
 
 class ProcessPoolJobExecutor(Executor):
-    """Runs jobs on ``workers`` processes (spawned, one torch thread each).
+    """Runs tasks on ``workers`` processes (spawned, one torch thread each).
 
     Each worker is its own single-process pool, so a worker that dies (killed, out of
-    memory) fails only the job it was running; that worker is replaced for the next job.
+    memory) fails only the task it was running; that worker is replaced for the next task.
     """
 
     def __init__(self, workers: int = 2):
@@ -128,53 +201,65 @@ class ProcessPoolJobExecutor(Executor):
         self._context = multiprocessing.get_context("spawn")
         self._queue = self._context.Queue()
         self._pools = [self._new_pool() for _ in range(workers)]
-        self._futures: dict[Future, tuple[int, int]] = {}  # future -> (job id, pool slot)
+        self._futures: dict[Future, tuple[list[int], int]] = {}  # future -> (job ids, pool slot)
         self._steps: dict[int, int] = {}
 
     def _new_pool(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(1, mp_context=self._context, initializer=_init_worker, initargs=(self._queue,))
+        return ProcessPoolExecutor(1, mp_context=self._context, initializer=_init_worker,
+                                   initargs=(self._queue, os.getpid()))
 
-    def submit(self, job_id: int, config: dict) -> None:
+    def submit(self, members: list[Member]) -> None:
         busy = {slot for _, slot in self._futures.values()}
         slot = next(i for i in range(self.capacity) if i not in busy)
         try:
-            future = self._pools[slot].submit(_worker_run, job_id, config)
+            future = self._pools[slot].submit(_worker_run, members)
         except BrokenProcessPool:
             self._pools[slot] = self._new_pool()
-            future = self._pools[slot].submit(_worker_run, job_id, config)
-        self._futures[future] = (job_id, slot)
+            future = self._pools[slot].submit(_worker_run, members)
+        self._futures[future] = ([job_id for job_id, _ in members], slot)
 
     def wait(self, timeout: float) -> Iterator[JobOutcome]:
         if not self._futures:
             return
         done, _ = wait(list(self._futures), timeout=timeout, return_when=FIRST_COMPLETED)
         for future in done:
-            job_id, slot = self._futures.pop(future)
-            self._steps.pop(job_id, None)
+            job_ids, slot = self._futures.pop(future)
+            for job_id in job_ids:
+                self._steps.pop(job_id, None)
             try:
-                yield JobOutcome(job_id, rows=future.result())
+                outcomes = future.result()
             except BrokenProcessPool:
                 self._pools[slot].shutdown(wait=False)
                 self._pools[slot] = self._new_pool()
-                yield JobOutcome(job_id, error="worker process died while running this job")
+                outcomes = [JobOutcome(job_id, error="worker process died while running this job")
+                            for job_id in job_ids]
             except Exception as exc:
-                yield JobOutcome(job_id, error=_describe(exc))
+                outcomes = [JobOutcome(job_id, error=_describe(exc)) for job_id in job_ids]
+            yield from outcomes
 
     def progress(self) -> dict[int, int]:
-        running = {job_id for job_id, _ in self._futures.values()}
+        running = {job_id for job_ids, _ in self._futures.values() for job_id in job_ids}
         while True:
             try:
                 job_id, steps = self._queue.get_nowait()
-            except (queue_module.Empty, OSError, EOFError):
+            except (queue_module.Empty, OSError, EOFError, ValueError):
                 break
             if job_id in running:
                 self._steps[job_id] = steps
         return dict(self._steps)
 
     def shutdown(self, kill: bool = False) -> None:
+        """Release the workers; ``kill`` terminates them (and waits up to 2 s each before SIGKILL)."""
+        processes = [process for pool in self._pools for process in list(getattr(pool, "_processes", {}).values())]
+        if kill:
+            for process in processes:
+                process.terminate()
         for pool in self._pools:
-            if kill:
-                for process in list(getattr(pool, "_processes", {}).values()):
-                    process.terminate()
             pool.shutdown(wait=not kill, cancel_futures=True)
+        if kill:
+            deadline = time.monotonic() + 2.0
+            for process in processes:
+                process.join(max(0.0, deadline - time.monotonic()))
+                if process.is_alive():
+                    process.kill()
         self._futures.clear()

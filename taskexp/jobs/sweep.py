@@ -4,21 +4,33 @@ Job identity is the hash of the full run configuration (:func:`config_key`), so 
 run again finds its finished jobs and runs only what is missing, failed or was
 interrupted. The coordinating process is the only writer of the database, and it commits
 each job the moment its outcome arrives.
+
+Several sweeps may share one database, with the same or overlapping grids. Each job is
+*claimed* before it runs (:meth:`Database.claim_job`), so it runs in one process only. A
+sweep that meets a job another live process is running waits for it (it goes on with its
+other jobs meanwhile) and counts it when that process has finished it; if that process dies,
+the job is claimed and run here. So every sweep ends with the state of its whole grid.
 """
 
 from __future__ import annotations
 
 import itertools
+import logging
 import time
+from collections import deque
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
-
-from sqlalchemy import select
+from datetime import datetime
 
 from taskexp.agents.config import PPOHyperparameters, RunConfig
-from taskexp.jobs.executor import Executor
-from taskexp.storage import Database, Job
+from taskexp.jobs.executor import Executor, JobOutcome
+from taskexp.storage import Claim, Database
+from taskexp.storage.database import now
+from taskexp.storage.errors import DatabaseLockedError, JobStateError, UnstoredResultsError
+from taskexp.storage.lease import HEARTBEAT_SECONDS, Heartbeat
 from taskexp.storage.provenance import config_key
+
+log = logging.getLogger("taskexp.sweep")
 
 
 def expand_grid(env: str, method: str, stds: Iterable[float], nsrs: Iterable[float | None],
@@ -40,29 +52,27 @@ class Plan:
     total: int
     done: int
     todo: list[tuple[int, dict]] = field(default_factory=list)  # (job id, config)
+    planned_at: datetime = field(default_factory=now)  # jobs that fail after this are not retried by this sweep
 
 
 def plan_sweep(db: Database, configs: list[dict], record: bool = True) -> Plan:
     """Match job configurations (``RunConfig.to_config()`` dicts) against stored jobs.
 
     Finished jobs are skipped; an unfinished job of the same key (pending, failed, or
-    running from an interrupted sweep) is reused; otherwise a pending job is recorded
-    (unless ``record`` is false, as for ``--dry-run``).
+    running) is reused; otherwise a pending job is recorded with ``INSERT … ON CONFLICT DO
+    NOTHING`` (unless ``record`` is false, as for ``--dry-run``, which writes nothing: jobs
+    not yet recorded get the id -1).
     """
-    keyed = [(config_key(config), config) for config in configs]
-    kinds = {config["kind"] for config in configs}
-    with db.session() as session:
-        jobs = list(session.scalars(select(Job).where(Job.kind.in_(kinds)).order_by(Job.id)))
-    done = {job.key for job in jobs if job.status == "done"}
-    unfinished = {job.key: job.id for job in jobs if job.status != "done"}
-    plan = Plan(total=len(keyed), done=sum(key in done for key, _ in keyed))
+    planned_at = now()
+    keyed = list({config_key(config): config for config in configs}.items())
+    jobs = db.ensure_jobs([config for _, config in keyed]) if record else db.current_jobs(k for k, _ in keyed)
+    plan = Plan(total=len(keyed), done=0, planned_at=planned_at)
     for key, config in keyed:
-        if key in done:
-            continue
-        job_id = unfinished.get(key)
-        if job_id is None and record:
-            job_id = db.add_job(config, seed=config.get("seed"))
-        plan.todo.append((job_id if job_id is not None else -1, config))
+        job = jobs.get(key)
+        if job is not None and job.status == "done":
+            plan.done += 1
+        else:
+            plan.todo.append((job.id if job is not None else -1, config))
     return plan
 
 
@@ -74,6 +84,8 @@ class SweepStatus:
     done: int
     failed: int = 0
     running: set[int] = field(default_factory=set)
+    waiting: set[int] = field(default_factory=set)  # jobs another live process is running
+    elsewhere: int = 0  # jobs of this sweep that another process finished (or failed) meanwhile
     finished_steps: int = 0  # environment steps of jobs finished in this session
     running_steps: int = 0  # environment steps reported so far by running jobs
     started: float = field(default_factory=time.perf_counter)
@@ -87,39 +99,150 @@ class SweepStatus:
         return self.steps / max(time.perf_counter() - self.started, 1e-9)
 
 
+class _SweepRun:
+    """One run of :func:`run_sweep`: the queue, the tasks in flight, jobs waited for, results not yet stored."""
+
+    def __init__(self, db: Database, plan: Plan, executor: Executor, heartbeat: Heartbeat):
+        self.db, self.plan, self.executor, self.heartbeat = db, plan, executor, heartbeat
+        self.status = SweepStatus(total=plan.total, done=plan.done)
+        self.queue = deque(plan.todo)
+        self.configs = dict(plan.todo)
+        self.tasks: list[set[int]] = []  # job ids of each task in flight
+        self.unstored: list[JobOutcome] = []
+        self.next_recheck = 0.0
+
+    @property
+    def busy(self) -> bool:
+        return bool(self.queue or self.tasks or self.status.waiting or self.unstored)
+
+    def fill(self) -> None:
+        """Claim and submit jobs (tasks of one) while the executor has room."""
+        while self.queue and len(self.tasks) < self.executor.capacity:
+            job_id, config = self.queue.popleft()
+            claim = self.db.claim_job(job_id, failed_before=self.plan.planned_at)
+            if claim is Claim.CLAIMED:
+                self.status.running.add(job_id)
+                self.heartbeat.add(job_id)
+                self.tasks.append({job_id})
+                self.executor.submit([(job_id, config)])
+            else:
+                self._settle(job_id, claim)
+
+    def _settle(self, job_id: int, claim: Claim) -> None:
+        """Count a job this process could not claim (done or failed elsewhere), or wait for it (held)."""
+        if claim is Claim.HELD:
+            self.status.waiting.add(job_id)
+            return
+        self.status.waiting.discard(job_id)
+        self.status.elsewhere += 1
+        if claim is Claim.DONE:
+            self.status.done += 1
+        else:
+            self.status.failed += 1
+
+    def collect(self, timeout: float) -> None:
+        for outcome in self.executor.wait(timeout):
+            self.status.running.discard(outcome.job_id)
+            self.heartbeat.discard(outcome.job_id)
+            for task in self.tasks:
+                task.discard(outcome.job_id)
+            self.tasks = [task for task in self.tasks if task]
+            if not self.store(outcome):
+                self.unstored.append(outcome)
+
+    def store(self, outcome: JobOutcome) -> bool:
+        """Commit an outcome; ``False`` if the database stayed locked (the outcome is kept for a retry)."""
+        try:
+            if outcome.error is None:
+                self.db.finish_job(outcome.job_id, outcome.rows or [])
+                self.status.finished_steps += self.configs[outcome.job_id].get("steps", 0)
+                self.status.done += 1
+            else:
+                self.db.fail_job(outcome.job_id, outcome.error)
+                self.status.failed += 1
+        except DatabaseLockedError as exc:
+            log.warning("job %d finished but could not be stored yet (%s); retrying", outcome.job_id, exc)
+            return False
+        except JobStateError as exc:  # another process finished it first: its result stands
+            log.warning("%s", exc)
+            self.status.done += 1
+            self.status.elsewhere += 1
+        return True
+
+    def retry_unstored(self) -> None:
+        self.unstored = [outcome for outcome in self.unstored if not self.store(outcome)]
+
+    def recheck_waiting(self, every: float) -> None:
+        """Look again at jobs held by other processes: count them when settled, claim them when orphaned."""
+        if not self.status.waiting or time.monotonic() < self.next_recheck:
+            return
+        self.next_recheck = time.monotonic() + every
+        for job_id, job in self.db.job_states(self.status.waiting).items():
+            if job.status == "done":
+                self._settle(job_id, Claim.DONE)
+            elif job.status == "failed" and job.finished_at is not None and job.finished_at > self.plan.planned_at:
+                self._settle(job_id, Claim.FAILED)
+            elif job.status != "running" or self.db.is_stale(job):
+                self.status.waiting.discard(job_id)
+                self.queue.appendleft((job_id, self.configs[job_id]))
+
+    def give_up_unstored(self) -> None:
+        if self.unstored:
+            names = ", ".join(f"job {o.job_id} ({_describe_config(self.configs[o.job_id])})" for o in self.unstored)
+            raise UnstoredResultsError(f"results of {names} could not be stored in {self.db.url} (the database "
+                                       "stayed locked); they stay claimed and run again on the next sweep")
+
+    def interrupted(self) -> None:
+        """Stop the workers and put this process' running jobs back to pending."""
+        self.executor.shutdown(kill=True)
+        for job_id in self.status.running:
+            try:
+                self.db.requeue_job(job_id, "interrupted")
+            except Exception as exc:  # the owner check reclaims it later anyway
+                log.warning("job %d stays running (owner gone) until reclaimed: %s", job_id, exc)
+
+
+def _describe_config(config: dict) -> str:
+    return " ".join(f"{name} {config[name]}" for name in ("env", "method", "std", "nsr", "seed", "x")
+                    if config.get(name) is not None)
+
+
 def run_sweep(db: Database, plan: Plan, executor: Executor,
-              on_update: Callable[[SweepStatus], None] | None = None, poll_seconds: float = 0.5) -> SweepStatus:
+              on_update: Callable[[SweepStatus], None] | None = None, poll_seconds: float = 0.5,
+              recheck_seconds: float = 2.0, heartbeat_seconds: float = HEARTBEAT_SECONDS) -> SweepStatus:
     """Run the planned jobs on ``executor``; commit each outcome as it arrives.
 
-    On Ctrl-C (KeyboardInterrupt) the workers are stopped, the interrupted jobs are put back
-    to ``pending`` and the exception propagates: every finished job is already committed.
+    Jobs are claimed one by one before they are submitted; a job running in another live
+    process is waited for (rechecked every ``recheck_seconds``) and counted when it is done,
+    or run here if its owner dies. This process' running jobs get a heartbeat every
+    ``heartbeat_seconds``. A result the database refuses because it stayed locked is kept
+    and stored at the next chance; if it still cannot be stored at the end,
+    :class:`UnstoredResultsError` names the job.
+
+    On Ctrl-C (KeyboardInterrupt), SIGTERM (see :mod:`taskexp.cli.main`) or any error the
+    workers are stopped, the interrupted jobs are put back to ``pending`` and the exception
+    propagates: every finished job is already committed.
     """
-    status = SweepStatus(total=plan.total, done=plan.done)
-    queue = list(plan.todo)
-    step_target = {job_id: config.get("steps", 0) for job_id, config in queue}
-    try:
-        while queue or status.running:
-            while queue and len(status.running) < executor.capacity:
-                job_id, config = queue.pop(0)
-                db.mark_running(job_id)
-                status.running.add(job_id)
-                executor.submit(job_id, config)
-            for outcome in executor.wait(poll_seconds):
-                status.running.discard(outcome.job_id)
-                if outcome.error is None:
-                    db.finish_job(outcome.job_id, outcome.rows)
-                    status.done += 1
-                    status.finished_steps += step_target[outcome.job_id]
+    with Heartbeat(db.heartbeat, interval=heartbeat_seconds) as heartbeat:
+        run = _SweepRun(db, plan, executor, heartbeat)
+        status = run.status
+        try:
+            while run.busy:
+                run.fill()
+                if run.tasks:
+                    run.collect(poll_seconds)
                 else:
-                    db.fail_job(outcome.job_id, outcome.error)
-                    status.failed += 1
-            status.running_steps = sum(steps for job_id, steps in executor.progress().items() if job_id in status.running)
-            if on_update:
-                on_update(status)
-    except BaseException:
-        executor.shutdown(kill=True)
-        for job_id in status.running:
-            db.requeue_job(job_id, "interrupted")
-        raise
+                    time.sleep(poll_seconds if (status.waiting or run.unstored) else 0)
+                run.retry_unstored()
+                run.recheck_waiting(recheck_seconds)
+                if not (run.queue or run.tasks or status.waiting):
+                    run.give_up_unstored()
+                progress = executor.progress()
+                status.running_steps = sum(steps for job_id, steps in progress.items() if job_id in status.running)
+                if on_update:
+                    on_update(status)
+        except BaseException:
+            run.interrupted()
+            raise
     executor.shutdown()
     return status

@@ -89,10 +89,11 @@ def table_title(table: str, env: str, mode: str) -> str:
 
 def learning_curves(db: Database, env: str) -> pd.DataFrame:
     """All stored learning-curve points of ``env``: method, std, nsr, seed, step and the metrics."""
+    from taskexp.storage.migrations import curve_points
+
     records = []
-    for job, result in db.latest_results("train", "curve"):
+    for job, result in db.latest_results("train", "curve", env=env):
         config = job.config
-        if config["env"] == env:
-            records.append({"method": config["method"], "std": config["std"], "nsr": config["nsr"],
-                            "seed": config["seed"], **result.data})
+        records += [{"method": config["method"], "std": config["std"], "nsr": config["nsr"], "seed": config["seed"],
+                     **point} for point in curve_points(result.data)]  # schema 2: one row of arrays per run
     return pd.DataFrame(records)

@@ -5,7 +5,7 @@ code (commit 6d13bec, before schema v2), e.g. from a checkout of that commit::
 
     PYTHONPATH=$PWD python tests/data/make_schema1_fixture.py tests/data/schema1.sqlite
 
-It writes: a 2-seed × 2-NSR TAAS grid and one PPO run (3,000 steps each), one TAAS run with
+It writes: a 2-seed by 2-NSR TAAS grid and one PPO run (3,000 steps each), one TAAS run with
 a three-point learning curve, eight local entropy rows (one measured twice with ``--force``,
 so one key has two finished jobs), one global entropy row pair, and one failed, one pending
 and one interrupted (``running``, no owner) job.
