@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import sqlite3
+import subprocess
+import sys
+
 import pytest
 
 from taskexp.jobs.executor import InlineExecutor, ProcessPoolJobExecutor
@@ -77,12 +81,19 @@ def test_resume_after_a_simulated_coordinator_crash(tmp_db):
     db.mark_running(plan.todo[0][0])
     db.finish_job(plan.todo[0][0], [("value", {"x": 0})])
     db.mark_running(plan.todo[1][0])
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    with sqlite3.connect(db.path) as connection:  # its owner: a process that is gone
+        connection.execute("UPDATE jobs SET owner_pid = ?, owner_started = NULL WHERE id = ?",
+                           (dead.pid, plan.todo[1][0]))
+    connection.close()
+    assert db.is_stale(db.job_states([plan.todo[1][0]])[plan.todo[1][0]])
     resumed = plan_sweep(db, configs)
     assert resumed.done == 1
     assert [config["x"] for _, config in resumed.todo] == [1, 2, 3]
-    run_sweep(db, resumed, InlineExecutor())
-    assert set(statuses(db).values()) == {"done"}
-    assert len(db.jobs()) == 4
+    status = run_sweep(db, resumed, InlineExecutor())
+    assert set(statuses(db).values()) == {"done"} and (status.done, status.elsewhere) == (4, 0)
+    assert len(db.jobs()) == 4  # the orphaned job's row was reclaimed, not duplicated
 
 
 def test_ctrl_c_keeps_finished_jobs_and_requeues_the_interrupted_one(tmp_db):

@@ -101,7 +101,7 @@ def run_task(members: list[Member], report: ReportFn | None = None) -> list[JobO
 
         def progress_all(steps: int) -> None:
             for job_id in ids:
-                report(job_id, steps)
+                report(job_id, steps)  # type: ignore[misc]  # only passed on when report is given
 
         rows = run_group([config for _, config in members], None if report is None else progress_all)
         if len(rows) != len(members):

@@ -38,11 +38,11 @@ from datetime import UTC, datetime
 from enum import StrEnum
 from functools import partial
 from pathlib import Path
-from typing import TypeVar
+from typing import TypeVar, cast
 
-from sqlalchemy import create_engine, event, func, inspect, select, text, update
+from sqlalchemy import Table, create_engine, event, func, inspect, select, text, update
 from sqlalchemy.dialects import postgresql, sqlite
-from sqlalchemy.engine import Engine, make_url
+from sqlalchemy.engine import CursorResult, Engine, make_url
 from sqlalchemy.exc import ArgumentError, IntegrityError, OperationalError, SQLAlchemyError
 from sqlalchemy.orm import Session, selectinload, sessionmaker
 from sqlalchemy.pool import StaticPool
@@ -51,7 +51,7 @@ from taskexp.errors import TaskexpError
 from taskexp.storage.errors import (DamagedDatabaseError, DatabaseLockedError, DatabaseRefusedError, JobStateError,
                                     MissingDatabaseError)
 from taskexp.storage.lease import LEASE_SECONDS, Owner, owner_gone
-from taskexp.storage.migrations import inspect_file, merge_curve_rows, migrated_copy, upgrade_in_place
+from taskexp.storage.migrations import Inspection, inspect_file, merge_curve_rows, migrated_copy, upgrade_in_place
 from taskexp.storage.models import APPLICATION_ID, SCHEMA_VERSION, Base, Job, Meta, Result
 from taskexp.storage.provenance import config_key, git_commit, package_versions
 
@@ -64,6 +64,7 @@ FILTER_COLUMNS = ("env", "method", "seed", "key")  # what latest_results(**filte
 CHUNK = 500  # keys per IN (...) query
 
 T = TypeVar("T")
+JOBS = cast(Table, Job.__table__)
 log = logging.getLogger("taskexp.storage")
 
 
@@ -108,7 +109,13 @@ class Claim(StrEnum):
 
 
 def _reason(exc: SQLAlchemyError) -> str:
-    return str(exc.orig) if getattr(exc, "orig", None) is not None else str(exc).splitlines()[0]
+    orig = getattr(exc, "orig", None)
+    return str(orig) if orig is not None else str(exc).splitlines()[0]
+
+
+def _changed(session: Session, statement) -> int:
+    """Rows changed by an UPDATE."""
+    return cast(CursorResult, session.execute(statement)).rowcount
 
 
 def _is_locked(exc: OperationalError) -> bool:
@@ -120,7 +127,8 @@ class Database:
     """A results database.
 
     :param location: path or SQLAlchemy URL (see module docstring).
-    :param create: create the file, its folder and the tables if missing.
+    :param create: create the file, its folder and the tables if missing (else a missing or
+        empty database raises :class:`MissingDatabaseError`).
     :param readonly: only read (default: ``not create``); nothing is created or changed.
     :param lock_timeout: seconds a locked database is retried before giving up (default
         ``$TASKEXP_DB_LOCK_TIMEOUT``, else 120).
@@ -172,7 +180,7 @@ class Database:
         """The file to connect to (the database, or a migrated temporary copy) and whether it is new."""
         found = _inspect(path)
         if found.state != "taskexp":
-            if self.readonly:
+            if self.readonly or not create:
                 raise MissingDatabaseError(f"no database at {path}" if found.state == "missing"
                                            else f"database {path} is empty (no taskexp tables yet)")
             if found.state == "missing":
@@ -245,10 +253,11 @@ class Database:
         if self.path is not None:
             connection = self.engine.raw_connection()
             try:
-                connection.driver_connection.execute("PRAGMA journal_mode=WAL").fetchall()
+                driver = cast(sqlite3.Connection, connection.driver_connection)
+                driver.execute("PRAGMA journal_mode=WAL").fetchall()
                 for _ in range(3):  # so that the file itself shows a taskexp database at once (best effort)
                     with suppress(sqlite3.OperationalError):
-                        connection.driver_connection.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchall()
+                        driver.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchall()
                         break
             finally:
                 connection.close()
@@ -383,13 +392,13 @@ class Database:
             return
         dialect = session.get_bind().dialect.name
         if dialect in ("sqlite", "postgresql"):
-            insert = (sqlite.insert if dialect == "sqlite" else postgresql.insert)(Job.__table__)
+            insert = (sqlite.insert if dialect == "sqlite" else postgresql.insert)(JOBS)
             session.execute(insert.on_conflict_do_nothing(index_elements=["key", "attempt"]), rows)
             return
         for row in rows:  # other backends: one savepoint per row
             try:
                 with session.begin_nested():
-                    session.execute(Job.__table__.insert(), [row])
+                    session.execute(JOBS.insert(), [row])
             except IntegrityError:
                 pass
 
@@ -463,12 +472,12 @@ class Database:
                     return Claim.CLAIMED
                 if not owner_gone(job.owner_host, job.owner_pid, job.owner_started, job.heartbeat_at, at):
                     return Claim.HELD
-            claimed = session.execute(
-                update(Job).where(Job.id == job_id, Job.status == job.status,
-                                  Job.owner_pid.is_not_distinct_from(job.owner_pid),
-                                  Job.heartbeat_at.is_not_distinct_from(job.heartbeat_at))
-                .values(status="running", error=None, finished_at=None, **self._owner_values(at)))
-            return Claim.CLAIMED if claimed.rowcount == 1 else Claim.HELD
+            claim = (update(Job).where(Job.id == job_id, Job.status == job.status,
+                                       Job.owner_pid.is_not_distinct_from(job.owner_pid),
+                                       Job.heartbeat_at.is_not_distinct_from(job.heartbeat_at))
+                     .values(status="running", error=None, finished_at=None, **self._owner_values(at)))
+            claimed = _changed(session, claim)
+            return Claim.CLAIMED if claimed == 1 else Claim.HELD
 
         return self._run(work, write=True)
 
@@ -483,10 +492,9 @@ class Database:
         ids = list(job_ids)
 
         def work(session: Session) -> int:
-            return sum(session.execute(
-                update(Job).where(Job.id.in_(chunk), Job.status == "running", Job.owner_host == self._owner.host,
-                                  Job.owner_pid == self._owner.pid).values(heartbeat_at=now())).rowcount
-                for chunk in _chunks(ids))
+            return sum(_changed(session, update(Job).where(
+                Job.id.in_(chunk), Job.status == "running", Job.owner_host == self._owner.host,
+                Job.owner_pid == self._owner.pid).values(heartbeat_at=now())) for chunk in _chunks(ids))
 
         return self._run(work, write=True)
 
@@ -499,9 +507,9 @@ class Database:
         rows = merge_curve_rows(results)
 
         def work(session: Session) -> None:
-            done = session.execute(update(Job).where(Job.id == job_id, Job.status != "done")
-                                   .values(status="done", finished_at=now(), error=None))
-            if done.rowcount != 1:
+            done = _changed(session, update(Job).where(Job.id == job_id, Job.status != "done")
+                            .values(status="done", finished_at=now(), error=None))
+            if done != 1:
                 raise self._not_changed(session, job_id, "its new results were not stored")
             session.add_all(Result(job_id=job_id, kind=kind, data=data) for kind, data in rows)
 
@@ -522,9 +530,9 @@ class Database:
     def fail_job(self, job_id: int, error: str) -> None:
         """Mark a job failed (refused for a done job or one running in another process)."""
         def work(session: Session) -> None:
-            failed = session.execute(update(Job).where(Job.id == job_id, self._unless_held_elsewhere())
-                                     .values(status="failed", finished_at=now(), error=error))
-            if failed.rowcount != 1:
+            failed = _changed(session, update(Job).where(Job.id == job_id, self._unless_held_elsewhere())
+                              .values(status="failed", finished_at=now(), error=error))
+            if failed != 1:
                 raise self._not_changed(session, job_id, "it was not marked failed")
 
         self._run(work, write=True)
@@ -539,7 +547,7 @@ class Database:
         self._run(work, write=True)
 
 
-def _inspect(path: Path):
+def _inspect(path: Path) -> Inspection:
     """:func:`inspect_file`, with file-system errors as one-line :class:`TaskexpError`."""
     try:
         if path.is_dir():
