@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 
 from taskexp.agents.config import PPOHyperparameters, RunConfig
+from taskexp.errors import TaskexpError
 from taskexp.jobs.executor import Executor, JobOutcome
 from taskexp.storage import Claim, Database
 from taskexp.storage.database import now
@@ -167,6 +168,9 @@ class _SweepRun:
             log.warning("%s", exc)
             self.status.done += 1
             self.status.elsewhere += 1
+        except TaskexpError as exc:  # any other database error: fail loudly, naming the job
+            raise TaskexpError(f"the outcome of job {outcome.job_id} "
+                               f"({_describe_config(self.configs[outcome.job_id])}) was not stored: {exc}") from None
         return True
 
     def retry_unstored(self) -> None:
