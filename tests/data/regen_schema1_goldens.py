@@ -7,7 +7,10 @@ deliberate change of a report's format, regenerate them with the current code::
     PYTHONPATH=$PWD python tests/data/regen_schema1_goldens.py
 
 (a read-only ``report`` never modifies the fixture: the current code reads a migrated
-temporary copy of it).
+temporary copy of it). Best, write them with code that still reads schema 1 as it is, so
+that the test keeps comparing against reports that involve no migration::
+
+    PYTHONPATH=<schema-1 checkout> python tests/data/regen_schema1_goldens.py --out tests/data/schema1_reports
 """
 
 from __future__ import annotations
@@ -50,12 +53,17 @@ def render_report(db: str | Path, argv: list[str]) -> str:
     return out.getvalue()
 
 
-def regenerate(db: str | Path = FIXTURE) -> None:
-    GOLDEN.mkdir(exist_ok=True)
+def regenerate(db: str | Path = FIXTURE, out: Path = GOLDEN) -> None:
+    out.mkdir(exist_ok=True)
     for name, argv in REPORTS.items():
-        (GOLDEN / name).write_text(render_report(db, argv))
+        (out / name).write_text(render_report(db, argv))
 
 
 if __name__ == "__main__":
-    regenerate()
-    print(f"wrote {len(REPORTS)} golden reports to {GOLDEN}")
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=GOLDEN, help="folder for the golden files")
+    out = parser.parse_args().out
+    regenerate(out=out)
+    print(f"wrote {len(REPORTS)} golden reports to {out}")
