@@ -1,8 +1,9 @@
-"""Executors: where jobs run. A small interface so a distributed engine can serve it later.
+"""Executors: where jobs run. A small interface that local processes and Dask both serve.
 
-An executor takes ``(job_id, config)`` pairs and hands back :class:`JobOutcome` objects as
-jobs finish. Workers never touch the database; they return result rows and report
-progress (environment steps) through a queue.
+An executor takes *tasks* — lists of one or more ``(job_id, config)`` members — and hands
+back one :class:`JobOutcome` per job as tasks finish. Workers run :func:`run_task`; they
+never touch the database: they return result rows and report progress (environment steps
+per job) to the coordinating process.
 """
 
 from __future__ import annotations
@@ -14,9 +15,12 @@ from abc import ABC, abstractmethod
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from functools import partial
 from typing import Callable, Iterator
 
 ResultRows = list[tuple[str, dict]]
+Member = tuple[int, dict]  # (job id, job configuration)
+ReportFn = Callable[[int, int], None]  # report(job id, environment steps done)
 
 
 @dataclass
@@ -48,18 +52,36 @@ def run_job(config: dict, progress: Callable[[int], None] | None = None) -> Resu
     raise ValueError(f"unknown job kind {config['kind']!r}")
 
 
+def run_task(members: list[Member], report: ReportFn | None = None) -> list[JobOutcome]:
+    """Run one task in this process: its jobs one after another, one outcome per job.
+
+    A job that raises is a failed outcome, not a crash; the other members still run.
+
+    :param members: ``(job_id, config)`` pairs; a single job is a task of one.
+    :param report: called as ``report(job_id, steps)`` with each job's progress.
+    """
+    outcomes = []
+    for job_id, config in members:
+        progress = None if report is None else partial(report, job_id)
+        try:
+            outcomes.append(JobOutcome(job_id, rows=run_job(config, progress)))
+        except Exception as exc:  # a failing job is an outcome, not a crash
+            outcomes.append(JobOutcome(job_id, error=_describe(exc)))
+    return outcomes
+
+
 class Executor(ABC):
-    """Runs jobs; at most :attr:`capacity` at once are worth submitting."""
+    """Runs tasks; at most :attr:`capacity` tasks at once are worth submitting."""
 
     capacity: int = 1
 
     @abstractmethod
-    def submit(self, job_id: int, config: dict) -> None:
-        """Start a job."""
+    def submit(self, members: list[Member]) -> None:
+        """Start a task of one or more ``(job_id, config)`` members."""
 
     @abstractmethod
     def wait(self, timeout: float) -> Iterator[JobOutcome]:
-        """Outcomes of jobs that finished within ``timeout`` seconds (possibly none)."""
+        """Outcomes (one per job) of tasks that finished within ``timeout`` seconds (possibly none)."""
 
     def progress(self) -> dict[int, int]:
         """Latest environment-step count reported by each running job."""
@@ -76,12 +98,8 @@ class InlineExecutor(Executor):
         self._done: list[JobOutcome] = []
         self._steps: dict[int, int] = {}
 
-    def submit(self, job_id: int, config: dict) -> None:
-        try:
-            rows = run_job(config, lambda steps: self._steps.__setitem__(job_id, steps))
-            self._done.append(JobOutcome(job_id, rows=rows))
-        except Exception as exc:  # a failing job is an outcome, not a crash
-            self._done.append(JobOutcome(job_id, error=_describe(exc)))
+    def submit(self, members: list[Member]) -> None:
+        self._done += run_task(members, self._steps.__setitem__)
 
     def wait(self, timeout: float) -> Iterator[JobOutcome]:
         done, self._done = self._done, []
@@ -102,12 +120,13 @@ def _init_worker(progress_queue) -> None:
     _progress_queue = progress_queue
 
 
-def _worker_run(job_id: int, config: dict) -> ResultRows:
-    def report(steps: int) -> None:
-        if _progress_queue is not None:
-            _progress_queue.put((job_id, steps))
+def _report_to_queue(job_id: int, steps: int) -> None:
+    if _progress_queue is not None:
+        _progress_queue.put((job_id, steps))
 
-    return run_job(config, report)
+
+def _worker_run(members: list[Member]) -> list[JobOutcome]:
+    return run_task(members, _report_to_queue)
 
 
 def _describe(exc: BaseException) -> str:
@@ -128,40 +147,42 @@ class ProcessPoolJobExecutor(Executor):
         self._context = multiprocessing.get_context("spawn")
         self._queue = self._context.Queue()
         self._pools = [self._new_pool() for _ in range(workers)]
-        self._futures: dict[Future, tuple[int, int]] = {}  # future -> (job id, pool slot)
+        self._futures: dict[Future, tuple[list[int], int]] = {}  # future -> (job ids, pool slot)
         self._steps: dict[int, int] = {}
 
     def _new_pool(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(1, mp_context=self._context, initializer=_init_worker, initargs=(self._queue,))
 
-    def submit(self, job_id: int, config: dict) -> None:
+    def submit(self, members: list[Member]) -> None:
         busy = {slot for _, slot in self._futures.values()}
         slot = next(i for i in range(self.capacity) if i not in busy)
         try:
-            future = self._pools[slot].submit(_worker_run, job_id, config)
+            future = self._pools[slot].submit(_worker_run, members)
         except BrokenProcessPool:
             self._pools[slot] = self._new_pool()
-            future = self._pools[slot].submit(_worker_run, job_id, config)
-        self._futures[future] = (job_id, slot)
+            future = self._pools[slot].submit(_worker_run, members)
+        self._futures[future] = ([job_id for job_id, _ in members], slot)
 
     def wait(self, timeout: float) -> Iterator[JobOutcome]:
         if not self._futures:
             return
         done, _ = wait(list(self._futures), timeout=timeout, return_when=FIRST_COMPLETED)
         for future in done:
-            job_id, slot = self._futures.pop(future)
-            self._steps.pop(job_id, None)
+            job_ids, slot = self._futures.pop(future)
+            for job_id in job_ids:
+                self._steps.pop(job_id, None)
             try:
-                yield JobOutcome(job_id, rows=future.result())
+                yield from future.result()
             except BrokenProcessPool:
                 self._pools[slot].shutdown(wait=False)
                 self._pools[slot] = self._new_pool()
-                yield JobOutcome(job_id, error="worker process died while running this job")
+                died = "worker process died while running this job"
+                yield from (JobOutcome(job_id, error=died) for job_id in job_ids)
             except Exception as exc:
-                yield JobOutcome(job_id, error=_describe(exc))
+                yield from (JobOutcome(job_id, error=_describe(exc)) for job_id in job_ids)
 
     def progress(self) -> dict[int, int]:
-        running = {job_id for job_id, _ in self._futures.values()}
+        running = {job_id for job_ids, _ in self._futures.values() for job_id in job_ids}
         while True:
             try:
                 job_id, steps = self._queue.get_nowait()

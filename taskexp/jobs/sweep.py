@@ -103,7 +103,7 @@ def run_sweep(db: Database, plan: Plan, executor: Executor,
                 job_id, config = queue.pop(0)
                 db.mark_running(job_id)
                 status.running.add(job_id)
-                executor.submit(job_id, config)
+                executor.submit([(job_id, config)])
             for outcome in executor.wait(poll_seconds):
                 status.running.discard(outcome.job_id)
                 if outcome.error is None:
