@@ -31,7 +31,7 @@ import time
 import uuid
 from collections.abc import Iterator
 from concurrent.futures import CancelledError
-from contextlib import ExitStack, suppress
+from contextlib import ExitStack, contextmanager, suppress
 from typing import Any
 
 from taskexp.errors import TaskexpError
@@ -91,6 +91,20 @@ def _one_torch_thread() -> None:
         os.environ["OMP_NUM_THREADS"] = "1"
 
 
+@contextmanager
+def _quiet_dask_logs() -> Iterator[None]:
+    """Raise Dask's own stream handlers to CRITICAL (it logs a lost scheduler as tracebacks)."""
+    handlers = [h for h in logging.getLogger("distributed").handlers if isinstance(h, logging.StreamHandler)]
+    levels = [handler.level for handler in handlers]
+    for handler in handlers:
+        handler.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for handler, level in zip(handlers, levels, strict=True):
+            handler.setLevel(level)
+
+
 class DaskJobExecutor(Executor):
     """Runs tasks on a Dask cluster: an existing scheduler, or a ``LocalCluster`` of its own.
 
@@ -109,7 +123,6 @@ class DaskJobExecutor(Executor):
                  allowed_failures: int | None = None):
         import dask
         from distributed import Client, LocalCluster
-        from distributed.utils import silence_logging_cmgr
 
         self._cluster: Any = None  # a LocalCluster of our own, if any
         self._futures: dict[Any, list[int]] = {}  # distributed.Future -> job ids of its task
@@ -121,7 +134,7 @@ class DaskJobExecutor(Executor):
         self._provenance = provenance()
         # Dask logs a lost connection as tracebacks; the sweep reports it as one line instead.
         self._quiet = ExitStack()
-        self._quiet.enter_context(silence_logging_cmgr(logging.CRITICAL))
+        self._quiet.enter_context(_quiet_dask_logs())
         if scheduler is None:
             settings = {} if allowed_failures is None else {"distributed.scheduler.allowed-failures": allowed_failures}
             try:
@@ -226,8 +239,8 @@ class DaskJobExecutor(Executor):
         except KilledWorker as exc:
             error = (f"Dask worker died while running this job, on {exc.allowed_failures + 1} workers "
                      f"(last {exc.last_worker.address}); the next sweep retries it")
-        except Exception as exc:
-            error = _describe(exc)
+        except Exception as exc:  # e.g. a scheduler or worker that cannot load taskexp
+            error = " ".join(_describe(exc).split())
         return [JobOutcome(job_id, error=error) for job_id in job_ids]
 
     async def _stop_local_workers(self) -> None:
@@ -244,4 +257,4 @@ class DaskJobExecutor(Executor):
         if self._client.status != "running":
             return
         with suppress(Exception):
-            self.capacity = max(1, int(self._client.scheduler_info(n_workers=0)["total_threads"]))
+            self.capacity = max(1, sum(self._client.nthreads().values()))
