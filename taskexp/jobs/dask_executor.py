@@ -4,10 +4,11 @@ The coordinating process submits each task (one or more ``(job_id, config)`` mem
 scheduler and stays the only writer of the results database: a worker needs only the
 installed package; it runs :func:`taskexp.jobs.executor.run_task` and returns the result rows.
 
-Progress travels as Dask *worker events*: ``Worker.log_event`` puts ``[job_id, steps]`` on
-the worker's batched stream to the scheduler (fire and forget, no round trip), and the
-scheduler forwards it to this client, which subscribed to a topic of its own (so two sweeps
-on one cluster do not mix their counts).
+Progress travels as Dask *worker events*: ``Worker.log_event`` puts ``[sweep, job_id, steps]``
+on the worker's batched stream to the scheduler (fire and forget, no round trip), and the
+scheduler forwards it to the subscribed clients. All sweeps share one topic, whose log the
+scheduler caps (``distributed.admin.low-level-log-length``, 1,000 events), so a long-lived scheduler's
+memory stays bounded; each executor keeps the events of its own ``sweep`` id.
 
 Failures:
 
@@ -39,17 +40,18 @@ from taskexp.jobs.executor import Executor, JobOutcome, Member, _describe, run_t
 from taskexp.storage.provenance import git_commit, package_versions
 
 CAPACITY_REFRESH_S = 2.0  # how often the number of worker threads is asked of the scheduler
+PROGRESS_TOPIC = "taskexp-progress"
 
 
 class SchedulerLost(TaskexpError):
     """The Dask scheduler went away while jobs were running."""
 
 
-def dask_task(members: list[Member], topic: str, expected: dict[str, str | None]) -> list[JobOutcome]:
-    """Worker side of a task: one torch thread, progress as worker events on ``topic``.
+def dask_task(members: list[Member], sweep: str, expected: dict[str, str | None]) -> list[JobOutcome]:
+    """Worker side of a task: one torch thread, progress as worker events on :data:`PROGRESS_TOPIC`.
 
     :param members: ``(job_id, config)`` pairs, run by :func:`run_task`.
-    :param topic: the submitting executor's progress topic.
+    :param sweep: the submitting executor's id, sent with every progress event.
     :param expected: the coordinator's :func:`provenance`; a worker that differs fails the jobs
         instead of running them (the coordinator stamps its own versions on every stored result).
     """
@@ -62,7 +64,7 @@ def dask_task(members: list[Member], topic: str, expected: dict[str, str | None]
     _one_torch_thread()
 
     def report(job_id: int, steps: int) -> None:
-        worker.log_event(topic, [job_id, int(steps)])
+        worker.log_event(PROGRESS_TOPIC, [sweep, job_id, int(steps)])
 
     return run_task(members, report)
 
@@ -128,7 +130,7 @@ class DaskJobExecutor(Executor):
         self._futures: dict[Any, list[int]] = {}  # distributed.Future -> job ids of its task
         self._steps: dict[int, int] = {}
         self._finished = threading.Event()
-        self._topic = f"taskexp-progress-{uuid.uuid4().hex}"
+        self._sweep = uuid.uuid4().hex
         self._closed = False
         self._capacity_checked = 0.0
         self._provenance = provenance()
@@ -154,7 +156,7 @@ class DaskJobExecutor(Executor):
                 raise TaskexpError(f"cannot reach the Dask scheduler at {scheduler} within {connect_timeout:g} s: "
                                    f"{reason}") from None
         self.address: str = self._client.scheduler.address
-        self._client.subscribe_topic(self._topic, self._on_progress)
+        self._client.subscribe_topic(PROGRESS_TOPIC, self._on_progress)
         self._refresh_capacity(force=True)
 
     # --- coordinator side -----------------------------------------------------------
@@ -163,7 +165,7 @@ class DaskJobExecutor(Executor):
         job_ids = [job_id for job_id, _ in members]
         if self._client.status in ("closing", "closed"):
             raise self._lost()
-        future = self._client.submit(dask_task, members, self._topic, self._provenance,
+        future = self._client.submit(dask_task, members, self._sweep, self._provenance,
                                      key=f"taskexp-job-{job_ids[0]}-{uuid.uuid4().hex}", pure=False)
         self._futures[future] = job_ids
         future.add_done_callback(lambda _: self._finished.set())
@@ -224,9 +226,10 @@ class DaskJobExecutor(Executor):
                              "run the sweep again to resume the rest")
 
     def _on_progress(self, event: tuple) -> None:
-        """Scheduler-forwarded worker event ``(timestamp, [job_id, steps])`` (client event loop thread)."""
-        job_id, steps = event[1]
-        self._steps[job_id] = steps
+        """Scheduler-forwarded worker event ``(timestamp, [sweep, job_id, steps])`` (client event loop thread)."""
+        sweep, job_id, steps = event[1]
+        if sweep == self._sweep:
+            self._steps[job_id] = steps
 
     def _outcomes(self, future, job_ids: list[int]) -> list[JobOutcome] | None:
         """The outcomes of a finished future; ``None`` if it was cancelled (the scheduler was lost)."""
