@@ -189,13 +189,13 @@ def _free_port() -> int:
 
 
 @pytest.mark.parametrize(("options", "message"), [
-    (["--scheduler", "tcp://127.0.0.1:8786"], "--scheduler needs --executor dask"),
-    (["--executor", "dask", "--workers", "0"], "--workers must be 1 or more with --executor dask"),
+    (["--scheduler", "tcp://127.0.0.1:8786"], "--scheduler is only used by the dask executor"),
+    (["--executor", "dask", "--workers", "0"], "--workers must lie in [1, 256] for the dask executor, got 0"),
     (["--executor", "dask", "--scheduler", "tcp://127.0.0.1:8786", "--workers", "2"], "--workers does not apply"),
-    (["--executor", "spark"], "unknown executor 'spark'"),
-    (["--executor", "dask", "--scheduler", "nonsense"], "not an address such as tcp://HOST:8786"),
-    (["--executor", "dask", "--connect-timeout", "0"], "--connect-timeout must be a positive"),
-    (["--workers", "-1"], "--workers must be 0 or more"),
+    (["--executor", "spark"], "--executor must be processes or dask, got 'spark'"),
+    (["--executor", "dask", "--scheduler", "nonsense"], "--scheduler 'nonsense' is not an address such as tcp://"),
+    (["--executor", "dask", "--connect-timeout", "0"], "--connect-timeout must be a positive number of seconds"),
+    (["--workers", "-1"], "--workers must lie in [0, 256] for the processes executor, got -1"),
 ])
 def test_bad_executor_options_are_one_line_errors(cli, tmp_db_path, options, message):
     code, out, err = cli("sweep", "--seeds", 1, "--steps", 3000, "--db", tmp_db_path, *options)
@@ -223,3 +223,15 @@ def test_a_worker_with_other_versions_is_named_and_runs_nothing():
     assert provenance_mismatch({**here, "git commit": None, "not-installed-here": "1.0"}) is None  # unknown: no claim
     message = provenance_mismatch({**here, "torch": "0.0.1"})
     assert f"torch {here['torch']} (coordinator: 0.0.1)" in message and "install" in message
+
+
+def test_executor_spec_names_neutral_fields():
+    from taskexp.errors import ConfigError
+    from taskexp.jobs.executor_spec import ExecutorSpec
+
+    with pytest.raises(ConfigError, match=r"^connect_timeout must be a positive") as caught:
+        ExecutorSpec("dask", connect_timeout=float("nan"))
+    assert caught.value.field == "connect_timeout"
+    default = ExecutorSpec().build()
+    assert type(default).__name__ == "ProcessPoolJobExecutor" and default.capacity == 2  # two local processes
+    default.shutdown()

@@ -11,7 +11,7 @@ import sys
 import typer
 
 from taskexp.cli import entropy, jobs, plot, report, show, sweep, train
-from taskexp.errors import TaskexpError
+from taskexp.errors import ConfigError, TaskexpError
 
 app = typer.Typer(
     name="taskexp",
@@ -44,7 +44,8 @@ def main(argv: list[str] | None = None) -> None:
         typer.echo("error: interrupted; finished results are stored and the run can be resumed", err=True)
         sys.exit(130)
     except TaskexpError as exc:
-        typer.echo(f"error: {exc}", err=True)
+        message = exc.for_flag() if isinstance(exc, ConfigError) else str(exc)
+        typer.echo(f"error: {' '.join(message.split())}", err=True)
         sys.exit(2)
     if status == 130:  # Ctrl-C inside a command (the CLI framework turns it into exit code 130)
         typer.echo("error: interrupted; finished results are stored and the run can be resumed", err=True)

@@ -5,16 +5,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from taskexp.errors import TaskexpError
+from taskexp.errors import ConfigError
 from taskexp.jobs.executor import Executor
 
 EXECUTORS = ("processes", "dask")
 DEFAULT_WORKERS = 2
+MAX_LOCAL_WORKERS = 256
 
 
 @dataclass(frozen=True)
 class ExecutorSpec:
-    """An executor choice, validated once here; :meth:`build` starts it.
+    """An executor choice, validated once here (errors name the fields; the CLI shows them as flags).
 
     :param kind: ``processes`` (:class:`~taskexp.jobs.executor.ProcessPoolJobExecutor`) or ``dask``
         (:class:`~taskexp.jobs.dask_executor.DaskJobExecutor`).
@@ -31,18 +32,19 @@ class ExecutorSpec:
 
     def __post_init__(self):
         if self.kind not in EXECUTORS:
-            raise TaskexpError(f"unknown executor {self.kind!r}; choose {' or '.join(EXECUTORS)}")
+            raise ConfigError("executor", f"must be {' or '.join(EXECUTORS)}, got {self.kind!r}")
         if self.scheduler is not None:
             if self.kind != "dask":
-                raise TaskexpError("--scheduler needs --executor dask")
+                raise ConfigError("scheduler", "is only used by the dask executor")
             _check_address(self.scheduler)
             if self.workers is not None:
-                raise TaskexpError("--workers does not apply with --scheduler: the cluster's workers run the jobs")
+                raise ConfigError("workers", "does not apply with a scheduler address: the cluster runs the jobs")
         least = 1 if self.kind == "dask" else 0
-        if self.workers is not None and self.workers < least:
-            raise TaskexpError(f"--workers must be {least} or more with --executor {self.kind}, got {self.workers}")
+        if self.workers is not None and not least <= self.workers <= MAX_LOCAL_WORKERS:
+            raise ConfigError("workers", f"must lie in [{least}, {MAX_LOCAL_WORKERS}] for the {self.kind} executor, "
+                                         f"got {self.workers}")
         if not (math.isfinite(self.connect_timeout) and self.connect_timeout > 0):
-            raise TaskexpError(f"--connect-timeout must be a positive number of seconds, got {self.connect_timeout:g}")
+            raise ConfigError("connect_timeout", f"must be a positive number of seconds, got {self.connect_timeout:g}")
 
     def build(self) -> Executor:
         """Start the executor (for Dask: connect to the scheduler, or start the local cluster)."""
@@ -63,6 +65,6 @@ def _check_address(address: str) -> None:
     try:
         host, _ = get_address_host_port(address)
     except ValueError as exc:
-        raise TaskexpError(f"--scheduler {address!r} is not an address such as tcp://HOST:8786 ({exc})") from None
+        raise ConfigError("scheduler", f"{address!r} is not an address such as tcp://HOST:8786 ({exc})") from None
     if not host:
-        raise TaskexpError(f"--scheduler {address!r} names no host; use an address such as tcp://HOST:8786")
+        raise ConfigError("scheduler", f"{address!r} names no host; use an address such as tcp://HOST:8786")
