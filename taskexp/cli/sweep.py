@@ -1,4 +1,4 @@
-"""``taskexp sweep``: a grid of learning runs as resumable jobs over worker processes."""
+"""``taskexp sweep``: a grid of learning runs as resumable jobs over worker processes or a Dask cluster."""
 
 from __future__ import annotations
 
@@ -35,18 +35,31 @@ def sweep(
     bias_init: Optional[str] = BiasInitOption,
     steps: Optional[int] = StepsOption,
     trainer: Optional[str] = TrainerOption,
-    workers: int = typer.Option(2, help="Worker processes (one torch thread each); 0 runs in this process."),
+    workers: Optional[int] = typer.Option(
+        None, show_default=False,
+        help="Worker processes on this machine, one torch thread each (default 2); with --executor processes, "
+             "0 runs the jobs in this process."),
+    executor: str = typer.Option(
+        "processes", help="processes (a pool of local worker processes) or dask (a Dask cluster: the one at "
+                          "--scheduler, else a local cluster of --workers single-threaded processes)."),
+    scheduler: Optional[str] = typer.Option(
+        None, show_default=False, metavar="ADDRESS",
+        help="Address of a running Dask scheduler, e.g. tcp://HOST:8786 (needs --executor dask; its workers "
+             "must have this taskexp version installed). See docs/cluster.md."),
+    connect_timeout: float = typer.Option(10.0, help="Seconds to reach the --scheduler before giving up."),
     yes: bool = typer.Option(False, "--yes", help="Accept a grid larger than the safety limit (5,000 runs)."),
     db: Optional[str] = DbOption,
     dry_run: bool = typer.Option(False, "--dry-run", help="Only print how many jobs would run."),
 ) -> None:
     """Train every (method, Std, option values, seed) of the grid; finished jobs are kept, the rest run (again).
 
-    Ctrl-C, SIGTERM or a killed worker loses no finished job; run the same command to resume.
-    Several sweeps may share a database: each job runs once, in the sweep that claims it.
+    Ctrl-C, SIGTERM, a killed worker or a lost Dask scheduler loses no finished job; run the same command to
+    resume. Several sweeps may share a database: each job runs once, in the sweep that claims it. The sweep's own
+    process is the only writer of the database, also when the jobs run on a cluster.
     """
     from taskexp.cli.ranges import parse_values
     from taskexp.envs import get_env_spec
+    from taskexp.jobs.executor_spec import ExecutorSpec
     from taskexp.jobs.grid import MAX_GRID_RUNS, expand_grid
     from taskexp.jobs.sweep import Plan, plan_sweep
     from taskexp.methods import parse_methods
@@ -54,8 +67,7 @@ def sweep(
 
     if seeds <= 0 or seeds > MAX_GRID_RUNS:
         raise TaskexpError(f"--seeds must be a count in [1, {MAX_GRID_RUNS:,}], got {seeds}")
-    if workers < 0 or workers > 256:
-        raise TaskexpError(f"--workers must lie in [0, 256], got {workers}")
+    executor_spec = ExecutorSpec(executor, workers, scheduler, connect_timeout)
     methods = parse_methods(method)
     if nsr is None and any("nsr" in m.options for m in methods):
         nsr = THESIS_NSRS
@@ -65,22 +77,29 @@ def sweep(
     steps = get_env_spec(env).steps if steps is None else steps
     configs = expand_grid(env, methods, parse_values(std), range(seeds), steps, options,
                           max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer)
+    job_configs = [c.to_config() for c in configs]
     if dry_run:  # only reads: creates and changes nothing, not even a missing database
         try:
-            plan = plan_sweep(Database(db, create=False), [c.to_config() for c in configs], record=False)
+            plan = plan_sweep(Database(db, create=False), job_configs, record=False)
         except MissingDatabaseError:
-            plan = Plan(total=len(configs), done=0, todo=[(-1, c.to_config()) for c in configs])
+            plan = Plan(total=len(configs), done=0, todo=[(-1, config) for config in job_configs])
         typer.echo(f"{len(plan.todo)} jobs to run ({plan.done} of {plan.total} stored)")
         return
     database = Database(db)
-    plan = plan_sweep(database, [c.to_config() for c in configs])
-    if not plan.todo:
-        typer.echo(f"0 jobs to run: all {plan.total} are stored in {database.url}")
-        return
-    from taskexp.jobs.executor import InlineExecutor, ProcessPoolJobExecutor
-
-    executor = ProcessPoolJobExecutor(workers) if workers > 0 else InlineExecutor()
-    status = _run_with_display(database, plan, executor, steps)
+    runner = executor_spec.build()  # before recording the jobs: an unreachable scheduler changes nothing
+    try:
+        plan = plan_sweep(database, job_configs)
+        if not plan.todo:
+            typer.echo(f"0 jobs to run: all {plan.total} are stored in {database.url}")
+            runner.shutdown()
+            return
+    except BaseException:
+        runner.shutdown(kill=True)
+        raise
+    address = getattr(runner, "address", None)
+    if address:
+        typer.echo(f"Dask scheduler {address}: {runner.capacity} worker thread(s)", err=True)
+    status = _run_with_display(database, plan, runner, steps)
     elsewhere = f"; {status.elsewhere} of them by another process" if status.elsewhere else ""
     typer.echo(f"sweep finished: {status.done} of {status.total} done, {status.failed} failed{elsewhere} "
                f"({status.steps_per_second:,.0f} env steps/s)")
