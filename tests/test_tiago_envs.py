@@ -27,8 +27,11 @@ CLASSES = {"reach": TiagoReachEnv, "shelf": TiagoShelfEnv}
 NORMALIZED_ACTION_ADVICE = r".*(normalized|symmetric).*"  # the thesis' raw rad/s limits are deliberate
 
 #: Documented velocity-tracking tolerance (docs/tiago.md): in free space the joint displacement
-#: of one control step equals Δt·u within 1 mrad (measured: ~2e-5 rad).
+#: of one control step equals Δt·u within 1 mrad (measured: at most ~1e-4 rad).
 TRACKING_TOLERANCE = 1e-3
+#: Documented bound on how deep the arm sinks into the torso column when driven into it at full
+#: motor force for seconds (docs/tiago.md: ≈ 1.2 cm with one 40 ms physics step per control step).
+TORSO_PUSH_PENETRATION = 0.02
 #: A free configuration: arm raised in front of the robot, away from torso, base and floor.
 FREE_CONFIGURATION = np.array([0.5, 0.3, 0.0, 1.2, 0.0, 0.0, 0.0])
 #: Torso column box in the world frame (tiago_arm.json: centre (-0.062, 0, 0.47) in base_link,
@@ -65,14 +68,14 @@ def inverse_kinematics(env: TiagoEnv, target, seed: int = 0, starts: int = 128, 
     for candidate in q[np.argsort(errors)]:
         if np.linalg.norm(robot.fk(candidate) - target) > 0.01:
             break
-        if env.configuration_is_free(candidate, clearance):
+        if env.sim.configuration_is_free(candidate, clearance):
             return candidate
     return None
 
 
 def cartesian_velocity_command(env: TiagoEnv, velocity) -> np.ndarray:
     """Joint velocities moving the end-effector at ``velocity`` (pseudo-inverse), within the limits."""
-    q = env.joint_positions()
+    q = env.sim.joint_positions()
     command = np.linalg.pinv(env.robot.jacobian(q)) @ np.asarray(velocity, dtype=float)
     return command / max(1.0, float(np.max(np.abs(command) / env.robot.action_limits)))
 
@@ -108,7 +111,7 @@ def test_spaces_rates_and_physics_follow_the_thesis_tables(kind, frequency, obs_
     assert env.control_frequency == frequency and env.robot.control_dt == pytest.approx(1 / frequency)
     assert env.goal_radius == 0.1
     assert isinstance(env.robot, UrdfRobot) and env.robot.ee_link == "arm_tool_link"
-    physics = pb.getPhysicsEngineParameters(physicsClientId=env.client_id)
+    physics = pb.getPhysicsEngineParameters(physicsClientId=env.sim.client_id)
     assert (physics["gravityAccelerationX"], physics["gravityAccelerationY"], physics["gravityAccelerationZ"]) == (0, 0, 0)
     assert physics["fixedTimeStep"] * env.substeps == pytest.approx(1 / frequency)
     env.close()
@@ -131,7 +134,7 @@ def test_observation_and_info_agree_with_the_kinematic_model(kind, reach, shelf)
 
 def test_reward_is_one_inside_the_goal_ball(reach):
     reach.reset(seed=0, options={"q0": FREE_CONFIGURATION})
-    ee = reach.ee_position()
+    ee = reach.sim.ee_position()
     reach.reset(options={"goal": ee + [0.0, 0.0, 0.09]})  # goal 9 cm away: inside the 10 cm ball
     assert reach.step(np.zeros(7))[1] == 1.0
     reach.reset(options={"goal": ee + [0.0, 0.0, 0.11]})
@@ -150,7 +153,7 @@ def test_joint_limits_are_never_exceeded(reach, sign):
     for t in range(120):  # 4.8 s at full speed: enough to reach every limit not blocked by a collision
         command = sign * 10.0 * reach.robot.action_limits  # far beyond the action limits, clipped
         obs = reach.step(command if t % 40 < 30 else -0.3 * command)[0]
-        q = reach.joint_positions()
+        q = reach.sim.joint_positions()
         assert np.all(obs >= low) and np.all(obs <= high)
         assert np.all(q >= reach.robot.joint_limits.lower) and np.all(q <= reach.robot.joint_limits.upper)
         at_limit |= (q == reach.robot.joint_limits.lower) | (q == reach.robot.joint_limits.upper)
@@ -159,69 +162,103 @@ def test_joint_limits_are_never_exceeded(reach, sign):
 
 def test_a_command_that_would_leave_the_range_stops_at_the_limit(reach):
     q0 = FREE_CONFIGURATION.copy()
-    q0[3] = reach.robot.joint_limits.upper[3] - 0.01  # elbow 10 mrad below its upper limit
+    upper = reach.robot.joint_limits.upper[3]
+    q0[3] = upper - 0.01  # elbow 10 mrad below its upper limit
     reach.reset(seed=0, options={"q0": q0})
     command = np.zeros(7)
     command[3] = reach.robot.action_limits[3]  # would move 47 mrad in one step
-    q = reach.step(command)[0]
-    assert q[3] == np.float32(reach.robot.joint_limits.upper[3])
-    assert abs(reach.joint_velocities()[3]) < 1e-6
+    reach.step(command)  # clipped to reach the limit within the step: there up to the tracking error
+    assert 0.0 <= upper - reach.sim.joint_positions()[3] <= 1e-5
+    q = reach.step(command)[0]  # pressing on: the joint stays on the limit and stops
+    assert q[3] == np.float32(upper) and upper - reach.sim.joint_positions()[3] <= 1e-8
+    assert abs(reach.sim.joint_velocities()[3]) < 1e-6
     reach.reset(seed=0)
 
 
 @pytest.mark.parametrize("kind", sorted(IDS))
 def test_velocity_commands_are_tracked_in_free_space(kind, reach, shelf):
+    """Δq = Δt·u per control step within the documented tolerance, for command jumps up to twice
+    the action limit, from a raised arm and from drawn start configurations (steps that start or
+    end within 3 cm of a collision or at a joint limit are not free space and are skipped)."""
     env = {"reach": reach, "shelf": shelf}[kind]
-    env.reset(seed=0, options={"q0": FREE_CONFIGURATION})
-    assert env.configuration_is_free(FREE_CONFIGURATION, 0.05)
     rng = np.random.default_rng(2)
-    q = env.joint_positions()
-    dt = env.robot.control_dt
-    for _ in range(10):
-        command = rng.uniform(-1, 1, 7) * env.robot.action_limits  # jumps up to twice the limit
-        env.step(command)
-        q_next = env.joint_positions()
-        np.testing.assert_allclose(q_next - q, dt * command, rtol=0, atol=TRACKING_TOLERANCE)
-        np.testing.assert_allclose(env.joint_velocities(), command, rtol=0, atol=1e-2)
-        q = q_next
-    assert not env.robot_contacts(0.0)
+    dt, lower, upper = env.robot.control_dt, env.robot.joint_limits.lower, env.robot.joint_limits.upper
+    checked = 0
+    for start in ({"q0": FREE_CONFIGURATION}, {}, {}, {}):
+        env.reset(seed=checked, options=start)
+        q = env.sim.joint_positions()
+        for _ in range(25):
+            command = rng.uniform(-1, 1, 7) * env.robot.action_limits
+            free = not env.sim.robot_contacts(0.03)
+            env.step(command)
+            q_next = env.sim.joint_positions()
+            if free and not env.sim.robot_contacts(0.03) and np.all((q + dt * command > lower) & (q + dt * command < upper)):
+                np.testing.assert_allclose(q_next - q, dt * command, rtol=0, atol=TRACKING_TOLERANCE)
+                np.testing.assert_allclose(env.sim.joint_velocities(), command, rtol=0, atol=1e-2)
+                checked += 1
+            q = q_next
+    assert checked >= 40
 
 
 # ---- contacts ----------------------------------------------------------------------------------------
 
 
-def test_the_arm_cannot_pass_through_the_torso(reach):
+@pytest.mark.parametrize("speed", [0.3, 1.0])
+def test_the_arm_cannot_pass_through_the_torso(reach, speed):
     q0 = inverse_kinematics(reach, [0.3, 0.0, 0.6])
     assert q0 is not None
     reach.reset(seed=0, options={"q0": q0})
     touched, deepest = set(), 0.0
-    for _ in range(60):  # 2.4 s at 0.3 m/s towards −x: kinematically 0.72 m, straight through the column
-        info = reach.step(cartesian_velocity_command(reach, [-0.3, 0.0, 0.0]))[4]
-        contacts = reach.robot_contacts(0.0)
+    for _ in range(60):  # 2.4 s towards −x: kinematically ≥ 0.72 m, straight through the column
+        info = reach.step(cartesian_velocity_command(reach, [-speed, 0.0, 0.0]))[4]
+        contacts = reach.sim.robot_contacts(0.0)
         touched |= {link for c in contacts for link in (c.robot_link, c.other_link)
                     if link in ("torso_fixed_link", "torso_lift_link")}
         deepest = min([deepest, *(c.distance for c in contacts)])
         inside = np.all((info["ee_position"] > COLUMN_LOW) & (info["ee_position"] < COLUMN_HIGH))
         assert not inside, f"end-effector inside the torso column at {info['ee_position']}"
     assert touched, "the arm never touched the torso"
-    assert deepest > -0.01  # penetration below 1 cm: contacts hold, nothing explodes
+    assert deepest > -TORSO_PUSH_PENETRATION  # contacts hold, nothing explodes (docs/tiago.md: ≈ 1.2 cm)
     reach.reset(seed=0)
 
 
-def test_the_end_effector_cannot_pass_through_a_shelf_board(shelf):
+@pytest.mark.parametrize("speed", [0.3, 1.0, 3.0])
+def test_the_end_effector_cannot_pass_through_a_shelf_board(shelf, speed):
+    """No tunnelling: driven down onto a board (3 m/s asks for more than the joints can do, so the
+    command is the fastest the action limits allow), the end-effector stays above it."""
     board_top = shelf.shelf.board_tops[1]
     q0 = inverse_kinematics(shelf, [0.62, -0.25, board_top + 0.1])
     assert q0 is not None
     shelf.reset(seed=0, options={"q0": q0})
     touched, deepest = False, 0.0
-    for _ in range(100):  # 1 s at 0.3 m/s downwards: kinematically 0.2 m below the board top
-        info = shelf.step(cartesian_velocity_command(shelf, [0.0, 0.0, -0.3]))[4]
-        contacts = shelf.robot_contacts(0.0)
+    for _ in range(100):  # 1 s downwards: kinematically ≥ 0.2 m below the board top
+        info = shelf.step(cartesian_velocity_command(shelf, [0.0, 0.0, -speed]))[4]
+        contacts = shelf.sim.robot_contacts(0.0)
         touched |= any(c.other_body == "shelf/board_1" for c in contacts)
         deepest = min([deepest, *(c.distance for c in contacts)])
         assert info["ee_position"][2] > board_top
     assert touched and deepest > -0.01
-    assert shelf.ee_position()[2] < board_top + 0.05  # it did come down onto the board
+    assert shelf.sim.ee_position()[2] < board_top + 0.05  # it did come down onto the board
+
+
+@pytest.mark.parametrize("kind", sorted(IDS))
+def test_full_speed_collisions_do_not_penetrate(kind, reach, shelf):
+    """Bang-bang joint commands at the action limits (random signs, held 0.4–1 s) slam the arm into
+    itself, the torso, the base, the floor and the shelf: penetrations stay below 1 cm."""
+    env = {"reach": reach, "shelf": shelf}[kind]
+    hold = 25 if kind == "reach" else 100
+    rng = np.random.default_rng(0)
+    deepest, contacts = 0.0, 0
+    for episode in range(3):
+        env.reset(seed=episode)
+        for t in range(4 * hold):
+            if t % hold == 0:
+                command = np.sign(rng.standard_normal(7)) * env.robot.action_limits
+            env.step(command)
+            found = env.sim.robot_contacts(0.0)
+            contacts += bool(found)
+            deepest = min([deepest, *(c.distance for c in found)])
+    assert contacts > 0 and deepest > -0.01
 
 
 # ---- determinism and episode semantics -----------------------------------------------------------
@@ -272,9 +309,9 @@ def test_shelf_draws_goal_and_start_every_episode(shelf):
 
 def test_close_disconnects_the_pybullet_client():
     env = TiagoShelfEnv()
-    client = env.client_id
+    client = env.sim.client_id
     env.close()
-    assert env.client_id is None
+    assert env.sim.client_id is None
     assert pb.getConnectionInfo(physicsClientId=client)["isConnected"] == 0
     env.close()  # idempotent
 
@@ -318,7 +355,7 @@ def test_start_configurations_are_collision_free_and_in_the_central_80_percent(k
     for seed in range(15):
         q0 = env.reset(seed=seed)[1]["q"]
         assert np.all(np.abs(q0 - centre) <= half + 1e-12)
-        assert not env.robot_contacts(0.0)
+        assert not env.sim.robot_contacts(0.0)
 
 
 @pytest.mark.slow

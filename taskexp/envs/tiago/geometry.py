@@ -1,0 +1,184 @@
+"""Goal regions and the shelf of the TIAGo tasks (thesis §4.6, §5.3; Tables A.9, A.11).
+
+Pure geometry (NumPy only, no PyBullet): the reaching task's goal ball, the shelf's boxes,
+compartments and goal region. Every point is in the world frame, which is the robot's
+``base_footprint`` frame (floor level under the base centre, x forward, z up), in m.
+Numbers are this project's own choices, documented in ``docs/tiago.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Ball:
+    """A solid ball: goals uniform in its volume.
+
+    :param centre: centre in the world frame, m.
+    :param radius: radius in m.
+    """
+
+    centre: tuple[float, float, float]
+    radius: float
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        """One point uniform in the ball (direction uniform on the sphere, radius ∝ U^(1/3))."""
+        direction = rng.standard_normal(3)
+        direction /= np.linalg.norm(direction)
+        return np.asarray(self.centre) + self.radius * rng.uniform() ** (1 / 3) * direction
+
+    def contains(self, points: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+        """Whether each point of ``points`` (shape ``(..., 3)``) lies in the ball."""
+        return np.linalg.norm(np.asarray(points) - np.asarray(self.centre), axis=-1) <= self.radius + tolerance
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Corners ``(low, high)`` of the bounding box."""
+        centre = np.asarray(self.centre, dtype=float)
+        return centre - self.radius, centre + self.radius
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box ``low <= x <= high`` (m, world frame)."""
+
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
+
+    @property
+    def volume(self) -> float:
+        return float(np.prod(np.subtract(self.high, self.low)))
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        """One point uniform in the box."""
+        return rng.uniform(self.low, self.high)
+
+    def contains(self, points: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+        """Whether each point of ``points`` (shape ``(..., 3)``) lies in the box."""
+        points = np.asarray(points)
+        return np.all((points >= np.asarray(self.low) - tolerance) & (points <= np.asarray(self.high) + tolerance), -1)
+
+
+@dataclass(frozen=True)
+class BoxUnion:
+    """Disjoint boxes; goals uniform over their union (a box is picked ∝ its volume)."""
+
+    boxes: tuple[Box, ...]
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        """One point uniform over the union."""
+        volumes = np.array([box.volume for box in self.boxes])
+        return self.boxes[rng.choice(len(self.boxes), p=volumes / volumes.sum())].sample(rng)
+
+    def contains(self, points: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+        """Whether each point of ``points`` (shape ``(..., 3)``) lies in one of the boxes."""
+        return np.any([box.contains(points, tolerance) for box in self.boxes], axis=0)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Corners ``(low, high)`` of the bounding box of the union."""
+        return (np.min([box.low for box in self.boxes], axis=0).astype(float),
+                np.max([box.high for box in self.boxes], axis=0).astype(float))
+
+
+#: A goal region: anything with ``sample(rng)``, ``contains(points)`` and ``bounds``.
+GoalRegion = Ball | BoxUnion
+
+#: TIAGo reaching goal region (own choice, Table A.9 says "a spherical region in front of
+#: the robot"): centred 0.6 m ahead of the base centre, 0.25 m to the arm's (right) side,
+#: 0.85 m above the floor, radius 0.2 m. Every point is reachable collision-free (tested).
+REACH_GOAL_REGION = Ball((0.6, -0.25, 0.85), 0.2)
+
+
+@dataclass(frozen=True)
+class StaticBox:
+    """A named static box obstacle of a scene.
+
+    :param name: name reported by collision queries (e.g. ``"shelf/board_1"``).
+    :param centre: centre in the world frame, m.
+    :param half_extents: half side lengths, m.
+    :param rgba: colour in pictures.
+    """
+
+    name: str
+    centre: np.ndarray
+    half_extents: np.ndarray
+    rgba: tuple[float, float, float, float] = (0.72, 0.55, 0.36, 1.0)
+
+
+@dataclass(frozen=True)
+class ShelfGeometry:
+    """An open shelf facing the robot: side walls, a back wall and horizontal boards.
+
+    The opening faces −x (the robot); all boxes are static and collide with the arm.
+    Own choice of numbers (docs/tiago.md), sized so that both compartments are reachable.
+
+    :param front_x: x of the front edges of boards and walls, m.
+    :param depth: outer depth along x, m (back wall included).
+    :param y_range: outer extent along y (right, left), m.
+    :param board_tops: heights of the top faces of the boards, bottom first, m.
+    :param board_thickness: board thickness, m.
+    :param wall_thickness: thickness of the side and back walls, m.
+    :param goal_margin: distance of the goal region from boards and walls, m.
+    """
+
+    front_x: float = 0.50
+    depth: float = 0.30
+    y_range: tuple[float, float] = (-0.55, 0.05)
+    board_tops: tuple[float, ...] = (0.60, 0.90, 1.20)
+    board_thickness: float = 0.02
+    wall_thickness: float = 0.02
+    goal_margin: float = 0.05
+
+    @property
+    def back_x(self) -> float:
+        return self.front_x + self.depth
+
+    @property
+    def top(self) -> float:
+        return self.board_tops[-1]
+
+    def boxes(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """``(name, centre, half_extents)`` of every box of the shelf."""
+        y0, y1 = self.y_range
+        x0, x1 = self.front_x, self.back_x
+        w, t = self.wall_thickness, self.board_thickness
+        inner_x1 = x1 - w
+        result = [
+            ("side_wall_right", (x0 + x1) / 2, y0 + w / 2, self.top / 2, (x1 - x0) / 2, w / 2, self.top / 2),
+            ("side_wall_left", (x0 + x1) / 2, y1 - w / 2, self.top / 2, (x1 - x0) / 2, w / 2, self.top / 2),
+            ("back_wall", x1 - w / 2, (y0 + y1) / 2, self.top / 2, w / 2, (y1 - y0) / 2 - w, self.top / 2),
+        ]
+        for i, board_top in enumerate(self.board_tops):
+            result.append((f"board_{i}", (x0 + inner_x1) / 2, (y0 + y1) / 2, board_top - t / 2,
+                           (inner_x1 - x0) / 2, (y1 - y0) / 2 - w, t / 2))
+        return [(name, np.array([cx, cy, cz]), np.array([hx, hy, hz])) for name, cx, cy, cz, hx, hy, hz in result]
+
+    def obstacles(self) -> list[StaticBox]:
+        """The shelf's boxes as named static obstacles (``shelf/<box name>``), wood-coloured."""
+        return [StaticBox(f"shelf/{name}", centre, half) for name, centre, half in self.boxes()]
+
+    def compartments(self) -> list[Box]:
+        """The free space between consecutive boards, walls and the front plane."""
+        y0, y1 = self.y_range
+        w, t = self.wall_thickness, self.board_thickness
+        return [Box((float(self.front_x), float(y0 + w), float(below)),
+                    (float(self.back_x - w), float(y1 - w), float(above - t)))
+                for below, above in zip(self.board_tops[:-1], self.board_tops[1:], strict=False)]
+
+    def goal_region(self) -> BoxUnion:
+        """Goals: the compartments shrunk by ``goal_margin`` on every side but the open front,
+        where the region starts ``goal_margin`` inside the front plane as well."""
+        g = self.goal_margin
+        return BoxUnion(tuple(Box(tuple(float(v) for v in np.add(box.low, g)),  # type: ignore[arg-type]
+                                  tuple(float(v) for v in np.subtract(box.high, g)))  # type: ignore[arg-type]
+                              for box in self.compartments()))
+
+    @property
+    def centre(self) -> np.ndarray:
+        """Centre of the goal region's bounding box (e.g. the TSB bias mean, thesis §5.3)."""
+        low, high = self.goal_region().bounds
+        return (low + high) / 2
