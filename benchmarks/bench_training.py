@@ -1,8 +1,10 @@
-"""Training throughput: stock SB3 PPO on a plain single environment vs. our PPO and TAAS agents.
+"""Training throughput: stock SB3 PPO on a plain planar environment vs. our agents.
 
-All three train with identical hyperparameters (Table A.8: 10 episodes of 300 steps per
-update, 10 epochs, minibatch 300, 64 hidden ReLU units) for the same number of steps on
-one torch thread:
+Two sections, each measured in one process run so that its ratios do not depend on the
+machine's speed or load:
+
+``planar`` (default; thesis Table A.8 hyperparameters: 10 episodes of 300 steps per update,
+10 epochs, minibatch 300, 64 hidden ReLU units, one torch thread):
 
 1. **stock**: ``stable_baselines3.PPO("MlpPolicy")`` on ``DummyVecEnv([PlainPlanarReach])``,
    a straightforward single-environment Gymnasium implementation written below (one
@@ -11,16 +13,28 @@ one torch thread:
    (10 lock-step copies, ``n_steps = 300``);
 3. **ours, TAAS**: ``PPO(TAASPolicy)`` (NSR 50 %, p = 0) on the same vectorised environment.
 
-Prints environment steps per second and the ratios. Targets: ours ≥ 1.5× stock, TAAS at
-most 1.3× the cost of our PPO. Run::
+Targets: ours ≥ 1.5× stock, TAAS at most 1.3× the cost of our PPO.
 
-    .venv/bin/python benchmarks/bench_training.py [--steps 60000]
+``tiago`` (issue 9): the machine-speed reference (a) is stock SB3 PPO on ``PlainPlanarReach`` in
+a ``DummyVecEnv`` of 10 copies (``n_steps = 300``, minibatch 300), timed before and after the
+TIAGo runs (their mean is the reference); (b) is our PPO and TAAS (NSR 50 %, p = 0, σ = 1)
+training on ``tiago-reach`` and ``tiago-shelf`` exactly as ``taskexp train`` builds them
+(``make_vec_env``, ``policy_and_kwargs``, the task's hyperparameters, Tables A.10 and A.12), for
+``--updates`` updates after one warm-up update, without evaluation. The figure of merit is
+(b)/(a). The script only uses APIs that the starting commit has too, so the same file measures an
+older checkout (``PYTHONPATH=<old tree> python benchmarks/bench_training.py --section tiago``).
+Targets: reach ≥ 4× and shelf ≥ 2× the ratios of the starting commit (0.14 and 0.24 there).
+
+Run::
+
+    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago] [--steps 60000] [--updates 3]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 
 import gymnasium as gym
@@ -36,6 +50,7 @@ from taskexp.taas.policy import TAASPolicy, UniformInitPolicy
 HORIZON, EPISODES, LINKS = 300, 10, 4
 HYPERPARAMETERS = dict(learning_rate=3e-4, batch_size=300, n_epochs=10, gamma=0.99, gae_lambda=0.98, clip_range=0.2,
                        ent_coef=0.0, device="cpu", verbose=0)
+NET = dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)
 
 
 class PlainPlanarReach(gym.Env):
@@ -65,30 +80,35 @@ class PlainPlanarReach(gym.Env):
         return self._obs(), reward, False, self.t >= HORIZON, {}
 
 
-def throughput(model: PPO, steps: int) -> float:
-    model.learn(total_timesteps=HORIZON * EPISODES)  # warm-up: one update
-    start = time.perf_counter()
+def throughput(model: PPO, steps: int, warmup: int = HORIZON * EPISODES) -> float:
+    """Environment steps per second of ``model.learn`` over ``steps`` steps after ``warmup`` steps."""
+    return timed_learn(model, steps, warmup)[0]
+
+
+def timed_learn(model: PPO, steps: int, warmup: int) -> tuple[float, float]:
+    """``(steps per wall-clock second, steps per CPU second of this process)`` of ``model.learn``
+    over ``steps`` steps after ``warmup`` untimed steps. The CPU-time rate is the one that other
+    processes on a shared machine disturb least."""
+    model.learn(total_timesteps=warmup)
+    wall, cpu = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - start)
+    return steps / (time.perf_counter() - wall), steps / (time.process_time() - cpu)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=60_000, help="timed training steps per agent")
-    args = parser.parse_args()
-    torch.set_num_threads(1)
-    torch.manual_seed(0)
-    net = dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)
+def stock_model(copies: int) -> PPO:
+    """Stock SB3 PPO on ``copies`` plain planar environments, 10 episodes of 300 steps per update."""
+    return PPO("MlpPolicy", DummyVecEnv([PlainPlanarReach] * copies), n_steps=HORIZON * EPISODES // copies, seed=0,
+               policy_kwargs=dict(NET, log_std_init=0.0), **HYPERPARAMETERS)
 
-    stock = PPO("MlpPolicy", DummyVecEnv([PlainPlanarReach]), n_steps=HORIZON * EPISODES, seed=0,
-                policy_kwargs=dict(net, log_std_init=0.0), **HYPERPARAMETERS)
+
+def planar_section(steps: int) -> None:
     ours = PPO(UniformInitPolicy, make_vec_env("planar-reach", EPISODES, seed=0), n_steps=HORIZON,
-               policy_kwargs=dict(net, std=1.0), **HYPERPARAMETERS)
+               policy_kwargs=dict(NET, std=1.0), **HYPERPARAMETERS)
     taas = PPO(TAASPolicy, make_vec_env("planar-reach", EPISODES, seed=0), n_steps=HORIZON,
-               policy_kwargs=dict(net, std=1.0, robot="planar4", observation="sincos", nsr=50.0, power=0.0),
+               policy_kwargs=dict(NET, std=1.0, robot="planar4", observation="sincos", nsr=50.0, power=0.0),
                **HYPERPARAMETERS)
-    rates = {name: throughput(model, args.steps) for name, model in
-             (("stock SB3 PPO + DummyVecEnv(plain env)", stock), ("ours: PPO + PlanarReachVecEnv", ours),
+    rates = {name: throughput(model, steps) for name, model in
+             (("stock SB3 PPO + DummyVecEnv(plain env)", stock_model(1)), ("ours: PPO + PlanarReachVecEnv", ours),
               ("ours: TAAS (NSR 50 %) + PlanarReachVecEnv", taas))}
     for name, rate in rates.items():
         print(f"{name:<44} {rate:8,.0f} env steps/s")
@@ -96,6 +116,57 @@ def main() -> None:
     print(f"ours PPO / stock           {ours_rate / stock_rate:5.2f}x   (target >= 1.5x)")
     print(f"TAAS cost / our PPO cost   {ours_rate / taas_rate:5.2f}x   (target <= 1.3x)")
     print(f"ours TAAS / stock          {taas_rate / stock_rate:5.2f}x")
+
+
+def tiago_model(env: str, method: str) -> tuple[PPO, int]:
+    """Our PPO model for ``env`` and ``method`` as ``taskexp train`` builds it, and its rollout length."""
+    from taskexp.agents.config import RunConfig
+    from taskexp.agents.train import policy_and_kwargs
+
+    config = RunConfig(env=env, method=method, std=1.0, nsr=50.0 if method == "taas" else None, power=0.0, seed=0,
+                       steps=1)
+    hp = config.hyperparameters
+    train_env = make_vec_env(env, hp.episodes_per_update, seed=config.seed)
+    policy_class, policy_kwargs = policy_and_kwargs(config, train_env.get_attr("robot")[0])
+    model = PPO(policy_class, train_env, learning_rate=hp.learning_rate, n_steps=config.horizon,
+                batch_size=hp.batch_size, n_epochs=hp.n_epochs, gamma=config.gamma, gae_lambda=hp.gae_lambda,
+                clip_range=hp.clip_range, ent_coef=hp.ent_coef, max_grad_norm=hp.max_grad_norm,
+                policy_kwargs=policy_kwargs, device="cpu", verbose=0, seed=None)
+    return model, config.horizon * hp.episodes_per_update
+
+
+def tiago_section(updates: int, reference_steps: int) -> None:
+    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    reference = [timed_learn(stock_model(EPISODES), reference_steps, HORIZON * EPISODES)]
+    rates = {}
+    for env in ("tiago-reach", "tiago-shelf"):
+        for method in ("ppo", "taas"):
+            model, rollout = tiago_model(env, method)
+            rates[env, method] = timed_learn(model, updates * rollout, warmup=rollout)
+            model.env.close()
+    reference.append(timed_learn(stock_model(EPISODES), reference_steps, HORIZON * EPISODES))
+    print(f"load average after:  {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    stock = np.mean(reference, axis=0)  # (wall, cpu)
+    print("(a) stock SB3 PPO, planar, DummyVecEnv of 10 copies, minibatch 300: "
+          + ", ".join(f"{wall:,.0f} steps/s ({cpu:,.0f} per CPU s)" for wall, cpu in reference)
+          + f"; mean {stock[0]:,.0f} ({stock[1]:,.0f} per CPU s)")
+    print(f"{'(b) ours':<24} {'steps/s':>9} {'(b)/(a)':>8} {'per CPU s':>10} {'(b)/(a)':>8}")
+    for (env, method), (wall, cpu) in rates.items():
+        print(f"    {env + ' ' + method:<20} {wall:9,.0f} {wall / stock[0]:8.3f} {cpu:10,.0f} {cpu / stock[1]:8.3f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--section", choices=("planar", "tiago"), default="planar")
+    parser.add_argument("--steps", type=int, default=60_000, help="timed training steps per planar agent")
+    parser.add_argument("--updates", type=int, default=3, help="timed updates per TIAGo agent (after one warm-up)")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    if args.section == "planar":
+        planar_section(args.steps)
+    else:
+        tiago_section(args.updates, reference_steps=30_000)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,10 @@ rollout and the evaluation episodes — share that trial, so every copy is built
 same trial seed. In the shelf task goal and start are drawn anew every episode (Table
 A.11), so copy ``i`` gets its own seed ``episode_seed + i``.
 
-Planar reaching uses the natively vectorised :class:`PlanarReachVecEnv`; the PyBullet tasks
-run their copies in a ``DummyVecEnv`` (one PyBullet client each).
+Every task has a natively vectorised environment: planar reaching
+:class:`~taskexp.envs.planar_vec.PlanarReachVecEnv`, the PyBullet tasks
+:class:`~taskexp.envs.tiago.vec.TiagoVecEnv` (one PyBullet world per copy, stepped as a
+batch). Other registered environments would run their copies in a ``DummyVecEnv``.
 """
 
 from __future__ import annotations
@@ -24,17 +26,37 @@ def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = 
     :param episode_seed: first per-copy seed of tasks with a new goal every episode
         (shelf); defaults to ``seed``.
     """
-    name = get_env_spec(env).name
-    if name == "planar-reach":
-        from taskexp.envs.planar import PlanarReachEnv
-        from taskexp.envs.planar_vec import PlanarReachVecEnv
+    spec = get_env_spec(env)
+    native = {"planar-reach": planar_vec_env, "tiago-reach": tiago_reach_vec_env, "tiago-shelf": tiago_shelf_vec_env}
+    if spec.name in native:
+        return native[spec.name](num_envs, seed, episode_seed)
+    return DummyVecEnv([_seeded_factory(spec.gym_id, seed) for _ in range(num_envs)])
 
-        _, info = PlanarReachEnv().reset(seed=seed)
-        return PlanarReachVecEnv(num_envs, fixed_goal=info["goal"], fixed_q0=info["q"], seed=seed)
-    spec = get_env_spec(name)
-    per_copy_seeds = ([seed] * num_envs if name != "tiago-shelf"
-                      else [(episode_seed if episode_seed is not None else seed) + i for i in range(num_envs)])
-    return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed) for copy_seed in per_copy_seeds])
+
+def planar_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
+    """Planar reaching copies that all face the trial of ``seed`` (:class:`PlanarReachVecEnv`)."""
+    from taskexp.envs.planar import PlanarReachEnv
+    from taskexp.envs.planar_vec import PlanarReachVecEnv
+
+    _, info = PlanarReachEnv().reset(seed=seed)
+    return PlanarReachVecEnv(num_envs, fixed_goal=info["goal"], fixed_q0=info["q"], seed=seed)
+
+
+def tiago_reach_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
+    """TIAGo reaching copies that all face the trial of ``seed`` (``episode_seed`` is unused)."""
+    from taskexp.envs.tiago.reach import TiagoReachEnv
+    from taskexp.envs.tiago.vec import tiago_vec_env
+
+    return tiago_vec_env(TiagoReachEnv, [seed] * num_envs, get_env_spec("tiago-reach").horizon)
+
+
+def tiago_shelf_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
+    """TIAGo shelf copies, copy ``i`` seeded ``episode_seed + i`` (default ``seed + i``)."""
+    from taskexp.envs.tiago.shelf import TiagoShelfEnv
+    from taskexp.envs.tiago.vec import tiago_vec_env
+
+    first = seed if episode_seed is None else episode_seed
+    return tiago_vec_env(TiagoShelfEnv, [first + i for i in range(num_envs)], get_env_spec("tiago-shelf").horizon)
 
 
 def _seeded_factory(gym_id: str, seed: int):
