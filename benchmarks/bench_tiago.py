@@ -12,7 +12,7 @@ Sections (``--section``, default ``speed``):
     TIAGo-like arm, the KUKA iiwa and the Franka Panda.
 
 ``fidelity`` (docs/tiago.md, "Physics settings"): the settings before issue 9 (200 Hz physics,
-100 solver iterations, PyBullet's contact ERP 0.2) against today's (reach 50 Hz, shelf 100 Hz,
+100 solver iterations, PyBullet's default contact ERP) against today's (reach 50 Hz, shelf 100 Hz,
 300 iterations, contact ERP 0.9) under the same action sequences (Gaussian σ = 1 rad/s clipped to
 the limits, the thesis' untrained policy) from the same seeded starts:
 
@@ -22,7 +22,9 @@ the limits, the thesis' untrained policy) from the same seeded starts:
     contact (within 5 mm) of either run, next to the deviation of the old settings from the same
     settings at twice their physics rate (the old model's own discretisation sensitivity);
   * the deepest penetration when the arm is driven into the torso column and onto a shelf board
-    at 0.3 and 1 m/s, and during full-speed bang-bang joint commands.
+    at 0.3 and 1 m/s, and during full-speed bang-bang joint commands, also for today's settings
+    with PyBullet's default contact ERP, with 100 solver iterations and (reaching) with 2 physics
+    steps per control step.
 
 Targets (issue 4): TiagoReach ≥ 2,000 steps/s, TiagoShelf ≥ 4,000 steps/s, batched Jacobian
 ≥ 10× the PyBullet loop. Run::
@@ -48,8 +50,10 @@ HORIZON = 500
 TARGETS = {"TiagoReach": 2_000.0, "TiagoShelf": 4_000.0}
 JACOBIAN_SPEEDUP_TARGET = 10.0
 
-#: The physics settings before issue 9 (constructor keywords of both environments).
-OLD_SETTINGS = dict(physics_frequency=200.0, solver_iterations=100, contact_erp=0.2)
+#: The physics settings before issue 9 (constructor keywords of both environments; the contact
+#: ERP was left at PyBullet's default). With them the environments reproduce the starting
+#: commit's trajectories bit for bit.
+OLD_SETTINGS = dict(physics_frequency=200.0, solver_iterations=100, contact_erp=None)
 OLD_SETTINGS_FINER = dict(OLD_SETTINGS, physics_frequency=400.0)
 
 
@@ -276,13 +280,18 @@ def fidelity_section(episodes: int, steps: int) -> None:
             contact = np.mean(np.concatenate([r["contact"] for r in run]))
             print(f"  {key:<13} free-space tracking |Δq − Δt·u|: max {tracking.max():.1e} rad, "
                   f"mean {tracking.mean():.1e} ({tracking.size} steps); steps in contact (≤ 5 mm) {contact:.1%}; "
-                  f"deepest penetration {-penetration.min() * 1e3:.1f} mm")
+                  f"deepest penetration {max(0.0, -penetration.min()) * 1e3:.1f} mm")
         for label, a, b in (("new vs old", "new", "old"), ("old vs old at 2× rate", "old", "old, 2× rate")):
             whole_max, whole_mean, free_max, free_mean = deviation(runs[a], runs[b])
             print(f"  end-effector {label:<22} whole episodes: max {whole_max * 100:.2f} cm, "
                   f"mean {whole_mean * 100:.2f} cm; before the first contact: max {free_max * 100:.2f} cm, "
                   f"mean {free_mean * 100:.2f} cm")
-        for key, env in envs.items():
+        variants = dict(envs)
+        variants["new, default ERP"] = env_class(contact_erp=None)
+        variants["new, 100 iterations"] = env_class(solver_iterations=100)
+        if name == "TiagoReach":
+            variants["new, 2 steps (50 Hz)"] = env_class(physics_frequency=50.0)
+        for key, env in variants.items():
             if name == "TiagoReach":
                 q0 = free_configuration_near(env, [0.3, 0.0, 0.6])
                 pushes = [push_penetration(env, q0, [-speed, 0.0, 0.0], 60) for speed in (0.3, 1.0)]
@@ -292,8 +301,10 @@ def fidelity_section(episodes: int, steps: int) -> None:
                 pushes = [push_penetration(env, q0, [0.0, 0.0, -speed], 100) for speed in (0.3, 1.0)]
                 where = "shelf board"
             bang = bang_bang_penetration(env, 4, 25 if name == "TiagoReach" else 100)
-            print(f"  {key:<13} deepest penetration: {where} push at 0.3 / 1 m/s {pushes[0] * 1e3:.1f} / "
+            print(f"  {key:<21} deepest penetration: {where} push at 0.3 / 1 m/s {pushes[0] * 1e3:.1f} / "
                   f"{pushes[1] * 1e3:.1f} mm, full-speed bang-bang {bang * 1e3:.1f} mm")
+        for key in set(variants) - set(envs):
+            variants[key].close()
         for env in envs.values():
             env.close()
 

@@ -243,7 +243,7 @@ def test_the_end_effector_cannot_pass_through_a_shelf_board(shelf, speed):
 
 @pytest.mark.parametrize("kind", sorted(IDS))
 def test_full_speed_collisions_do_not_penetrate(kind, reach, shelf):
-    """Bang-bang joint commands at the action limits (random signs, held 0.4–1 s) slam the arm into
+    """Bang-bang joint commands at the action limits (random signs, each held 1 s) slam the arm into
     itself, the torso, the base, the floor and the shelf: penetrations stay below 1 cm."""
     env = {"reach": reach, "shelf": shelf}[kind]
     hold = 25 if kind == "reach" else 100

@@ -44,12 +44,12 @@ class TiagoEnv(gym.Env, ABC):
         the task's :attr:`default_physics_frequency`).
     :param motor_force: maximum force of every arm joint's velocity motor, N·m.
     :param solver_iterations: PyBullet constraint-solver iterations per physics step.
-    :param contact_erp: PyBullet contact error-reduction parameter.
+    :param contact_erp: PyBullet contact error-reduction parameter (``None``: PyBullet's default).
     :param render_mode: ``None`` or ``"rgb_array"``.
     :param render_size: ``(width, height)`` of rendered images in pixels.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012 (gymnasium's convention)
 
     #: Control rate in Hz (Δt = 1 / control_frequency).
     control_frequency: ClassVar[float]
@@ -62,7 +62,7 @@ class TiagoEnv(gym.Env, ABC):
 
     def __init__(self, goal_radius: float = GOAL_RADIUS, physics_frequency: float | None = None,
                  motor_force: float = MOTOR_FORCE, solver_iterations: int = SOLVER_ITERATIONS,
-                 contact_erp: float = CONTACT_ERP, render_mode: str | None = None,
+                 contact_erp: float | None = CONTACT_ERP, render_mode: str | None = None,
                  render_size: tuple[int, int] = (640, 480)):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise TaskexpError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")

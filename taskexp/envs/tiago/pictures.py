@@ -67,8 +67,14 @@ def scene_image(gym_id: str, seed: int, width: int, height: int, steps: int = 0,
     """
     import gymnasium as gym
 
+    from taskexp.envs.tiago.base import TiagoEnv
+
     act = policy if policy is not None else random_policy(seed)
     env = gym.make(gym_id)
+    scene = env.unwrapped
+    if not isinstance(scene, TiagoEnv) or not isinstance(env.action_space, spaces.Box):
+        env.close()
+        raise TaskexpError(f"{gym_id} is not a TIAGo scene")
     try:
         observation, info = env.reset(seed=seed)
         positions = [info["ee_position"]]
@@ -77,7 +83,6 @@ def scene_image(gym_id: str, seed: int, width: int, height: int, steps: int = 0,
             positions.append(info["ee_position"])
             if terminated or truncated:
                 break
-        scene = env.unwrapped
         if steps:
             scene.sim.draw_trace(np.array(positions), MAX_TRACE_SPHERES)
         return scene.render_image(width, height)

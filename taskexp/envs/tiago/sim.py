@@ -11,7 +11,7 @@ Simulation choices (all documented, with their measured effect, in ``docs/tiago.
 
 * gravity 0 (thesis, Table A.9: PyBullet's gravity compensation was insufficient);
 * physics step ``1 / PhysicsSettings.frequency`` s with a whole number of substeps per
-  control step (the task chooses the rate: 50 Hz for reaching, 100 Hz for the shelf),
+  control step (the tasks use one: 25 Hz for reaching, 100 Hz for the shelf),
   :data:`SOLVER_ITERATIONS` solver iterations, contact ERP :data:`CONTACT_ERP`,
   deterministic overlapping pairs;
 * ``VELOCITY_CONTROL`` motors with maximum force :data:`MOTOR_FORCE` on every arm joint;
@@ -45,19 +45,19 @@ from taskexp.robots.tiago_model import ARM_JOINT_EFFORT, FIXED_LINKS, SELF_COLLI
 from taskexp.robots.urdf import TIAGO_EE_LINK, UrdfRobot
 
 #: Maximum force (N·m) of each arm joint's velocity motor: the URDF effort limit. Large
-#: enough that a velocity jump of twice the action limit is reached within the first
-#: physics step, so commands are tracked to ≈1e-5 rad per control step in free space.
+#: enough that a velocity jump of twice the action limit is reached within one physics step,
+#: so commands are tracked to ≤ 1e-4 rad per control step in free space (docs/tiago.md).
 MOTOR_FORCE = ARM_JOINT_EFFORT
 
-#: Constraint-solver iterations per physics step (PyBullet's default is 50). Contacts of an
-#: arm pushed by 500 N·m motors need many to converge: with 100–150 iterations at a 20 ms
-#: step the arm crept 0.8–1.9 cm into the torso column, with 300 it stays within 1 mm
-#: (docs/tiago.md). Free-space steps converge within a few iterations (the solver stops early).
+#: Constraint-solver iterations per physics step (PyBullet's default is 50). Below ~50 the
+#: seven coupled motors do not converge (tracking errors of several mrad); with 300 instead of
+#: 100, full-speed impacts in reaching penetrate 0.2 instead of 2.6 mm (a sustained push into
+#: the torso 12 instead of 8 mm), at no measurable cost (the solver stops early). docs/tiago.md.
 SOLVER_ITERATIONS = 300
 
-#: Contact error-reduction parameter (PyBullet's default 0.2): the fraction of a penetration
-#: removed per physics step. With 0.2 and steps of 10–20 ms a sustained push crept 1–2 cm
-#: into an obstacle; 0.9 removes it within a step or two (docs/tiago.md).
+#: Contact error-reduction parameter: the fraction of a penetration removed per physics step.
+#: At the 40 ms reaching step a sustained push into the torso column sank about twice as deep
+#: with PyBullet's default (docs/tiago.md); the shelf's 10 ms step is insensitive to it.
 CONTACT_ERP = 0.9
 
 #: Minimum distance (m) between the robot and any other body or non-adjacent link for a
@@ -80,13 +80,14 @@ class PhysicsSettings:
 
     :param frequency: physics rate in Hz; a whole multiple of the control rate.
     :param solver_iterations: constraint-solver iterations per physics step.
-    :param contact_erp: contact error-reduction parameter in (0, 1].
+    :param contact_erp: contact error-reduction parameter in (0, 1], or ``None`` for PyBullet's
+        default (the parameter is then not set; that is what the environments did before issue 9).
     :param motor_force: maximum force of every arm joint's velocity motor, N·m.
     """
 
     frequency: float
     solver_iterations: int = SOLVER_ITERATIONS
-    contact_erp: float = CONTACT_ERP
+    contact_erp: float | None = CONTACT_ERP
     motor_force: float = MOTOR_FORCE
 
     def __post_init__(self):
@@ -95,7 +96,7 @@ class PhysicsSettings:
         if isinstance(self.solver_iterations, bool) or not isinstance(self.solver_iterations, int) \
                 or self.solver_iterations < 1:
             raise TaskexpError(f"solver iterations must be a positive integer, got {self.solver_iterations!r}")
-        if not 0 < self.contact_erp <= 1:
+        if self.contact_erp is not None and not 0 < self.contact_erp <= 1:
             raise TaskexpError(f"contact ERP must lie in (0, 1], got {self.contact_erp!r}")
         if not np.isfinite(self.motor_force) or self.motor_force <= 0:
             raise TaskexpError(f"motor force must be a positive number of N·m, got {self.motor_force!r}")
@@ -158,9 +159,9 @@ class TiagoSim:
     def _build(self, obstacles: Sequence[StaticBox], marker_radius: float) -> None:
         call = self._call
         call(pb.setGravity, 0.0, 0.0, 0.0)
+        contact = {} if self.physics.contact_erp is None else {"contactERP": self.physics.contact_erp}
         call(pb.setPhysicsEngineParameter, fixedTimeStep=1.0 / self.physics.frequency, numSubSteps=0,
-             numSolverIterations=self.physics.solver_iterations, contactERP=self.physics.contact_erp,
-             deterministicOverlappingPairs=1)
+             numSolverIterations=self.physics.solver_iterations, deterministicOverlappingPairs=1, **contact)
         self.floor_id = self._add_static_box(StaticBox("floor", np.array([0.0, 0.0, -0.01]), np.array([3.0, 3.0, 0.01]),
                                                        (0.82, 0.8, 0.76, 1.0)))
         flags = pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_INERTIA_FROM_FILE
@@ -181,8 +182,9 @@ class TiagoSim:
                 if a < b:
                     call(pb.setCollisionFilterPair, self.robot_id, self.robot_id, a, b, 0)
             call(pb.setCollisionFilterPair, self.robot_id, self.floor_id, a, -1, 0)
-        for a, b in SELF_COLLISION_EXCLUDED_PAIRS:
-            call(pb.setCollisionFilterPair, self.robot_id, self.robot_id, self.link_index[a], self.link_index[b], 0)
+        for first, second in SELF_COLLISION_EXCLUDED_PAIRS:
+            call(pb.setCollisionFilterPair, self.robot_id, self.robot_id, self.link_index[first],
+                 self.link_index[second], 0)
         for obstacle in obstacles:
             body = self._add_static_box(obstacle)
             for link in fixed:  # static obstacles never move relative to the fixed torso/base
@@ -218,7 +220,7 @@ class TiagoSim:
 
     # ---- state -----------------------------------------------------------------------
 
-    def set_motors(self, velocities: Sequence[float]) -> None:
+    def set_motors(self, velocities: Sequence[float] | np.ndarray) -> None:
         """Velocity targets of the arm motors (rad/s), at the configured maximum force."""
         self._call(pb.setJointMotorControlArray, self.robot_id, self.arm_joints, pb.VELOCITY_CONTROL,
                    targetVelocities=list(velocities), forces=self._motor_forces)
@@ -231,7 +233,7 @@ class TiagoSim:
         """Current arm joint velocities in rad/s, shape ``(7,)``."""
         return np.array([s[1] for s in self._call(pb.getJointStates, self.robot_id, self.arm_joints)])
 
-    def set_joint_positions(self, q: Sequence[float]) -> None:
+    def set_joint_positions(self, q: Sequence[float] | np.ndarray) -> None:
         """Teleport the arm to ``q`` with zero velocity."""
         angles = [float(angle) for angle in np.asarray(q, dtype=float).reshape(self.robot.n)]
         for joint, angle in zip(self.arm_joints, angles, strict=True):
@@ -258,7 +260,7 @@ class TiagoSim:
             contacts.append(Contact(self.link_name[point[3]], other, other_link, float(point[8])))
         return contacts
 
-    def configuration_is_free(self, q: Sequence[float], clearance: float = START_CLEARANCE) -> bool:
+    def configuration_is_free(self, q: Sequence[float] | np.ndarray, clearance: float = START_CLEARANCE) -> bool:
         """Whether ``q`` keeps ``clearance`` from every obstacle and non-excluded link (the arm is left at ``q``)."""
         self.set_joint_positions(q)
         self._call(pb.performCollisionDetection)
@@ -294,7 +296,8 @@ class TiagoSim:
             colour = (0.1, 0.75 * (1 - blend) + 0.2 * blend, 0.2 * (1 - blend) + 0.95 * blend, 1.0)
             self.add_visual_sphere(positions[index], 0.03 if rank == 0 else 0.012, colour)
 
-    def render_image(self, width: int, height: int, camera: Camera, goal: Sequence[float] | None = None) -> np.ndarray:
+    def render_image(self, width: int, height: int, camera: Camera,
+                     goal: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
         """An RGB image ``(height, width, 3)`` from ``camera`` (TinyRenderer, no display needed),
         with the goal ball at ``goal`` (if given) as a translucent red sphere."""
         marker_position = [float(v) for v in goal] if goal is not None else list(HIDDEN_POSITION)
