@@ -53,7 +53,7 @@ JACOBIAN_SPEEDUP_TARGET = 10.0
 #: The physics settings before issue 9 (constructor keywords of both environments; the contact
 #: ERP was left at PyBullet's default). With them the environments reproduce the starting
 #: commit's trajectories bit for bit.
-OLD_SETTINGS = dict(physics_frequency=200.0, solver_iterations=100, contact_erp=None)
+OLD_SETTINGS = dict(physics_frequency=200.0, solver_iterations=100, contact_erp=None, preset_velocities=False)
 OLD_SETTINGS_FINER = dict(OLD_SETTINGS, physics_frequency=400.0)
 
 
@@ -289,6 +289,7 @@ def fidelity_section(episodes: int, steps: int) -> None:
         variants = dict(envs)
         variants["new, default ERP"] = env_class(contact_erp=None)
         variants["new, 100 iterations"] = env_class(solver_iterations=100)
+        variants["new, no preset velocity"] = env_class(preset_velocities=False)
         if name == "TiagoReach":
             variants["new, 2 steps (50 Hz)"] = env_class(physics_frequency=50.0)
         for key, env in variants.items():
@@ -301,7 +302,7 @@ def fidelity_section(episodes: int, steps: int) -> None:
                 pushes = [push_penetration(env, q0, [0.0, 0.0, -speed], 100) for speed in (0.3, 1.0)]
                 where = "shelf board"
             bang = bang_bang_penetration(env, 4, 25 if name == "TiagoReach" else 100)
-            print(f"  {key:<21} deepest penetration: {where} push at 0.3 / 1 m/s {pushes[0] * 1e3:.1f} / "
+            print(f"  {key:<24} deepest penetration: {where} push at 0.3 / 1 m/s {pushes[0] * 1e3:.1f} / "
                   f"{pushes[1] * 1e3:.1f} mm, full-speed bang-bang {bang * 1e3:.1f} mm")
         for key in set(variants) - set(envs):
             variants[key].close()

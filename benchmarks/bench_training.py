@@ -36,6 +36,7 @@ import argparse
 import math
 import os
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -44,6 +45,7 @@ import torch.nn as nn
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+import taskexp
 from taskexp.agents.environments import make_vec_env
 from taskexp.taas.policy import TAASPolicy, UniformInitPolicy
 
@@ -119,19 +121,30 @@ def planar_section(steps: int) -> None:
 
 
 def tiago_model(env: str, method: str) -> tuple[PPO, int]:
-    """Our PPO model for ``env`` and ``method`` as ``taskexp train`` builds it, and its rollout length."""
-    from taskexp.agents.config import RunConfig
-    from taskexp.agents.train import policy_and_kwargs
+    """Our PPO model for ``env`` and ``method`` as ``taskexp train`` builds it, and its rollout length.
 
-    config = RunConfig(env=env, method=method, std=1.0, nsr=50.0 if method == "taas" else None, power=0.0, seed=0,
-                       steps=1)
+    Uses the trainer's own ``build_model`` where the checkout has one (``taskexp.trainers.sb3``),
+    else the construction of the starting commit's ``taskexp.agents.train``.
+    """
+    from taskexp.agents.config import RunConfig
+
+    options = dict(nsr=50.0, power=0.0) if method == "taas" else dict(nsr=None, power=None)
+    config = RunConfig(env=env, method=method, std=1.0, seed=0, steps=1, **options)
     hp = config.hyperparameters
     train_env = make_vec_env(env, hp.episodes_per_update, seed=config.seed)
-    policy_class, policy_kwargs = policy_and_kwargs(config, train_env.get_attr("robot")[0])
-    model = PPO(policy_class, train_env, learning_rate=hp.learning_rate, n_steps=config.horizon,
-                batch_size=hp.batch_size, n_epochs=hp.n_epochs, gamma=config.gamma, gae_lambda=hp.gae_lambda,
-                clip_range=hp.clip_range, ent_coef=hp.ent_coef, max_grad_norm=hp.max_grad_norm,
-                policy_kwargs=policy_kwargs, device="cpu", verbose=0, seed=None)
+    # Look in this checkout only (an editable install elsewhere could supply a missing module).
+    if (Path(taskexp.__file__).parent / "trainers" / "sb3.py").is_file():
+        from taskexp.trainers.sb3 import build_model
+
+        model = build_model(config, train_env)
+    else:  # the starting commit
+        from taskexp.agents.train import policy_and_kwargs
+
+        policy_class, policy_kwargs = policy_and_kwargs(config, train_env.get_attr("robot")[0])
+        model = PPO(policy_class, train_env, learning_rate=hp.learning_rate, n_steps=config.horizon,
+                    batch_size=hp.batch_size, n_epochs=hp.n_epochs, gamma=config.gamma, gae_lambda=hp.gae_lambda,
+                    clip_range=hp.clip_range, ent_coef=hp.ent_coef, max_grad_norm=hp.max_grad_norm,
+                    policy_kwargs=policy_kwargs, device="cpu", verbose=0, seed=None)
     return model, config.horizon * hp.episodes_per_update
 
 

@@ -45,6 +45,8 @@ class TiagoEnv(gym.Env, ABC):
     :param motor_force: maximum force of every arm joint's velocity motor, N·m.
     :param solver_iterations: PyBullet constraint-solver iterations per physics step.
     :param contact_erp: PyBullet contact error-reduction parameter (``None``: PyBullet's default).
+    :param preset_velocities: start every physics step from the motor targets (see
+        :class:`~taskexp.envs.tiago.sim.PhysicsSettings`).
     :param render_mode: ``None`` or ``"rgb_array"``.
     :param render_size: ``(width, height)`` of rendered images in pixels.
     """
@@ -62,14 +64,14 @@ class TiagoEnv(gym.Env, ABC):
 
     def __init__(self, goal_radius: float = GOAL_RADIUS, physics_frequency: float | None = None,
                  motor_force: float = MOTOR_FORCE, solver_iterations: int = SOLVER_ITERATIONS,
-                 contact_erp: float | None = CONTACT_ERP, render_mode: str | None = None,
-                 render_size: tuple[int, int] = (640, 480)):
+                 contact_erp: float | None = CONTACT_ERP, preset_velocities: bool = True,
+                 render_mode: str | None = None, render_size: tuple[int, int] = (640, 480)):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise TaskexpError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         if not np.isfinite(goal_radius) or goal_radius <= 0:
             raise TaskexpError(f"goal_radius must be a positive number of m, got {goal_radius!r}")
         frequency = self.default_physics_frequency if physics_frequency is None else physics_frequency
-        physics = PhysicsSettings(float(frequency), solver_iterations, contact_erp, motor_force)
+        physics = PhysicsSettings(float(frequency), solver_iterations, contact_erp, motor_force, preset_velocities)
         self.goal_radius = float(goal_radius)
         self.render_mode = render_mode
         self.render_size = tuple(render_size)

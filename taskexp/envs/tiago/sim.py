@@ -14,7 +14,8 @@ Simulation choices (all documented, with their measured effect, in ``docs/tiago.
   control step (the tasks use one: 25 Hz for reaching, 100 Hz for the shelf),
   :data:`SOLVER_ITERATIONS` solver iterations, contact ERP :data:`CONTACT_ERP`,
   deterministic overlapping pairs;
-* ``VELOCITY_CONTROL`` motors with maximum force :data:`MOTOR_FORCE` on every arm joint;
+* ``VELOCITY_CONTROL`` motors with maximum force :data:`MOTOR_FORCE` on every arm joint; every
+  physics step starts from the motor targets (``PhysicsSettings.preset_velocities``);
 * self-collision on (``URDF_USE_SELF_COLLISION``; parent–child pairs excluded by PyBullet,
   plus the two always-overlapping pairs of
   :data:`taskexp.robots.tiago_model.SELF_COLLISION_EXCLUDED_PAIRS`); the arm collides
@@ -83,12 +84,18 @@ class PhysicsSettings:
     :param contact_erp: contact error-reduction parameter in (0, 1], or ``None`` for PyBullet's
         default (the parameter is then not set; that is what the environments did before issue 9).
     :param motor_force: maximum force of every arm joint's velocity motor, N·m.
+    :param preset_velocities: start every physics step from the motor targets (the joint
+        velocities are set to them, then the motors hold them through the step): the state the
+        stiff servo reaches within the step anyway, from which the solver converges faster
+        (``stepSimulation`` about 25 % cheaper, same tracking and contacts; docs/tiago.md).
+        ``False``: the velocities carry over from the previous step, as before issue 9.
     """
 
     frequency: float
     solver_iterations: int = SOLVER_ITERATIONS
     contact_erp: float | None = CONTACT_ERP
     motor_force: float = MOTOR_FORCE
+    preset_velocities: bool = True
 
     def __post_init__(self):
         if not np.isfinite(self.frequency) or self.frequency <= 0:
@@ -333,6 +340,10 @@ class TiagoSim:
         return self._read_positions() if self._q is None else self._q
 
     def _physics_step(self, targets: list[float]) -> None:
+        if self.physics.preset_velocities:  # the angles are known: drive() read them
+            pb.resetJointStatesMultiDof(self.robot_id, self.arm_joints,
+                                        targetValues=[[angle] for angle in self._known_positions()],
+                                        targetVelocities=[[v] for v in targets], physicsClientId=self._client)
         pb.setJointMotorControlArray(self.robot_id, self.arm_joints, pb.VELOCITY_CONTROL, targetVelocities=targets,
                                      forces=self._motor_forces, physicsClientId=self._client)
         pb.stepSimulation(physicsClientId=self._client)
