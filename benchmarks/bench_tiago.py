@@ -78,6 +78,30 @@ def env_rate(env_class, steps: int, repeats: int) -> float:
     return best
 
 
+def variant_rates(env_class, variants: dict[str, dict], steps: int, repeats: int) -> dict[str, float]:
+    """Control steps per second of ``env_class`` with each variant's constructor keywords, timed in
+    interleaved 500-step episodes (same seeds and actions), best of ``repeats``."""
+    envs = {name: env_class(**kwargs) for name, kwargs in variants.items()}
+    rng = np.random.default_rng(0)
+    low, high = envs[next(iter(envs))].action_space.low, envs[next(iter(envs))].action_space.high
+    actions = rng.uniform(low, high, (max(steps // HORIZON, 1), HORIZON, len(low)))
+    best = dict.fromkeys(envs, 0.0)
+    for _ in range(repeats):
+        elapsed = dict.fromkeys(envs, 0.0)
+        for episode, episode_actions in enumerate(actions):
+            for name, env in envs.items():
+                env.reset(seed=episode)
+                start = time.perf_counter()
+                for action in episode_actions:
+                    env.step(action)
+                elapsed[name] += time.perf_counter() - start
+        for name in envs:
+            best[name] = max(best[name], actions.size / len(low) / elapsed[name])
+    for env in envs.values():
+        env.close()
+    return best
+
+
 def vec_env_rate(env_class, steps: int, repeats: int, copies: int = 10) -> float:
     """Best control-step rate per copy of a ``TiagoVecEnv`` of ``copies`` copies (auto-reset every 500 steps)."""
     vec = tiago_vec_env(env_class, range(copies), HORIZON)
@@ -166,6 +190,13 @@ def speed_section(steps: int, configs: int, repeats: int) -> None:
         vec_rate = vec_env_rate(env_class, steps, repeats)
         print(f"  {name:<12} {rate:>14,.0f} {vec_rate:>17,.0f} {TARGETS[name]:>8,.0f}  "
               f"{'yes' if rate >= TARGETS[name] else 'NO'}")
+
+    print("\nSingle environments with today's settings, without preset velocities, and with the settings before "
+          f"issue 9 ({OLD_SETTINGS}), interleaved episodes:")
+    for name, env_class in (("TiagoReach", TiagoReachEnv), ("TiagoShelf", TiagoShelfEnv)):
+        rates = variant_rates(env_class, {"today": {}, "no preset velocities": {"preset_velocities": False},
+                                          "before issue 9": OLD_SETTINGS}, steps, repeats)
+        print(f"  {name:<12} " + ", ".join(f"{key} {rate:,.0f} steps/s" for key, rate in rates.items()))
 
     print(f"\nBatched NumPy kinematics vs. a per-configuration PyBullet loop, {configs} configurations:")
     print(f"  {'robot':<13} {'quantity':<9} {'batched ms':>10} {'pybullet ms':>11} {'speed-up':>9} {'max |diff|':>11}")

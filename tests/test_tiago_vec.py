@@ -180,6 +180,8 @@ def test_ppo_learns_on_the_vec_env():
     (dict(frequency=100.0, solver_iterations=0), "solver iterations"),
     (dict(frequency=100.0, contact_erp=1.5), "contact ERP"),
     (dict(frequency=100.0, motor_force=-1.0), "motor force"),
+    (dict(frequency=100.0, contact_erp=float("nan")), "contact ERP"),
+    (dict(frequency=100.0, preset_velocities="yes"), "preset velocities"),
 ])
 def test_physics_settings_are_validated(settings, message):
     with pytest.raises(TaskexpError, match=message):
@@ -197,3 +199,20 @@ def test_bad_environment_arguments_raise_taskexp_errors():
     with pytest.raises(TaskexpError, match="goal"):
         env.reset(seed=0, options={"goal": [0.0, float("nan"), 1.0]})
     env.close()
+
+
+@pytest.mark.parametrize("factory", ["tiago", "kuka_iiwa", "franka_panda"])
+@pytest.mark.parametrize("shape", [(), (1,), (10,), (3, 4)])
+def test_fk_is_the_end_effector_of_the_chain_frames(factory, shape):
+    """``UrdfRobot.fk`` (the end-effector-only path the vector environment uses) gives exactly the
+    numbers of the full frame propagation, for NumPy (bit for bit) and torch."""
+    import torch
+
+    from taskexp.robots import urdf
+
+    robot = getattr(urdf, factory)()
+    count = int(np.prod(shape)) if shape else 1
+    q = robot.sample_configurations(np.random.default_rng(1), count).reshape(*shape, robot.n)
+    np.testing.assert_array_equal(robot.fk(q), robot.frames(q).ee_position)
+    tensor = torch.as_tensor(q)
+    torch.testing.assert_close(robot.fk(tensor), robot.frames(tensor).ee_position, rtol=0, atol=1e-12)

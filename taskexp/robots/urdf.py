@@ -388,7 +388,7 @@ class BatchedChainKinematics:
         xp = array_namespace(q)
         c = self._constants(q)
         turns = c.turn_constant + xp.cos(q)[..., None, None] * c.turn_cos + xp.sin(q)[..., None, None] * c.turn_sin
-        position = c.offset_translations[0] + xp.zeros_like(q[..., :3])
+        position = c.offset_translations[0] + 0.0 * q[..., :1]  # broadcast to the batch shape
         running = turns[..., 0, :, :]
         for i in range(1, self.chain.n):
             position = position + running @ c.offset_translations[i]

@@ -107,6 +107,8 @@ class PhysicsSettings:
             raise TaskexpError(f"contact ERP must lie in (0, 1], got {self.contact_erp!r}")
         if not np.isfinite(self.motor_force) or self.motor_force <= 0:
             raise TaskexpError(f"motor force must be a positive number of N·m, got {self.motor_force!r}")
+        if not isinstance(self.preset_velocities, bool):
+            raise TaskexpError(f"preset velocities must be true or false, got {self.preset_velocities!r}")
 
     def substeps(self, control_frequency: float) -> int:
         """Physics steps per control step; an error unless the rates divide."""
