@@ -61,16 +61,17 @@ ENVIRONMENTS: dict[str, EnvSpec] = {
                 help="planar 4-link arm, goal disc (thesis Table A.7)", steps=500_000, observation="sincos",
                 hyperparameters=PPOHyperparameters(),                                         # Table A.8
                 vec_env="taskexp.agents.environments:planar_vec_env"),
-        EnvSpec("tiago-reach", "taskexp/TiagoReach-v0", "tiago", 500, 0.99, "taskexp.envs.tiago:TiagoReachEnv",
+        EnvSpec("tiago-reach", "taskexp/TiagoReach-v0", "tiago", 500, 0.99, "taskexp.envs.tiago.reach:TiagoReachEnv",
                 help="TIAGo 7-DoF arm reaching in PyBullet (Table A.9)", steps=1_000_000,
                 hyperparameters=PPOHyperparameters(batch_size=500),                           # Table A.10 (batch: ours)
-                scene=True),
-        EnvSpec("tiago-shelf", "taskexp/TiagoShelf-v0", "tiago", 500, 0.995, "taskexp.envs.tiago:TiagoShelfEnv",
+                vec_env="taskexp.agents.environments:tiago_reach_vec_env", scene=True),
+        EnvSpec("tiago-shelf", "taskexp/TiagoShelf-v0", "tiago", 500, 0.995, "taskexp.envs.tiago.shelf:TiagoShelfEnv",
                 help="TIAGo reaching into a shelf, new goal every episode (Table A.11)", steps=3_000_000,
                 goal_observed=True, new_goal_each_episode=True,
                 hyperparameters=PPOHyperparameters(ent_coef=0.004, episodes_per_update=20, policy_hidden=256,
                                                    batch_size=1000),                          # Table A.12 (batch: ours)
-                scene=True, robot_options=(("control_dt", 0.01),)),
+                vec_env="taskexp.agents.environments:tiago_shelf_vec_env", scene=True,
+                robot_options=(("control_dt", 0.01),)),
     ]
 }
 
