@@ -149,10 +149,11 @@ def test_jobs_lists_statuses_and_failures(cli, learning_db):
 
 
 def test_plot_curves_writes_a_png(cli, learning_db):
-    code, _out, err = cli("plot", "curves", "--env", "planar-reach", "--out", "curves.png", "--db", learning_db)
+    code, _out, err = cli("plot", "curves", "--env", "planar-reach", "--curve", "curve", "--out", "curves.png",
+                          "--db", learning_db)  # schema-1 rows: the periodic evaluation only
     assert code == 0, err
     with open("curves.png", "rb") as handle:
         assert handle.read(8) == b"\x89PNG\r\n\x1a\n"
-    code, _, err = cli("plot", "curves", "--env", "planar-reach", "--nsr", "90", "--out", "none.png",
-                       "--db", learning_db)
+    code, _, err = cli("plot", "curves", "--env", "planar-reach", "--curve", "curve", "--nsr", "90",
+                       "--out", "none.png", "--db", learning_db)
     assert code == 2 and "no learning curves" in err

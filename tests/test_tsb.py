@@ -349,53 +349,24 @@ def bias_row(updates: int = 6, episodes: int = 5, dim: int = 3, seed: int = 0) -
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_bias_figures_are_drawn(dim, tmp_path):
-    from taskexp.reporting.ch5_figures import final_bias_mean, plot_bias_positions, plot_bias_tracking
+    from taskexp.reporting.ch5_figures import final_bias_mean, plot_bias
 
     bias = bias_row(dim=dim)
-    for plot, name in ((plot_bias_positions, "fig5_5.png"), (plot_bias_tracking, "fig5_6.png")):
-        plot(bias, tmp_path / name)
-        assert (tmp_path / name).stat().st_size > 10_000
+    plot_bias(bias, tmp_path / "fig5_5_6.png")
+    plot_bias(bias, tmp_path / "fig5_5.png", panels=["positions"])
+    assert all((tmp_path / name).stat().st_size > 10_000 for name in ("fig5_5_6.png", "fig5_5.png"))
     contexts = np.full((2, dim), 0.7)
     np.testing.assert_allclose(final_bias_mean(bias, contexts), contexts + np.eye(dim)[0] * 0.05)
     with pytest.raises(TaskexpError, match="no updates"):
-        plot_bias_tracking({**bias, "step": []}, tmp_path / "empty.png")
+        plot_bias({**bias, "step": []}, tmp_path / "empty.png")
+    with pytest.raises(TaskexpError, match="bias panels are positions, tracking, got map"):
+        plot_bias(bias, tmp_path / "map.png", panels=["map"])
 
 
-def test_method_curves_from_the_database(tmp_db, tmp_path):
-    from taskexp.reporting.ch5_figures import load_bias_row, mean_curves, plot_method_curves, train_curve_frame
-    from taskexp.storage import Database
-
-    db = Database(tmp_db)
-    for method, offset in (("ppo", 0.0), ("rrl", 50.0), ("tsb", 20.0)):
-        for seed in range(3):
-            config = RunConfig("tiago-shelf", method, std=1.0, seed=seed, steps=30_000).to_config()
-            curve = {"step": [0, 10_000, 20_000],
-                     "mean_return": [offset + seed, offset + 10 + seed, offset + 30 + seed],
-                     "performance": [offset, offset + 5, offset + 9 + seed], "episodes": 20}
-            rows = [("train_curve", curve)] + ([("bias", bias_row(seed=seed))] if method == "tsb" else [])
-            db.finish_job(db.start_job(config, seed=seed), rows)
-    frame = train_curve_frame(db, "tiago-shelf")
-    assert sorted(frame.label.unique()) == ["PPO", "RRL", "TSB, well-informed"] and len(frame) == 27
-    steps, means, bands, seeds = mean_curves(frame, "mean_return")["RRL"]
-    np.testing.assert_allclose(steps, [0, 10_000, 20_000])
-    np.testing.assert_allclose(means, [51, 61, 81])
-    assert seeds == 3 and bands[0] == pytest.approx(4.303 * 1 / math.sqrt(3), rel=1e-3)  # t(2, 0.975) · s / √n
-    plot_method_curves(frame, tmp_path / "fig5_4.png")
-    plot_method_curves(frame, tmp_path / "fig5_8.png", zoom=10_000)
-    assert all((tmp_path / name).stat().st_size > 10_000 for name in ("fig5_4.png", "fig5_8.png"))
-    with pytest.raises(TaskexpError, match="no training curves"):
-        plot_method_curves(frame, tmp_path / "none.png", until=-1)
-    assert load_bias_row(db, "tiago-shelf", 2)["mean"] == bias_row(seed=2)["mean"]
-    with pytest.raises(TaskexpError, match="no finished TSB run"):
-        load_bias_row(db, "tiago-shelf", 2, "wide")
-
-
-def test_bias_initialisation_figure_over_the_region_and_in_the_scene(tmp_path):
+def test_bias_initialisation_figure_in_the_scene(tmp_path):
     from taskexp.envs.tiago import TiagoShelfEnv
-    from taskexp.reporting.ch5_figures import bias_initialisation_figure, project_points
+    from taskexp.reporting.ch5_figures import plot_bias_initialisation, project_points
 
-    bias_initialisation_figure("tiago-shelf", BIAS_INITS, tmp_path / "fig5_7.png")
-    bias_initialisation_figure("planar-reach", BIAS_INITS, tmp_path / "planar.png")
     env = TiagoShelfEnv()
     try:
         goal = [0.64, -0.25, 0.75]
@@ -407,8 +378,12 @@ def test_bias_initialisation_figure_over_the_region_and_in_the_scene(tmp_path):
                                    [columns.mean(), rows.mean()], atol=3.0)
         np.testing.assert_allclose(project_points(np.array([env.camera[1]]), env.camera, 320, 240)[0], [160, 120],
                                    atol=1e-4)
-        bias_initialisation_figure("tiago-shelf", ["well-informed"], tmp_path / "scene.png", image=with_goal,
-                                   camera=env.camera)
+        priors = [bias_prior("tiago-shelf", init) for init in BIAS_INITS]
+        plot_bias_initialisation(priors, goal_region("tiago-shelf"), without, env.camera, tmp_path / "fig5_7.png")
+        plot_bias_initialisation(priors[:1], goal_region("tiago-reach"), without, env.camera, tmp_path / "ball.png")
+        with pytest.raises(TaskexpError, match="3-D scenes only"):
+            plot_bias_initialisation([bias_prior("planar-reach")], goal_region("planar-reach"), without, env.camera,
+                                     tmp_path / "planar.png")
     finally:
         env.close()
-    assert all((tmp_path / name).stat().st_size > 10_000 for name in ("fig5_7.png", "planar.png", "scene.png"))
+    assert all((tmp_path / name).stat().st_size > 10_000 for name in ("fig5_7.png", "ball.png"))

@@ -83,45 +83,80 @@ def nsr_curve(
 def curves(
     out: str = OutOption,
     env: str = EnvOption,
+    method: str | None = typer.Option(None, help=(
+        "Only runs of these methods (comma list, e.g. ppo,rrl,tsb for thesis Fig. 5.4)."), show_default=False),
     std: str | None = typer.Option(None, help="Only these initial Stds (list or range).", show_default=False),
     nsr: str | None = typer.Option(None, help="Only these NSRs in percent (list or range).", show_default=False),
-    method: str | None = typer.Option(None, help=("Only runs of these methods (comma list, e.g. ppo,taas)."
+    bias_init: str | None = typer.Option(None, "--bias-init", help=(
+        "TSB runs of these bias initialisations (comma list; Fig. 5.8: well-informed,shifted,wide); default: "
+        "well-informed, the one `taskexp sweep --method tsb` runs (Fig. 5.4), where stored, else all."),
+        show_default=False),
+    seeds: str | None = typer.Option(None, help=(
+        "Only these seeds (list or range, e.g. 0..4 for 5 trials per curve as in Fig. 5.8)."), show_default=False),
+    metric: str = typer.Option("performance", help=(
+        "performance (discounted return, the thesis' 'performance'), mean_return (undiscounted), or, from the "
+        "periodic evaluation only, success or rms_action_norm.")),
+    curve: str = typer.Option("train_curve", help=(
+        "train_curve: the training episodes of every update (one point per update, step 0 = untrained policy; "
+        "thesis Fig. 5.4); curve: the periodic evaluation (stochastic policy, every 20 updates).")),
+    until: int | None = typer.Option(None, help=(
+        "Only the points at steps ≤ this (Fig. 5.8 right: 300000)."), show_default=False),
+    zoom: int | None = typer.Option(None, help=(
+        "Add a right panel with the steps ≤ this (Fig. 5.8: full training and the first 300000 steps)."
         ), show_default=False),
-    metric: str = typer.Option("mean_return", help="mean_return (undiscounted) or performance (discounted)."),
-    curve: str = typer.Option("curve", help=(
-        "curve: the periodic evaluation (stochastic policy); train_curve: the training episodes of every update."
-        )),
     steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
     db: str | None = DbOption,
 ) -> None:
-    """Mean learning curves with 95 % confidence bands over seeds."""
-    from taskexp.reporting.plots import plot_learning_curves
-    from taskexp.reporting.runs import load_selection, selection_curves
+    """Mean learning curves with 95 % Student-t confidence bands over seeds (thesis Figs. 5.4 and 5.8)."""
+    from taskexp.reporting.plots import CURVE_METRICS, plot_learning_curves
+    from taskexp.reporting.runs import CURVE_KINDS, load_selection, selection_curves
     from taskexp.storage import Database
 
-    if metric not in ("mean_return", "performance"):
-        raise TaskexpError(f"--metric must be mean_return or performance, got {metric!r}")
+    if metric not in CURVE_METRICS:
+        raise TaskexpError(f"--metric must be one of {', '.join(CURVE_METRICS)}, got {metric!r}")
+    if curve not in CURVE_KINDS:
+        raise TaskexpError(f"--curve must be one of {', '.join(CURVE_KINDS)}, got {curve!r}")
+    for flag, value in (("--until", until), ("--zoom", zoom)):
+        if value is not None and value <= 0:
+            raise TaskexpError(f"{flag} must be a positive number of steps, got {value}")
+    if zoom is not None and until is not None and zoom >= until:
+        raise TaskexpError(f"--zoom ({zoom:,}) must be below --until ({until:,})")
     database = Database(db, create=False)
-    selection = _filtered(load_selection(database, env, steps=steps), std, nsr, method)
+    selection = _filtered(load_selection(database, env, steps=steps), std, nsr, method, bias_init, seeds,
+                          default_bias_init=True)
     frame = selection_curves(database, selection, curve)
-    source = "periodic evaluation" if curve == "curve" else "training episodes"
-    plot_learning_curves(frame, out, metric, title=f"{env}: learning curves, {source} (mean and 95 % CI over seeds)",
-                         ylabel=f"{'discounted' if metric == 'performance' else 'mean'} return ({source})")
+    if frame.empty and curve == "train_curve" and not selection.runs.empty:
+        raise TaskexpError("no learning curves of the training episodes (train_curve rows) stored for this "
+                           "selection; runs stored before schema 2 have only the periodic evaluation: --curve curve")
+    if not frame.empty and (metric not in frame or frame[metric].isna().all()):
+        hint = "; success and rms_action_norm come from --curve curve" if curve == "train_curve" else ""
+        raise TaskexpError(f"the {curve} rows of this selection store no {metric}{hint}")
+    plot_learning_curves(frame, out, metric, curve, until=until, zoom=zoom, subject=env)
     for note in selection.notes:
         typer.echo(note, err=True)
     typer.echo(f"wrote {out}")
 
 
-def _filtered(selection, std: str | None, nsr: str | None, method: str | None):
-    """``selection`` restricted to the given Stds, NSRs (of methods that have one) and methods."""
+def _filtered(selection, std: str | None, nsr: str | None, method: str | None, bias_init: str | None = None,
+              seeds: str | None = None, default_bias_init: bool = False):
+    """``selection`` restricted to the given Stds, NSRs and bias initialisations (of methods that have them),
+    methods and seeds.
+
+    :param default_bias_init: without ``bias_init``, keep only each method's default initialisation (as
+        ``taskexp sweep --method tsb`` runs it) where it has runs of it, with a note on the others; else all.
+    """
     import math
 
     from taskexp.cli.ranges import parse_values
+    from taskexp.methods import get_method, parse_methods
+    from taskexp.methods.bias_init import check_bias_init
     from taskexp.reporting.runs import Selection
 
     stds = parse_values(std) if std else None
     nsrs = parse_values(nsr) if nsr else None
-    methods = [m.strip() for m in method.split(",")] if method else None
+    methods = [m.name for m in parse_methods(method)] if method else None
+    inits = [check_bias_init(part.strip()) for part in bias_init.split(",")] if bias_init else None
+    chosen_seeds = _seeds(seeds) if seeds else None
 
     def among(value, values) -> bool:  # an option a method does not have (None) passes its filter
         return values is None or value is None or any(math.isclose(value, v) for v in values)
@@ -129,8 +164,75 @@ def _filtered(selection, std: str | None, nsr: str | None, method: str | None):
     def keep(cell) -> bool:
         return among(cell.std, stds) and among(cell.nsr, nsrs) and (methods is None or cell.method in methods)
 
-    runs = selection.runs[[keep(cell) for cell in selection.runs["cell"]]]
-    return Selection(runs.reset_index(drop=True), selection.notes)
+    runs = _where(selection.runs, keep)
+    with_default = {cell.method for cell in runs["cell"]
+                    if cell.bias_init is not None and cell.bias_init == get_method(cell.method).defaults["bias_init"]}
+
+    def initialised(cell) -> bool:
+        if cell.bias_init is None or (inits is None and not default_bias_init):
+            return True
+        return cell.bias_init in inits if inits else cell.method not in with_default or \
+            cell.bias_init == get_method(cell.method).defaults["bias_init"]
+
+    hidden = sorted({cell.bias_init for cell in runs["cell"] if not initialised(cell)})
+    runs = _where(runs, initialised)
+    if chosen_seeds is not None:
+        runs = runs[runs["seed"].isin(chosen_seeds)]
+    cells = list(runs["cell"])
+    absent = [f"method {name}" for name in methods or [] if all(cell.method != name for cell in cells)]
+    absent += [f"bias init {init}" for init in inits or [] if all(cell.bias_init != init for cell in cells)]
+    notes = [*selection.notes] + ([f"no runs of {', '.join(absent)} in this selection"] if absent else [])
+    if hidden:
+        notes.append(f"runs with bias init {', '.join(hidden)} are stored too: --bias-init names the ones to draw")
+    return Selection(runs.reset_index(drop=True), notes)
+
+
+def _where(runs, predicate):
+    """The rows of ``runs`` whose cell satisfies ``predicate`` (also for no rows)."""
+    import numpy as np
+
+    return runs[np.array([predicate(cell) for cell in runs["cell"]], dtype=bool)]
+
+
+def _seeds(text: str) -> list[int]:
+    from taskexp.cli.ranges import parse_values
+
+    values = parse_values(text, default_step=1)
+    if any(value != int(value) or value < 0 for value in values):
+        raise TaskexpError(f"--seeds needs whole non-negative numbers, got {text}")
+    return [int(value) for value in values]
+
+
+@app.command("bias")
+def bias(
+    out: str = OutOption,
+    env: str = typer.Option("tiago-shelf", help="Environment of the TSB run."),
+    seed: int = typer.Option(..., help="Seed of the TSB run."),
+    bias_init: str = typer.Option("well-informed", "--bias-init", help=(
+        "Bias initialisation of the run: well-informed, shifted or wide.")),
+    figure: str = typer.Option("both", help=(
+        "positions (thesis Fig. 5.5: goals against the learned bias means after training), tracking (Fig. 5.6: per "
+        "world axis, bias mean and goal of every training episode over training) or both, one above the other.")),
+    updates: int = typer.Option(5, help="positions: the goals of this many last updates."),
+    steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+    db: str | None = DbOption,
+) -> None:
+    """The learned bias of one TSB run (thesis Figs. 5.5 and 5.6), from its stored ``bias`` row."""
+    from taskexp.envs import get_env_spec
+    from taskexp.reporting.ch5_figures import BIAS_PANELS, plot_bias, stored_bias_row
+    from taskexp.storage import Database
+
+    get_env_spec(env)
+    panels = {"both": BIAS_PANELS, **{panel: (panel,) for panel in BIAS_PANELS}}
+    if figure not in panels:
+        raise TaskexpError(f"--figure must be one of {', '.join(panels)}, got {figure!r}")
+    if updates < 1:
+        raise TaskexpError(f"--updates must be at least 1, got {updates}")
+    row, notes = stored_bias_row(Database(db, create=False), env, seed, bias_init, steps)
+    plot_bias(row, out, panels[figure], updates, title=f"{env}: the learned bias of TSB ({bias_init}), seed {seed}")
+    for note in notes:
+        typer.echo(note, err=True)
+    typer.echo(f"wrote {out}")
 
 
 @app.command("profiles")

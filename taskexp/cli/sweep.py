@@ -29,7 +29,9 @@ def sweep(
     method: str = MethodsOption,
     nsr: Optional[str] = typer.Option(None, help=f"TAAS: Null Space Reductions in percent (list or range; default "
                                                  f"{THESIS_NSRS}).", show_default=False),
-    std: str = typer.Option("1.0,0.7,0.5,0.3", help="Initial standard deviations (list or range)."),
+    std: Optional[str] = typer.Option(None, show_default=False, help=(
+        "Initial standard deviations (list or range; default 1.0,0.7,0.5,0.3 where the thesis tabulates a Std "
+        "grid (the reaching tasks), else 1.0 (the shelf, Table A.12).")),
     seeds: int = typer.Option(25, help="Seeds 0..N-1 per cell (each seed is one trial: goal and start)."),
     power: Optional[str] = typer.Option(None, help="TAAS: Jacobian powers p (list or range; default 0).", show_default=False),
     bias_init: Optional[str] = BiasInitOption,
@@ -75,6 +77,10 @@ def sweep(
                "power": None if power is None else parse_values(power),
                "bias_init": None if bias_init is None else [part.strip() for part in bias_init.split(",")]}
     steps = get_env_spec(env).steps if steps is None else steps
+    if std is None:
+        from taskexp.reporting.thesis import thesis_stds
+
+        std = "1.0,0.7,0.5,0.3" if thesis_stds(env) else "1.0"
     configs = expand_grid(env, methods, parse_values(std), range(seeds), steps, options,
                           max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer)
     job_configs = [c.to_config() for c in configs]

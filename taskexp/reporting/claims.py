@@ -118,6 +118,16 @@ class ClaimData:
         return selection_curves(self._runs[0], self._runs[1], "train_curve") if self._runs else pd.DataFrame()
 
     @cached_property
+    def bias_rows(self) -> dict[int, dict]:
+        """The ``bias`` rows of the selected TSB runs, by job id (format in ``docs/tsb.md``)."""
+        if not self._runs:
+            return {}
+        db, selection = self._runs
+        chosen = set(selection.runs["job_id"])
+        return {job.id: result.data for job, result in db.latest_results("train", "bias", env=self.env)
+                if job.id in chosen}
+
+    @cached_property
     def entropy(self) -> list[dict]:
         """Entropy rows of ``env`` at the thesis' norm scaling (``mean``; joint and TAAS rows have none),
         one measurement series per scope: the rows of the (C, S, seed) with the most rows (then the
@@ -549,6 +559,33 @@ def suboptimal_start_lower(data: ClaimData) -> Outcome:
     pairs = [pair for other in ("shifted", "wide")
              for pair in _shelf_pairs(reference, _initial(data, "tsb", other), f"vs {other}")]
     return judge_pairs(pairs, nothing="no train_curve rows of tsb runs of tiago-shelf")
+
+
+def _final_offsets(data: ClaimData, cell: Cell) -> np.ndarray:
+    """Per run of ``cell`` with a ``bias`` row: the mean offset ``μ(c) − c`` of its last update's training
+    episodes per world axis, shape ``(runs, m)``."""
+    rows = [data.bias_rows.get(int(job_id)) for job_id in data.values(cell, "job_id")]
+    offsets = [np.mean(np.asarray(row["mean"][-1], dtype=float) - np.asarray(row["goal"][-1], dtype=float), axis=0)
+               for row in rows if row and row.get("step")]
+    return np.array(offsets).reshape(len(offsets), -1)
+
+
+@claim("tiago-shelf", "at the end of training the learned bias is offset from the goal along x, more than along y "
+       "and z",
+       "§5.3.1, L1027: Fig. 5.6: “While at the end of training, the bias tracks the y and z coordinates closely, bias "
+       "and target are offset along x”; L1031: “an offset along the x axis in world coordinates”",
+       "per TSB (well-informed) run: the mean offset μ(c) − c of the last update's training episodes per world axis "
+       "(bias row); one-sided Welch t-test over seeds of its size along x above its size along y and along z")
+def bias_offset_along_x(data: ClaimData) -> Outcome:
+    pairs = []
+    for cell in _shelf_cell(data, "tsb", "well-informed"):
+        offsets = np.abs(_final_offsets(data, cell))
+        if offsets.shape[1] != 3:
+            pairs.append((f"Std {cell.std:g}: bias rows of {len(offsets)} runs", None, None))
+            continue
+        x, y, z = (Side.of_runs(f"size of the {axis} offset [m]", offsets[:, k]) for k, axis in enumerate("xyz"))
+        pairs += [(f"Std {cell.std:g}, x vs y", x, y), (f"Std {cell.std:g}, x vs z", x, z)]
+    return judge_pairs(pairs, nothing="no tsb (well-informed) runs of tiago-shelf")
 
 
 # --- the report ----------------------------------------------------------------------------------

@@ -1,13 +1,16 @@
-"""Figures of thesis ch. 4 drawn from stored measurements (matplotlib, Agg backend)."""
+"""Figures drawn from stored measurements (matplotlib, Agg backend): thesis ch. 4 (entropy, sample
+patterns, profiles) and the learning curves of every environment (ch. 5: Figs. 5.4 and 5.8)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from taskexp.errors import TaskexpError
+from taskexp.reporting.methods import Cell
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -183,36 +186,123 @@ def _draw_planar_arm(ax, robot, q: np.ndarray) -> None:
     ax.tick_params(labelsize=6)
 
 
-def plot_learning_curves(curves: pd.DataFrame, out: str | Path, metric: str = "mean_return",
-                         title: str | None = None, ylabel: str | None = None) -> None:
-    """Mean learning curve per cell with a 95 % Student-t band over seeds.
+#: Curve colours of thesis Fig. 5.4 ("TSB (red) and the baselines RL (blue) and RRL (green)"), keyed by
+#: ``(method, bias_init)``; the other initialisations of Fig. 5.8 (colours not in the text) after them.
+#: A key drawn by several curves (e.g. PPO at several Stds) takes colours of the default cycle instead.
+CURVE_COLORS = {("ppo", None): "tab:blue", ("rrl", None): "tab:green", ("tsb", "well-informed"): "tab:red",
+                ("tsb", "shifted"): "tab:orange", ("tsb", "wide"): "tab:purple"}
 
-    :param curves: one row per curve point with columns ``cell`` (:class:`~taskexp.reporting.methods.Cell`),
-        ``seed``, ``step`` and ``metric`` (:func:`taskexp.reporting.runs.selection_curves`).
+#: What each stored learning curve is (:data:`taskexp.reporting.runs.CURVE_KINDS`), for axis labels and captions.
+CURVE_SOURCES = {"train_curve": "training episodes of every update",
+                 "curve": "periodic evaluation, stochastic policy"}
+
+#: Curve metrics and their axis names; ``train_curve`` rows store the first two.
+CURVE_METRICS = {"performance": "discounted return", "mean_return": "undiscounted return",
+                 "success": "success rate", "rms_action_norm": "RMS action norm"}
+
+
+@dataclass(frozen=True)
+class MeanCurve:
+    """The mean learning curve of one cell over its seeds.
+
+    :param steps: environment steps of the points, shape ``(T,)``.
+    :param mean: mean over seeds at each step, shape ``(T,)``.
+    :param band: half-width of the 95 % Student-t interval of that mean, shape ``(T,)``; NaN where one seed.
+    :param seeds: number of seeds of the cell.
+    """
+
+    cell: Cell
+    steps: np.ndarray
+    mean: np.ndarray
+    band: np.ndarray
+    seeds: int
+
+
+def mean_curves(curves: pd.DataFrame, metric: str) -> list[MeanCurve]:
+    """Mean and 95 % Student-t half-width over seeds at every step, per cell (thesis spec A13), in cell order.
+
+    :param curves: one row per curve point with columns ``cell``, ``seed``, ``step`` and ``metric``
+        (:func:`taskexp.reporting.runs.selection_curves`).
     """
     from taskexp.reporting.runs import cell_order
     from taskexp.stats import mean_and_ci95
 
-    if curves.empty or metric not in curves:
-        raise TaskexpError("no learning curves stored for this selection; run `taskexp sweep` or `taskexp train` first")
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    result = []
     for cell in sorted(set(curves["cell"]), key=cell_order):
         group = curves[curves["cell"] == cell]
-        steps, means, bands = [], [], []
-        for step, at_step in group.groupby("step"):
-            mean, ci = mean_and_ci95(at_step[metric].to_numpy(dtype=float))
-            steps.append(step)
-            means.append(mean)
-            bands.append(0.0 if np.isnan(ci) else ci)
-        steps, means, bands = map(np.asarray, (steps, means, bands))
-        line, = ax.plot(steps, means, label=f"{cell.label} [{group.seed.nunique()}]")
-        ax.fill_between(steps, means - bands, means + bands, color=line.get_color(), alpha=0.2)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel(ylabel or {"mean_return": "mean return", "performance": "discounted return"}.get(metric, metric))
-    ax.set_title(title or "Learning curves (mean and 95 % CI over seeds)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+        points = [(step, *mean_and_ci95(at_step[metric].to_numpy(dtype=float)))
+                  for step, at_step in group.groupby("step")]
+        steps, means, bands = (np.array(column, dtype=float) for column in zip(*points, strict=True))
+        result.append(MeanCurve(cell, steps, means, bands, int(group["seed"].nunique())))
+    return result
+
+
+def curve_labels(cells: list[Cell]) -> tuple[dict[Cell, str], str]:
+    """Legend labels that leave out the Std or NSR all ``cells`` share, and those shared settings as text
+    (``({TAAS, NSR 0 %: ..., }, "Std 1")``)."""
+    shared = {name: values.pop() for name in ("std", "nsr")
+              if len(values := {getattr(cell, name) for cell in cells}) == 1 and None not in values}
+    labels = {cell: replace(cell, **dict.fromkeys(shared)).label for cell in cells}
+    texts = [f"Std {shared['std']:g}"] if "std" in shared else []
+    texts += [f"NSR {shared['nsr']:g} %"] if "nsr" in shared else []
+    return labels, ", ".join(texts)
+
+
+def curve_colors(cells: list[Cell]) -> dict[Cell, str]:
+    """:data:`CURVE_COLORS` where a ``(method, bias_init)`` is drawn once, else the next unused tab10 colour."""
+    keys = [(cell.method, cell.bias_init) for cell in cells]
+    colors = {cell: CURVE_COLORS[key] for cell, key in zip(cells, keys, strict=True)
+              if key in CURVE_COLORS and keys.count(key) == 1}
+    spare = iter([f"tab:{name}" for name in ("blue", "orange", "green", "red", "purple", "brown", "pink", "gray",
+                                              "olive", "cyan") if f"tab:{name}" not in colors.values()])
+    return {cell: colors.get(cell) or next(spare, "black") for cell in cells}
+
+
+def plot_learning_curves(curves: pd.DataFrame, out: str | Path, metric: str = "performance",
+                         source: str = "train_curve", until: int | None = None, zoom: int | None = None,
+                         subject: str | None = None) -> None:
+    """Mean learning curve per cell with its 95 % Student-t band over seeds (thesis Fig. 5.4; with ``zoom``, Fig. 5.8).
+
+    :param curves: one row per curve point with columns ``cell`` (:class:`~taskexp.reporting.methods.Cell`),
+        ``seed``, ``step`` and ``metric`` (:func:`taskexp.reporting.runs.selection_curves`).
+    :param metric: a key of :data:`CURVE_METRICS`.
+    :param source: the stored curve the points come from (``train_curve`` or ``curve``), named on the y-axis.
+    :param until: use only the points at steps ``≤ until`` (Fig. 5.8 right: 300 000).
+    :param zoom: add a right panel with the same curves at steps ``≤ zoom`` (Fig. 5.8: full and zoomed).
+    :param subject: what the curves are of (e.g. the environment), at the start of the title.
+    """
+    if metric not in CURVE_METRICS:
+        raise TaskexpError(f"unknown curve metric {metric!r}; choose one of: {', '.join(CURVE_METRICS)}")
+    if curves.empty:
+        raise TaskexpError("no learning curves stored for this selection; run `taskexp sweep` or `taskexp train` first")
+    if metric not in curves or curves[metric].isna().all():
+        raise TaskexpError(f"the selected {source} rows store no {metric}")
+    if until is not None:
+        curves = curves[curves["step"] <= until]
+        if curves.empty:
+            raise TaskexpError(f"no learning-curve points at or before step {until:,}")
+    summary = mean_curves(curves, metric)
+    labels, shared = curve_labels([curve.cell for curve in summary])
+    colors = curve_colors([curve.cell for curve in summary])
+    limits = [None] if zoom is None else [None, zoom]
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(limits), figsize=(6.8 * len(limits), 4.6), squeeze=False, layout="constrained")
+    for ax, limit in zip(axes[0], limits, strict=True):
+        for curve in summary:
+            keep = curve.steps <= (np.inf if limit is None else limit)
+            steps, mean, band = curve.steps[keep], curve.mean[keep], np.nan_to_num(curve.band[keep])
+            ax.plot(steps, mean, "o-" if len(steps) < 2 else "-", ms=4, color=colors[curve.cell],  # one point: a dot
+                    label=f"{labels[curve.cell]} [{curve.seeds}]")
+            ax.fill_between(steps, mean - band, mean + band, color=colors[curve.cell], alpha=0.2, lw=0)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(f"{CURVE_METRICS[metric]} ({CURVE_SOURCES.get(source, source)})")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, title=shared or None, title_fontsize=7)
+        if limit is not None:
+            ax.set_title(f"first {limit:,} steps", fontsize=9)
+    caption = f"mean learning curves, {CURVE_SOURCES.get(source, source)}"
+    fig.suptitle(f"{subject + ': ' if subject else ''}{caption}\n95 % Student-t confidence bands over seeds; "
+                 f"[n] = seeds", fontsize=10)
     save_figure(fig, out)
 
 

@@ -4,18 +4,24 @@ PyBullet's TinyRenderer (``getCameraImage(renderer=ER_TINY_RENDERER)``) needs no
 The goal ball is drawn as a red visual-only sphere; with ``steps > 0`` a policy runs first
 and the end-effector path is drawn as a chain of small visual-only spheres (TinyRenderer does
 not draw debug lines), from green (start) to blue. Visual-only bodies have no collision
-shape, so they do not change the dynamics. ``taskexp show`` is the command-line front end.
+shape, so they do not change the dynamics. :func:`scene_picture` also returns the camera, so
+that world points can be drawn into the picture (TSB's initial bias distributions, Fig. 5.7).
+``taskexp show`` is the command-line front end.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from gymnasium import spaces
 
 from taskexp.errors import TaskexpError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from taskexp.envs.tiago.sim import Camera
 
 #: ``act(observation, action_space) -> action``.
 Policy = Callable[[np.ndarray, spaces.Box], np.ndarray]
@@ -57,13 +63,16 @@ def saved_policy(path: str | Path) -> Policy:
     return act
 
 
-def scene_image(gym_id: str, seed: int, width: int, height: int, steps: int = 0,
-                policy: Policy | None = None) -> np.ndarray:
+def scene_picture(gym_id: str, seed: int, width: int, height: int, steps: int = 0, policy: Policy | None = None,
+                  show_goal: bool = True) -> tuple[np.ndarray, Camera]:
     """Reset ``gym_id`` with ``seed``, run ``steps`` steps of ``policy`` (drawing the
-    end-effector trace) and render the scene.
+    end-effector trace) and render the scene, with the camera it was rendered from (to draw
+    world points into the picture, e.g. TSB's initial bias distributions, thesis Fig. 5.7:
+    :func:`taskexp.reporting.ch5_figures.project_points`).
 
     :param policy: the policy of the trace (default: :func:`random_policy` of ``seed``).
-    :return: RGB image ``(height, width, 3)``, ``uint8``.
+    :param show_goal: draw the episode's goal ball.
+    :return: RGB image ``(height, width, 3)``, ``uint8``, and the camera ``(eye, target, field of view)``.
     """
     import gymnasium as gym
 
@@ -85,6 +94,6 @@ def scene_image(gym_id: str, seed: int, width: int, height: int, steps: int = 0,
                 break
         if steps:
             scene.sim.draw_trace(np.array(positions), MAX_TRACE_SPHERES)
-        return scene.render_image(width, height)
+        return scene.render_image(width, height, show_goal=show_goal), scene.camera
     finally:
         env.close()
