@@ -60,16 +60,18 @@ CURVES = {("ppo", None): [[0, 10, 20, 30], [2, 12, 26, 31], [1, 14, 22, 35]],
           ("tsb", "wide"): [[10, 35, 66, 91], [12, 30, 68, 89], [9, 33, 64, 93]]}
 
 
-@pytest.fixture
-def shelf_db(tmp_db):
-    db = Database(tmp_db)
+@pytest.fixture(scope="module")
+def shelf_db(tmp_path_factory):
+    """Read by every test that uses it (built once: the commands under test only read it)."""
+    url = f"sqlite:///{tmp_path_factory.mktemp('shelf') / 'results.sqlite'}"
+    db = Database(url)
     rng = np.random.default_rng(0)
     for (method, init), curves in CURVES.items():
         for seed, curve in enumerate(curves):
             goals = rng.uniform([0.55, -0.48, 0.65], [0.73, -0.02, 1.13], (4, 20, 3))
             bias = bias_row(goals, [0.05 + 0.01 * seed, 0.002, -0.001]) if method == "tsb" else None
             store_run(db, method, seed, curve[-1], curve, init, bias=bias)
-    return tmp_db
+    return url
 
 
 @pytest.fixture
@@ -257,6 +259,26 @@ def test_plot_bias_errors_are_one_line(cli, shelf_db, argv, message):
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
 
 
+def test_plot_bias_asks_for_the_std_where_runs_of_several_are_stored(cli, tmp_db, figures):
+    db = Database(tmp_db)
+    for std in (1.0, 0.5):
+        config = RunConfig("planar-reach", "tsb", std=std, seed=0, steps=3000).to_config()
+        goals = np.full((1, 10, 2), [2.0, 1.0])
+        db.finish_job(db.start_job(config, seed=0), [
+            ("eval", {"mode": "stochastic", "episodes": 10, "mean_return": 1.0, "performance": 1.0,
+                      "success": False, "rms_action_norm": 1.0}),
+            ("bias", bias_row(goals, [std, 0.0], x_prior=(0.0, 0.0)))])
+    code, _, err = cli("plot", "bias", "--env", "planar-reach", "--seed", "0", "--out", "x.png", "--db", tmp_db)
+    assert code == 2 and "at Stds 0.5, 1; choose one with --std" in err
+    code, _, err = cli("plot", "bias", "--env", "planar-reach", "--seed", "0", "--std", "0.5", "--out", "x.png",
+                       "--db", tmp_db)
+    assert code == 0, err
+    np.testing.assert_allclose(figures[0].subfigs[0].axes[0].collections[1].get_offsets(), [[2.5, 1.0]] * 10)
+    code, _, err = cli("plot", "bias", "--env", "planar-reach", "--seed", "0", "--std", "0.7", "--out", "x.png",
+                       "--db", tmp_db)
+    assert code == 2 and "with seed 0 and Std 0.7; stored seeds: none" in err
+
+
 def test_plot_bias_without_tsb_runs_or_database(cli, tmp_db, tmp_path):
     db = Database(tmp_db)
     store_run(db, "ppo", 0, 10.0, [0, 10])
@@ -403,3 +425,20 @@ def test_real_tsb_run_through_train_plot_and_report(cli, tmp_db, figures):
     code, out, err = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "csv",
                          "--db", tmp_db)
     assert code == 0 and out.splitlines()[0] == "Std / NSR,TSB (wide)", (out, err)
+
+
+def test_reaching_tables_put_rrl_and_tsb_beside_the_taas_grid(cli, tmp_db):
+    db = Database(tmp_db)
+    for std in (1.0, 0.3):
+        for seed in range(2):
+            for method, nsr in (("taas", 0.0), ("taas", 50.0), ("rrl", None), ("tsb", None)):
+                config = RunConfig("tiago-reach", method, std=std, seed=seed, steps=5000, nsr=nsr).to_config()
+                db.finish_job(db.start_job(config, seed=seed), [("eval", {
+                    "mode": "stochastic", "episodes": 10, "mean_return": 120.0, "performance": 10 * std + seed,
+                    "success": True, "rms_action_norm": 1.0})])
+    code, out, err = cli("report", "--table", "performance", "--env", "tiago-reach", "--format", "csv", "--db", tmp_db)
+    assert code == 0, err
+    header, std1, std03 = out.splitlines()
+    assert header == "Std / NSR,0 %,50 %,RRL,TSB (well-informed)"
+    assert std1.split(",")[0] == "1" and std03.split(",")[0] == "0.3"
+    assert std1.split(",")[-1] == f"10.5 (± {t_band([10, 11]):.1f}) [2]"

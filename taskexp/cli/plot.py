@@ -98,7 +98,7 @@ def curves(
         "periodic evaluation only, success or rms_action_norm.")),
     curve: str = typer.Option("train_curve", help=(
         "train_curve: the training episodes of every update (one point per update, step 0 = untrained policy; "
-        "thesis Fig. 5.4); curve: the periodic evaluation (stochastic policy, every 20 updates).")),
+        "thesis Fig. 5.4); curve: the periodic evaluation (stochastic policy, every 20 updates by default).")),
     until: int | None = typer.Option(None, help=(
         "Only the points at steps ≤ this (Fig. 5.8 right: 300000)."), show_default=False),
     zoom: int | None = typer.Option(None, help=(
@@ -214,6 +214,8 @@ def bias(
         "positions (thesis Fig. 5.5: goals against the learned bias means after training), tracking (Fig. 5.6: per "
         "world axis, bias mean and goal of every training episode over training) or both, one above the other.")),
     updates: int = typer.Option(5, help="positions: the goals of this many last updates."),
+    std: float | None = typer.Option(None, help="The run's initial Std, where runs of several are stored.",
+                                     show_default=False),
     steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
     db: str | None = DbOption,
 ) -> None:
@@ -228,7 +230,7 @@ def bias(
         raise TaskexpError(f"--figure must be one of {', '.join(panels)}, got {figure!r}")
     if updates < 1:
         raise TaskexpError(f"--updates must be at least 1, got {updates}")
-    row, notes = stored_bias_row(Database(db, create=False), env, seed, bias_init, steps)
+    row, notes = stored_bias_row(Database(db, create=False), env, seed, bias_init, steps, std)
     plot_bias(row, out, panels[figure], updates, title=f"{env}: the learned bias of TSB ({bias_init}), seed {seed}")
     for note in notes:
         typer.echo(note, err=True)

@@ -33,11 +33,12 @@ BIAS_PANELS = ("positions", "tracking")
 
 # ----------------------------------------------------------------------------- the learned bias
 def stored_bias_row(db: Database, env: str, seed: int, bias_init: str = "well-informed",
-                    steps: int | None = None) -> tuple[dict, list[str]]:
+                    steps: int | None = None, std: float | None = None) -> tuple[dict, list[str]]:
     """The ``bias`` row of the TSB run of ``env`` with ``seed`` and ``bias_init``, from the run group a
     report would show (:mod:`taskexp.reporting.runs`: most seeds, then most steps, then newest).
 
     :param steps: only runs of this many training steps.
+    :param std: the run's initial Std, where runs of several are stored.
     :return: the row and the selection's notes on the choice of run group.
     """
     from taskexp.methods.bias_init import check_bias_init
@@ -50,10 +51,16 @@ def stored_bias_row(db: Database, env: str, seed: int, bias_init: str = "well-in
         raise TaskexpError(f"no finished TSB ({bias_init}) run of {env}"
                            f"{'' if steps is None else f' with {steps:,} steps'}; run `taskexp train --env {env} "
                            f"--method tsb --bias-init {bias_init} --seed {seed}` first")
+    if std is not None:
+        runs = runs[np.isclose(runs["std"].to_numpy(dtype=float), std)]
     chosen = runs[runs["seed"] == seed]
     if chosen.empty:
-        raise TaskexpError(f"no finished TSB ({bias_init}) run of {env} with seed {seed}; stored seeds: "
-                           f"{', '.join(str(s) for s in sorted(runs['seed']))}")
+        raise TaskexpError(f"no finished TSB ({bias_init}) run of {env} with seed {seed}"
+                           f"{'' if std is None else f' and Std {std:g}'}; stored seeds: "
+                           f"{', '.join(str(s) for s in sorted(set(runs['seed']))) or 'none'}")
+    if len(chosen) > 1:
+        raise TaskexpError(f"TSB ({bias_init}) runs of {env} with seed {seed} at Stds "
+                           f"{', '.join(f'{s:g}' for s in sorted(chosen['std']))}; choose one with --std")
     job_id = int(chosen["job_id"].iloc[0])
     found = [result.data for job, result in db.latest_results("train", "bias", env=env, method="tsb", seed=seed)
              if job.id == job_id]

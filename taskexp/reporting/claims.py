@@ -577,7 +577,7 @@ def _final_offsets(data: ClaimData, cell: Cell) -> np.ndarray:
        "per TSB (well-informed) run: the mean offset μ(c) − c of the last update's training episodes per world axis "
        "(bias row); one-sided Welch t-test over seeds of its size along x above its size along y and along z")
 def bias_offset_along_x(data: ClaimData) -> Outcome:
-    pairs = []
+    pairs: list[tuple[str, Side | None, Side | None]] = []
     for cell in _shelf_cell(data, "tsb", "well-informed"):
         offsets = np.abs(_final_offsets(data, cell))
         if offsets.shape[1] != 3:
