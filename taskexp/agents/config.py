@@ -22,7 +22,7 @@ from taskexp.methods import get_method
 EvalMode = Literal["stochastic", "deterministic"]
 
 #: Trainers that execute runs (``taskexp.trainers``).
-TRAINERS = ("sb3",)
+TRAINERS = ("sb3", "batched")
 
 #: Seeds are non-negative and below 2**31: NumPy's legacy seeding (used by SB3's
 #: ``set_random_seed``) takes at most 2**32 − 1, and derived seeds add offsets.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from taskexp.kinematics.arrays import array_namespace, is_torch
 from taskexp.robots.base import Limits, Robot
 
 
@@ -12,7 +13,8 @@ class PlanarArm(Robot):
 
     Joint ``i`` rotates link ``i`` relative to link ``i-1``; with cumulative angles
     ``φ_k = Σ_{i≤k} q_i``, the end-effector is ``x = Σ_k l_k (cos φ_k, sin φ_k)`` and
-    ``∂x/∂q_i = Σ_{k≥i} l_k (−sin φ_k, cos φ_k)``.
+    ``∂x/∂q_i = Σ_{k≥i} l_k (−sin φ_k, cos φ_k)``. ``fk`` and ``jacobian`` accept NumPy arrays or
+    torch tensors (the batched trainer's Jacobians: torch's vectorised cos/sin are much faster).
 
     :param link_lengths: length of each link (thesis: four links of length 1).
     :param action_limit: symmetric joint-velocity limit in rad/s (thesis: π).
@@ -35,18 +37,21 @@ class PlanarArm(Robot):
         return 2
 
     def _link_vectors(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        phi = np.cumsum(np.asarray(q, dtype=float), axis=-1)
-        return self.link_lengths * np.cos(phi), self.link_lengths * np.sin(phi)
+        xp = array_namespace(q)
+        lengths = xp.as_tensor(self.link_lengths, dtype=q.dtype) if is_torch(q) else self.link_lengths
+        phi = xp.cumsum(q if is_torch(q) else np.asarray(q, dtype=float), axis=-1)
+        return lengths * xp.cos(phi), lengths * xp.sin(phi)
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         dx, dy = self._link_vectors(q)
-        return np.stack([dx.sum(-1), dy.sum(-1)], axis=-1)
+        return array_namespace(q).stack([dx.sum(-1), dy.sum(-1)], axis=-1)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
+        xp = array_namespace(q)
         dx, dy = self._link_vectors(q)
         # Suffix sums Σ_{k≥i}: joint i moves every link k >= i.
-        links = np.stack([-dy, dx], axis=-2)  # (..., 2, n)
-        return links.sum(-1, keepdims=True) - np.cumsum(links, -1) + links
+        links = xp.stack([-dy, dx], axis=-2)  # (..., 2, n)
+        return links.sum(-1, keepdims=True) - xp.cumsum(links, axis=-1) + links
 
     def joint_positions(self, q: np.ndarray) -> np.ndarray:
         """Base, joint and end-effector positions for drawing: shape ``(..., n + 1, 2)``."""

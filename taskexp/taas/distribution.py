@@ -37,6 +37,7 @@ exact Gaussian ``N(μ_u, J_p† Σ_v J_p†ᵀ)`` (full rank) is used instead.
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import torch
 from torch.distributions import Distribution, constraints
@@ -75,6 +76,10 @@ class TaskSpaceGaussian(Distribution):
         ``(B,)``), or ``None`` for no null-space noise (100 % NSR).
     :param power: power p of the Jacobian method.
     :param singular_floor: lower bound on the singular values (see :class:`JacobianMethod`).
+    :param decomposition: how the eSVD ``(U, s, V)`` of ``J`` is computed: LAPACK through
+        :func:`~taskexp.kinematics.jacobian_methods.esvd` by default; any function with its
+        contract gives the same distribution (e.g. the closed form
+        :func:`~taskexp.kinematics.two_row_svd.two_row_esvd` for 2-D task spaces).
     """
 
     arg_constraints: dict = {}
@@ -89,6 +94,7 @@ class TaskSpaceGaussian(Distribution):
         null_std: torch.Tensor | float | None = None,
         power: float = 0.0,
         singular_floor: float = DEFAULT_SINGULAR_FLOOR,
+        decomposition: Callable = esvd,
     ):
         m, n = jacobian.shape[-2], jacobian.shape[-1]
         if mean.shape[-1] != n:
@@ -100,7 +106,7 @@ class TaskSpaceGaussian(Distribution):
         # Everything is expressed in the eSVD frame J = U S Pᵀ Vᵀ: with w = Vᵀ(u − μ), the task
         # noise is v = U S^{-p} w[:k] and the null-space coordinates are w[k:] = Rᵀ Vᵀ(u − μ).
         # This needs one matrix-vector product per direction instead of building J_p† and J_p.
-        left, singular_values, right = esvd(jacobian.to(device), singular_floor)
+        left, singular_values, right = decomposition(jacobian.to(device), singular_floor)
         self.k = min(m, n)
         log_singular_values = torch.log(singular_values)
         #: ``U`` restricted to the ``k`` singular directions, shape ``(B, m, k)``.
@@ -193,11 +199,23 @@ class TaskSpaceGaussian(Distribution):
         """
         shape = torch.Size(sample_shape) + self.batch_shape
         like = dict(dtype=self.loc.dtype, device=self.loc.device)
-        task_noise = self.task_std * torch.randn(shape + (self.m,), **like)  # v ~ N(0, Σ_v)
-        coordinates = self.singular_scale * _matvec(self.left.mT, task_noise)  # S^p Uᵀ v
+        task_noise = torch.randn(shape + (self.m,), **like)
+        null_noise = torch.randn(shape + (self.null_dim,), **like) if self.uses_null_space else None
+        return self.transform(task_noise, null_noise)
+
+    def transform(self, task_noise: torch.Tensor, null_noise: torch.Tensor | None = None) -> torch.Tensor:
+        """The TAAS action ``u = μ + J_p† v + (I − J_p†J_p) u₀`` (Fig. 4.3) for standard-normal draws.
+
+        :param task_noise: ``ε_v ~ N(0, I_m)``, shape ``(..., B, m)``; ``v = σ_v ε_v``.
+        :param null_noise: ``ε₀ ~ N(0, I_{n−k})``, shape ``(..., B, n − k)``: the null-space
+            coordinates ``Rᵀ Vᵀ u₀ = σ₀ ε₀``; ignored without null-space noise.
+        :return: shape ``(..., B, n)``.
+        """
+        coordinates = self.singular_scale * _matvec(self.left.mT, self.task_std * task_noise)  # S^p Uᵀ v
         if self.uses_null_space:
-            # (I − J_p†J_p) u₀ = V R (Rᵀ Vᵀ u₀), and Rᵀ Vᵀ u₀ ~ N(0, σ₀² I_{n−k}): draw it directly.
-            null_coordinates = self._null_std() * torch.randn(shape + (self.null_dim,), **like)
+            # (I − J_p†J_p) u₀ = V R (Rᵀ Vᵀ u₀), and Rᵀ Vᵀ u₀ ~ N(0, σ₀² I_{n−k}): drawn directly.
+            assert null_noise is not None, "null-space noise needs null_noise"
+            null_coordinates = self._null_std() * null_noise
             return self.loc + _matvec(self.right, torch.cat([coordinates, null_coordinates], -1))
         return self.loc + _matvec(self.right[..., :, : self.k], coordinates)
 

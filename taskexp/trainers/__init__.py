@@ -1,6 +1,8 @@
 """Trainers: what executes a learning run (:class:`~taskexp.agents.config.RunConfig`).
 
 * :mod:`taskexp.trainers.sb3`: one Stable-Baselines3 PPO per run, the reference.
+* :mod:`taskexp.trainers.batched`: a group of runs (seeds) as one network with a leading
+  agent axis (:func:`~taskexp.trainers.batched.train_group`); planar reaching.
 
 Every trainer returns the same result rows per run (``(kind, data)`` pairs, stored by the
 coordinating process):
@@ -12,7 +14,8 @@ coordinating process):
 * ``train_curve``: per update, the mean undiscounted (``mean_return``) and discounted
   (``performance``) return of that update's training episodes, as arrays over ``step``
   (environment steps before the update's rollout), plus ``episodes``;
-* ``summary``: ``steps, wall_s, steps_per_s, trainer``.
+* ``summary``: ``steps, wall_s, steps_per_s, trainer`` (the batched trainer adds
+  ``group_size``; its ``wall_s`` is the group's).
 """
 
 from __future__ import annotations
@@ -34,9 +37,13 @@ def curve_row(points: list[dict], **extra) -> dict:
 
 
 def train(config, progress: ProgressFn | None = None) -> ResultRows:
-    """Run ``config`` with its trainer."""
-    from taskexp.trainers.sb3 import train as train_sb3
-
+    """Run ``config`` with its trainer (a batched run alone is a group of one)."""
     if config.trainer == "sb3":
+        from taskexp.trainers.sb3 import train as train_sb3
+
         return train_sb3(config, progress)
+    if config.trainer == "batched":
+        from taskexp.trainers.batched import train_group
+
+        return train_group([config], progress)[0]
     raise ValueError(f"no trainer {config.trainer!r} for single runs")

@@ -1,0 +1,743 @@
+"""The batched trainer: S independent PPO agents in one network with a leading agent axis (issue 11).
+
+A planar run costs little arithmetic (a 64-unit network on a 4-joint arm); what costs is the
+per-operation overhead of Python and torch, which one-run-per-process pays once per seed.
+Here every tensor carries a leading axis of S agents (PureJaxRL's many-seeds idea; the layout
+follows CleanRL's ``ppo_continuous_action.py``), so the overhead is paid once for the group.
+
+**Algorithm** (PPO, Schulman et al. 2017, with exactly the semantics of our Stable-Baselines3
+runs, :mod:`taskexp.trainers.sb3`; thesis Table A.8). Per update:
+
+1. *Rollout*: the S × E copies of one natively vectorised planar environment step in
+   lock-step for one horizon T (E = ``episodes_per_update``): agent s acts in its E copies,
+   which all face agent s's trial, exactly as :func:`taskexp.agents.environments.make_vec_env`
+   builds them for one seed. Actions ``u ~ π_θs(·|o)`` are sent clipped to the action box;
+   their (unclipped) log-probabilities and the values ``V(o)`` are stored.
+   *Time-limit bootstrapping*: a truncated step's reward gets ``+ γ V(o_terminal)`` (SB3).
+2. *GAE* (:func:`returns_and_advantages`): SB3's ``RolloutBuffer.compute_returns_and_advantage``
+   on ``(T, S, E)`` arrays.
+3. *Update* (:func:`ppo_update`): ``n_epochs`` passes over shuffled minibatches of
+   ``batch_size`` samples; the loss of agent s is SB3's ``L = L_clip + c_ent·L_ent + c_vf·L_vf``
+   with advantages normalised over agent s's minibatch, its gradient clipped to norm
+   ``max_grad_norm`` over agent s's parameters, then one Adam step (SB3's ``eps = 1e-5``).
+   Summing the S losses before ``backward`` gives every agent exactly its own gradient.
+
+**Per agent**, as with one SB3 run per seed: the parameters (networks of Table A.8, weights and
+biases uniform in ±``init_uniform``, action-net bias 0, log-std parameterisation), the trial,
+the initialisation, noise and minibatch streams (one ``torch.Generator`` each, derived from the
+seed), the advantage normalisation, the gradient clipping and the evaluation stream
+(seed + :data:`~taskexp.trainers.EVAL_SEED_OFFSET`, plus the step count for curve points).
+Shared: the environment object, the tensors and one Adam over the stacked parameters (Adam is
+element-wise, so it is one Adam per agent). A seed's result therefore does not depend on which
+seeds share its group (tested).
+
+**Methods**: ``ppo`` (SB3's diagonal Gaussian, ``torch.distributions.Normal``) and ``taas``
+(:class:`~taskexp.taas.distribution.TaskSpaceGaussian`, Jacobian at ``q + Δt·μ`` without
+gradient, as :meth:`TAASPolicy.jacobian_at_mean`; eSVD in closed form,
+:func:`~taskexp.kinematics.two_row_svd.two_row_esvd`, the same distribution as LAPACK's).
+
+**Groups** (:func:`plan_groups`): runs share a group when everything but seed, Std and NSR is
+equal and their parameters have the same shapes: TAAS runs at 100 % NSR (no null-space
+standard deviation) form groups of their own. Std and NSR only set each agent's initial log
+standard deviations. Group size: at most :data:`GROUP_SIZE` = 25 agents; one core saturates
+there (≈ 130 k steps/s, ``docs/batched.md``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+import torch
+
+from taskexp.agents.config import RunConfig
+from taskexp.agents.evaluation import SUCCESS_RETURN, Evaluation
+from taskexp.agents.hyperparameters import PPOHyperparameters
+from taskexp.errors import TaskexpError
+from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
+
+#: Most agents per group: throughput saturates one core at about S = 25 (docs/batched.md).
+GROUP_SIZE = 25
+
+#: SB3's PPO defaults our runs use (``vf_coef``; Adam's ``eps`` from ``ActorCriticPolicy``).
+VALUE_COEFFICIENT = 0.5
+ADAM_EPS = 1e-5
+
+#: Independent random streams of an agent, derived from its seed with ``numpy.random.SeedSequence``.
+STREAMS = {"init": 0, "noise": 1, "minibatch": 2}
+
+#: Config fields that may differ inside a group (they set only an agent's trial and initial stds).
+PER_AGENT_FIELDS = ("seed", "std", "nsr")
+
+#: glibc ``mallopt`` parameters (malloc.h) and the values the batched trainer runs with.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 32 * 2**20  # glibc's maximum
+TRIM_THRESHOLD = 2**31 - 1  # mallopt takes an int: ~2 GiB
+
+
+# ------------------------------------------------------------------------------------------
+# Groups
+# ------------------------------------------------------------------------------------------
+
+
+def group_key(config: dict) -> str | None:
+    """What runs of one group share: the stored configuration without seed, Std and NSR, plus
+    whether TAAS has a null-space standard deviation (NSR < 100 %); ``None`` for a job the
+    batched trainer does not run (another trainer or kind)."""
+    if config.get("kind") != "train" or config.get("trainer") != "batched":
+        return None
+    shared = {name: value for name, value in config.items() if name not in PER_AGENT_FIELDS}
+    shared["null_std"] = config.get("nsr") is not None and config["nsr"] < 100
+    return json.dumps(shared, sort_keys=True)
+
+
+def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
+                max_size: int = GROUP_SIZE) -> list[list[tuple[int, dict]]]:
+    """Split pending jobs ``(job id, stored config)`` into groups the batched trainer runs together.
+
+    Jobs of one :func:`group_key` are cut, in their order, into as few groups of at most
+    ``max_size`` as possible, of nearly equal size; when that makes fewer groups than a multiple
+    of ``workers``, the largest groups are split further (while they have more than one job), so
+    all workers stay busy to the end. Jobs the batched trainer does not run come back as groups
+    of one. Groups are returned largest first (longest first: the sweep's tail stays short).
+
+    :param workers: worker processes that run groups side by side.
+    :param max_size: most jobs per group (:data:`GROUP_SIZE`).
+    """
+    if workers < 1 or max_size < 1:
+        raise TaskexpError(f"plan_groups needs workers >= 1 and max_size >= 1, got {workers}, {max_size}")
+    by_key: dict[str, list[tuple[int, dict]]] = {}
+    singles: list[list[tuple[int, dict]]] = []
+    for job in todo:
+        key = group_key(job[1])
+        if key is None:
+            singles.append([job])
+        else:
+            by_key.setdefault(key, []).append(job)
+    counts = {key: math.ceil(len(jobs) / max_size) for key, jobs in by_key.items()}
+    jobs_total = sum(len(jobs) for jobs in by_key.values())
+    target = min(jobs_total, math.ceil(sum(counts.values()) / workers) * workers)
+    while sum(counts.values()) < target:
+        key = max((k for k in counts if counts[k] < len(by_key[k])), key=lambda k: len(by_key[k]) / counts[k])
+        counts[key] += 1
+    groups = [chunk for key, jobs in by_key.items() for chunk in _even_chunks(jobs, counts[key])]
+    return sorted(groups + singles, key=len, reverse=True)
+
+
+def _even_chunks(items: list, count: int) -> list[list]:
+    """``items`` in order, cut into ``count`` consecutive chunks whose sizes differ by at most one."""
+    size, extra = divmod(len(items), count)
+    bounds = np.cumsum([0] + [size + (i < extra) for i in range(count)])
+    return [items[bounds[i]:bounds[i + 1]] for i in range(count)]
+
+
+def check_group(configs: Sequence[RunConfig]) -> None:
+    """Raise :class:`TaskexpError` unless ``configs`` can train as one group."""
+    if not configs:
+        raise TaskexpError("a batched group needs at least one run")
+    keys = {group_key(config.to_config()) for config in configs}
+    if None in keys:
+        raise TaskexpError("the batched trainer runs only configurations with trainer 'batched'")
+    if len(keys) > 1:
+        raise TaskexpError("runs of one batched group must agree in everything but seed, std and nsr "
+                           "(and have a null-space std all or none)")
+    if get_group_env(configs[0].env) is None:
+        raise TaskexpError(f"the batched trainer has no multi-trial vector environment for {configs[0].env}")
+
+
+# ------------------------------------------------------------------------------------------
+# Process set-up
+# ------------------------------------------------------------------------------------------
+
+
+def tune_malloc() -> bool:
+    """Keep freed memory in the process (glibc): ``M_MMAP_THRESHOLD`` = 32 MiB, ``M_TRIM_THRESHOLD`` ≈ 2 GiB.
+
+    The update's temporaries are 0.1–2 MB. With glibc's defaults they are ``mmap``-ed and
+    returned to the system on every free, and faulted in again (≈ 10⁵ minor page faults per
+    update at S = 25); the environment variables ``MALLOC_MMAP_THRESHOLD_`` /
+    ``MALLOC_TRIM_THRESHOLD_`` do the same before a process starts. Applies to allocations
+    from now on; returns ``False`` where there is no glibc.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    return bool(libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+
+
+def agent_generator(seed: int, stream: str) -> torch.Generator:
+    """Agent ``seed``'s random stream ``stream`` (:data:`STREAMS`), independent of every other agent's."""
+    state = np.random.SeedSequence([seed, STREAMS[stream]]).generate_state(2, np.uint32)
+    return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
+
+
+# ------------------------------------------------------------------------------------------
+# Environments: S agents × E copies in one vector environment
+# ------------------------------------------------------------------------------------------
+
+
+def _planar_group_env(seeds: Sequence[int], copies: int):
+    """``len(seeds) × copies`` planar copies; agent i's copies face the trial of ``seeds[i]``,
+    taken from :func:`~taskexp.agents.environments.make_vec_env` for that seed."""
+    from taskexp.agents.environments import make_vec_env
+    from taskexp.envs.planar_vec import PlanarReachVecEnv
+
+    class QuietPlanarReachVecEnv(PlanarReachVecEnv):
+        """Step infos with only what PPO reads (``TimeLimit.truncated``, ``terminal_observation``):
+        the full per-copy info dicts are two thirds of a step's time at 250 copies."""
+
+        def _info_dicts(self, configurations, goals, ee_positions, distances, truncated=None):
+            if truncated is None:
+                return [{} for _ in range(len(configurations))]
+            return [{"TimeLimit.truncated": done} for done in truncated.tolist()]
+
+    env = QuietPlanarReachVecEnv(len(seeds) * copies, seed=0)
+    env.reset()
+    for agent, seed in enumerate(seeds):
+        trial = make_vec_env("planar-reach", 1, seed=seed)
+        trial.reset()
+        rows = range(agent * copies, (agent + 1) * copies)
+        env.set_attr("goal", trial.get_attr("goal")[0], rows)
+        env.set_attr("q0", trial.get_attr("q0")[0], rows)
+    env.reset()  # every copy restarts its (new) trial
+    return env
+
+
+#: Environments with a multi-trial vector environment: ``f(seeds, copies_per_seed)``.
+GROUP_ENVS: dict[str, Callable] = {"planar-reach": _planar_group_env}
+
+
+def get_group_env(name: str) -> Callable | None:
+    return GROUP_ENVS.get(name)
+
+
+# ------------------------------------------------------------------------------------------
+# The agents: stacked networks and action distributions
+# ------------------------------------------------------------------------------------------
+
+
+class StackedMLP:
+    """S multilayer perceptrons with a leading agent axis: ReLU hidden layers, linear output.
+
+    Layer ``i`` maps ``x (S, B, in)`` to ``x @ W_i + b_i`` with ``W_i (S, in, out)``, ``b_i (S, 1, out)``.
+    """
+
+    def __init__(self, sizes: Sequence[int], agents: int):
+        self.layers = [(torch.zeros(agents, fan_in, fan_out, requires_grad=True),
+                        torch.zeros(agents, 1, fan_out, requires_grad=True))
+                       for fan_in, fan_out in zip(sizes[:-1], sizes[1:])]
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        for index, (weight, bias) in enumerate(self.layers):
+            x = torch.baddbmm(bias, x, weight)
+            if index < len(self.layers) - 1:
+                x = torch.relu(x)
+        return x
+
+    def parameters(self) -> list[torch.Tensor]:
+        return [tensor for layer in self.layers for tensor in layer]
+
+
+class GaussianHead:
+    """``ppo``: SB3's state-independent diagonal Gaussian ``N(μ, diag(σ²))``, one learnable
+    ``log σ`` per joint and agent, initialised to ``log Std`` (thesis §3.1.4)."""
+
+    def __init__(self, configs: Sequence[RunConfig], robot):
+        stds = torch.tensor([config.std for config in configs]).log()
+        self.log_std = stds.view(-1, 1, 1).repeat(1, 1, robot.n).requires_grad_()
+        self.noise_dim = robot.n
+
+    def parameters(self) -> list[torch.Tensor]:
+        return [self.log_std]
+
+    def features(self, obs: torch.Tensor) -> None:
+        """What the distribution needs from an observation besides μ: nothing."""
+        return None
+
+    def distribution(self, features: None, mean: torch.Tensor) -> torch.distributions.Normal:
+        return torch.distributions.Normal(mean, self.log_std.exp(), validate_args=False)
+
+    def sample(self, distribution: torch.distributions.Normal, noise: torch.Tensor) -> torch.Tensor:
+        """``u = μ + σ ε`` for standard-normal ``ε``."""
+        return distribution.loc + distribution.scale * noise
+
+    @staticmethod
+    def log_prob(distribution, actions: torch.Tensor) -> torch.Tensor:
+        return distribution.log_prob(actions).sum(-1)
+
+    @staticmethod
+    def entropy(distribution) -> torch.Tensor:
+        return distribution.entropy().sum(-1)
+
+    def sb3_parameters(self) -> dict[str, torch.Tensor]:
+        """SB3 state-dict name → tensor ``(S, ...)`` of this head's parameters."""
+        return {"log_std": self.log_std[:, 0, :]}
+
+
+class TaskSpaceHead:
+    """``taas``: :class:`~taskexp.taas.distribution.TaskSpaceGaussian` (thesis §4.5) with one
+    learnable ``log σ_v`` per task axis and one ``log σ₀`` per agent (absent at 100 % NSR),
+    initialised from Std and NSR with eq. 4.5; the Jacobian is taken at ``q + Δt μ`` without
+    gradient (:meth:`~taskexp.taas.policy.TAASPolicy.jacobian_at_mean`)."""
+
+    def __init__(self, configs: Sequence[RunConfig], robot, observation: str):
+        from taskexp.exploration.noise import nsr_standard_deviations
+
+        stds = [nsr_standard_deviations(robot.n, robot.m, config.std, config.nsr) for config in configs]
+        self.robot, self.observation, self.power = robot, observation, configs[0].power
+        self.task_log_std = torch.tensor([task for task, _ in stds]).log().view(-1, 1, 1).repeat(1, 1, robot.m)
+        self.task_log_std.requires_grad_()
+        self.null_log_std = None if stds[0][1] == 0 else torch.tensor([null for _, null in stds]).log().view(-1, 1)
+        if self.null_log_std is not None:
+            self.null_log_std.requires_grad_()
+        self.null_dim = robot.n - min(robot.m, robot.n) if self.null_log_std is not None else 0
+        self.noise_dim = robot.m + self.null_dim
+
+    def parameters(self) -> list[torch.Tensor]:
+        return [self.task_log_std] + ([self.null_log_std] if self.null_log_std is not None else [])
+
+    def features(self, obs: torch.Tensor) -> np.ndarray:
+        """The joint angles ``q`` (float64) decoded from observations, as :meth:`TAASPolicy.jacobian_at_mean`
+        decodes them (computed once per rollout step and once per update, not per minibatch)."""
+        from taskexp.taas.policy import joint_angles
+
+        return joint_angles(obs.detach(), self.robot.n, self.observation).double().numpy()
+
+    def jacobian_at_mean(self, q: np.ndarray, mean: torch.Tensor) -> torch.Tensor:
+        """``J(q + Δt μ)`` in float64, without gradient (as :meth:`TAASPolicy.jacobian_at_mean`;
+        the Jacobian itself evaluated on torch tensors)."""
+        return self.robot.jacobian(torch.from_numpy(self.robot.step(q, mean.detach().double().numpy())))
+
+    def distribution(self, q: np.ndarray, mean: torch.Tensor):
+        from taskexp.kinematics.two_row_svd import two_row_esvd
+        from taskexp.taas.distribution import TaskSpaceGaussian
+
+        null_std = None if self.null_log_std is None else self.null_log_std.exp()
+        decomposition = partial(two_row_esvd, dtype=mean.dtype)  # float64 arithmetic, results in μ's dtype
+        return TaskSpaceGaussian(mean, self.jacobian_at_mean(q, mean), self.task_log_std.exp(), null_std,
+                                 self.power, decomposition=decomposition)
+
+    def sample(self, distribution, noise: torch.Tensor) -> torch.Tensor:
+        """``u = μ + J_p† σ_v ε_v + V R σ₀ ε₀`` for standard-normal ``ε = (ε_v, ε₀)``."""
+        m = self.robot.m
+        return distribution.transform(noise[..., :m], noise[..., m:] if self.null_dim else None)
+
+    @staticmethod
+    def log_prob(distribution, actions: torch.Tensor) -> torch.Tensor:
+        return distribution.log_prob(actions)
+
+    @staticmethod
+    def entropy(distribution) -> torch.Tensor:
+        return distribution.entropy()
+
+    def sb3_parameters(self) -> dict[str, torch.Tensor]:
+        names = {"task_log_std": self.task_log_std[:, 0, :]}
+        if self.null_log_std is not None:
+            names["null_log_std"] = self.null_log_std[:, 0]
+        return names
+
+
+class BatchedPolicy:
+    """S actor-critics (thesis Table A.8): policy network → mean action μ, value network → V,
+    the method's action distribution around μ; all parameters with a leading agent axis.
+
+    Initialisation (Table A.8, :class:`~taskexp.taas.policy.UniformInitPolicy`): every weight and
+    bias uniform in ``[−init_uniform, init_uniform]``, drawn from the agent's own ``init`` stream
+    in SB3's module order (policy hidden layers, value hidden layers, action net, value net;
+    weight ``(out, in)`` then bias), then the action-net bias set to 0.
+    """
+
+    def __init__(self, configs: Sequence[RunConfig], robot, observation: str, obs_dim: int):
+        hp = configs[0].hyperparameters
+        agents = len(configs)
+        self.policy_net = StackedMLP([obs_dim] + [hp.policy_hidden] * hp.hidden_layers + [robot.n], agents)
+        self.value_net = StackedMLP([obs_dim] + [hp.value_hidden] * hp.hidden_layers + [1], agents)
+        self.head = GaussianHead(configs, robot) if configs[0].method == "ppo" else \
+            TaskSpaceHead(configs, robot, observation)
+        self._initialise([config.seed for config in configs], hp.init_uniform)
+
+    @torch.no_grad()
+    def _initialise(self, seeds: Sequence[int], bound: float) -> None:
+        policy, value = self.policy_net.layers, self.value_net.layers
+        linears = policy[:-1] + value[:-1] + [policy[-1], value[-1]]  # SB3's module order
+        for agent, seed in enumerate(seeds):
+            generator = agent_generator(seed, "init")
+            for weight, bias in linears:
+                fan_in, fan_out = weight.shape[1:]
+                weight[agent] = torch.empty(fan_out, fan_in).uniform_(-bound, bound, generator=generator).T
+                bias[agent, 0] = torch.empty(fan_out).uniform_(-bound, bound, generator=generator)
+        policy[-1][1].zero_()
+
+    def parameters(self) -> list[torch.Tensor]:
+        return self.policy_net.parameters() + self.value_net.parameters() + self.head.parameters()
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean actions ``(S, B, n)`` and values ``(S, B)`` of observations ``(S, B, obs_dim)``."""
+        return self.policy_net(obs), self.value_net(obs).squeeze(-1)
+
+    def values(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.value_net(obs).squeeze(-1)
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor, features, entropy: bool):
+        """Values, log-probabilities and (if asked) entropies, each ``(S, B)`` (SB3's ``evaluate_actions``).
+
+        :param features: ``head.features(obs)``.
+        """
+        mean, values = self.forward(obs)
+        distribution = self.head.distribution(features, mean)
+        return (values, self.head.log_prob(distribution, actions),
+                self.head.entropy(distribution) if entropy else None)
+
+    # SB3 interchange: agent ``index`` as an SB3 policy state dict (UniformInitPolicy / TAASPolicy names).
+    def _sb3_names(self) -> dict[str, torch.Tensor]:
+        names: dict[str, torch.Tensor] = {}
+        for prefix, layers, output in (("policy_net", self.policy_net.layers, "action_net"),
+                                       ("value_net", self.value_net.layers, "value_net")):
+            for i, (weight, bias) in enumerate(layers):
+                name = f"mlp_extractor.{prefix}.{2 * i}" if i < len(layers) - 1 else output
+                names[f"{name}.weight"], names[f"{name}.bias"] = weight.transpose(1, 2), bias[:, 0]
+        return {**names, **self.head.sb3_parameters()}
+
+    def sb3_state_dict(self, index: int) -> dict[str, torch.Tensor]:
+        """Agent ``index``'s parameters under the names of its SB3 policy's ``state_dict()``."""
+        return {name: tensor[index].detach().clone() for name, tensor in self._sb3_names().items()}
+
+    @torch.no_grad()
+    def load_sb3_state_dict(self, index: int, state: dict[str, torch.Tensor]) -> None:
+        """Set agent ``index``'s parameters from an SB3 policy's ``state_dict()`` (same names)."""
+        for name, tensor in self._sb3_names().items():
+            tensor[index] = state[name]
+
+
+# ------------------------------------------------------------------------------------------
+# PPO: rollout, GAE, update
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Rollout:
+    """One rollout of S agents × E copies × T steps, time-major ``(T, S, E, ...)``."""
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    log_probs: torch.Tensor
+    values: torch.Tensor
+    rewards: torch.Tensor  # with time-limit bootstrapping
+    episode_starts: torch.Tensor
+    env_rewards: np.ndarray  # (T, S, E) as the environment gave them (training-episode curve)
+    last_values: torch.Tensor  # (S, E): V of the observation after the last step
+    last_dones: torch.Tensor  # (S, E)
+
+
+@dataclass
+class Batch:
+    """Flattened training data of S agents, ``(S, N, ...)`` in SB3's order (copy-major: i = e·T + t).
+
+    ``features``: the head's per-sample inputs (TAAS: joint angles, a float64 array), or ``None``.
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    old_log_probs: torch.Tensor
+    advantages: torch.Tensor
+    returns: torch.Tensor
+    features: np.ndarray | None = None
+
+    @classmethod
+    def from_rollout(cls, rollout: Rollout, advantages: torch.Tensor, returns: torch.Tensor,
+                     head: GaussianHead | TaskSpaceHead) -> Batch:
+        def flat(x: torch.Tensor) -> torch.Tensor:  # (T, S, E, ...) -> (S, E·T, ...)
+            x = x.movedim(0, 2)
+            return x.reshape(x.shape[0], x.shape[1] * x.shape[2], *x.shape[3:]).contiguous()
+
+        obs = flat(rollout.obs)
+        return cls(obs, flat(rollout.actions), flat(rollout.log_probs), flat(advantages), flat(returns),
+                   head.features(obs))
+
+    def gather(self, order: torch.Tensor) -> Batch:
+        """Each agent's samples in its own order ``order (S, N)``."""
+        def take(x: torch.Tensor) -> torch.Tensor:
+            index = order.view(*order.shape, *([1] * (x.ndim - 2))).expand(*order.shape, *x.shape[2:])
+            return x.gather(1, index)
+
+        features = None if self.features is None else \
+            np.take_along_axis(self.features, order.numpy()[..., None], axis=1)
+        return Batch(take(self.obs), take(self.actions), take(self.old_log_probs), take(self.advantages),
+                     take(self.returns), features)
+
+    def slice(self, start: int, stop: int) -> Batch:
+        return Batch(self.obs[:, start:stop], self.actions[:, start:stop], self.old_log_probs[:, start:stop],
+                     self.advantages[:, start:stop], self.returns[:, start:stop],
+                     None if self.features is None else self.features[:, start:stop])
+
+
+def returns_and_advantages(rewards: torch.Tensor, values: torch.Tensor, episode_starts: torch.Tensor,
+                           last_values: torch.Tensor, last_dones: torch.Tensor, gamma: float,
+                           gae_lambda: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """GAE(λ) advantages and TD(λ) returns (SB3's ``RolloutBuffer.compute_returns_and_advantage``).
+
+    ``δ_t = r_t + γ V_{t+1} (1 − d_{t+1}) − V_t``, ``A_t = δ_t + γ λ (1 − d_{t+1}) A_{t+1}``,
+    ``R_t = A_t + V_t``, where ``d_{t+1}`` is the episode start of step t + 1 (the last step
+    uses ``last_dones`` and ``last_values``). Arrays are time-major ``(T, ...)``.
+
+    :return: ``(advantages, returns)``.
+    """
+    advantages = torch.zeros_like(rewards)
+    last_advantage = torch.zeros_like(last_values)
+    for t in reversed(range(rewards.shape[0])):
+        if t == rewards.shape[0] - 1:
+            next_non_terminal, next_values = 1.0 - last_dones, last_values
+        else:
+            next_non_terminal, next_values = 1.0 - episode_starts[t + 1], values[t + 1]
+        delta = rewards[t] + gamma * next_values * next_non_terminal - values[t]
+        last_advantage = delta + gamma * gae_lambda * next_non_terminal * last_advantage
+        advantages[t] = last_advantage
+    return advantages, advantages + values
+
+
+def clip_grad_norms_(parameters: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Scale each agent's gradient to norm at most ``max_norm`` (``torch.nn.utils.clip_grad_norm_``
+    per agent: factor ``min(1, max_norm / (‖g_s‖ + 1e-6))``); returns the norms ``(S,)``."""
+    norms = torch.stack([p.grad.pow(2).flatten(1).sum(1) for p in parameters]).sum(0).sqrt()
+    factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    for p in parameters:
+        p.grad.mul_(factor.view(-1, *([1] * (p.ndim - 1))))
+    return norms
+
+
+def ppo_update(policy: BatchedPolicy, optimizer: torch.optim.Optimizer, batch: Batch, hp: PPOHyperparameters,
+               permutation: Callable[[], torch.Tensor]) -> None:
+    """SB3's ``PPO.train()`` for S agents at once (no value clipping, no target KL: our settings).
+
+    :param permutation: returns each agent's minibatch order for the next epoch, ``(S, N)``.
+    """
+    samples = batch.advantages.shape[1]
+    parameters = policy.parameters()
+    for _ in range(hp.n_epochs):
+        shuffled = batch.gather(permutation())  # every field gathered once per epoch
+        for start in range(0, samples, hp.batch_size):
+            minibatch = shuffled.slice(start, start + hp.batch_size)
+            values, log_prob, entropy = policy.evaluate_actions(minibatch.obs, minibatch.actions, minibatch.features,
+                                                                entropy=hp.ent_coef != 0)
+            advantages = minibatch.advantages
+            if advantages.shape[1] > 1:  # per agent and minibatch (SB3: normalize_advantage)
+                advantages = (advantages - advantages.mean(1, keepdim=True)) / (advantages.std(1, keepdim=True) + 1e-8)
+            ratio = torch.exp(log_prob - minibatch.old_log_probs)
+            clipped = torch.clamp(ratio, 1 - hp.clip_range, 1 + hp.clip_range)
+            policy_loss = -torch.min(advantages * ratio, advantages * clipped).mean(1)
+            value_loss = (minibatch.returns - values).pow(2).mean(1)
+            loss = policy_loss + VALUE_COEFFICIENT * value_loss
+            if entropy is not None:
+                loss = loss + hp.ent_coef * -entropy.mean(1)
+            optimizer.zero_grad(set_to_none=False)
+            loss.sum().backward()  # agent s's parameters get exactly ∂L_s/∂θ_s
+            clip_grad_norms_(parameters, hp.max_grad_norm)
+            optimizer.step()
+
+
+def make_optimizer(parameters: list[torch.Tensor], learning_rate: float) -> torch.optim.Optimizer:
+    """One Adam over the stacked parameters (element-wise: one Adam per agent), SB3's ``eps``."""
+    for parameter in parameters:
+        parameter.grad = torch.zeros_like(parameter)
+    try:
+        return torch.optim.Adam(parameters, lr=learning_rate, eps=ADAM_EPS, fused=True)
+    except (RuntimeError, TypeError):  # pragma: no cover - builds without fused CPU Adam
+        return torch.optim.Adam(parameters, lr=learning_rate, eps=ADAM_EPS)
+
+
+# ------------------------------------------------------------------------------------------
+# The group
+# ------------------------------------------------------------------------------------------
+
+
+class BatchedPPO:
+    """S PPO agents of one group: their policy, optimizer, training environment and streams.
+
+    :param configs: the runs (:func:`check_group` must accept them).
+    """
+
+    def __init__(self, configs: Sequence[RunConfig]):
+        from taskexp.envs import get_env_spec
+
+        check_group(configs)
+        torch.set_num_threads(1)  # one core per group; the sweep runs groups side by side
+        self.configs = list(configs)
+        first = configs[0]
+        self.hp = first.hyperparameters
+        self.agents, self.copies, self.horizon, self.gamma = len(configs), self.hp.episodes_per_update, \
+            first.horizon, first.gamma
+        self.seeds = [config.seed for config in configs]
+        self._make_env = get_group_env(first.env)
+        self.env = self._make_env(self.seeds, self.copies)
+        self.robot = self.env.get_attr("robot")[0]
+        self.low, self.high = self.env.action_space.low, self.env.action_space.high
+        self.obs_dim = self.env.observation_space.shape[0]
+        self.policy = BatchedPolicy(configs, self.robot, get_env_spec(first.env).observation, self.obs_dim)
+        self.optimizer = make_optimizer(self.policy.parameters(), self.hp.learning_rate)
+        self.noise_streams = [agent_generator(seed, "noise") for seed in self.seeds]
+        self.minibatch_streams = [agent_generator(seed, "minibatch") for seed in self.seeds]
+        self.eval_envs: dict[int, object] = {}
+        self.obs = self._tensor(self.env.reset(), self.copies)
+        self.episode_starts = torch.ones(self.agents, self.copies)
+
+    def _tensor(self, obs: np.ndarray, copies: int) -> torch.Tensor:
+        return torch.from_numpy(obs).view(self.agents, copies, -1)
+
+    def _noise(self, streams: Sequence[torch.Generator], copies: int) -> torch.Tensor:
+        """Standard-normal draws ``(T, S, copies, d)`` for one horizon, agent s from ``streams[s]``."""
+        shape = (self.horizon, copies, self.policy.head.noise_dim)
+        return torch.stack([torch.randn(shape, generator=stream) for stream in streams], 1)
+
+    def _act(self, obs: torch.Tensor, noise: torch.Tensor | None):
+        """Actions (mean if ``noise`` is None), their log-probabilities (or None) and values."""
+        mean, values = self.policy.forward(obs)
+        if noise is None:
+            return mean, None, values
+        distribution = self.policy.head.distribution(self.policy.head.features(obs), mean)
+        actions = self.policy.head.sample(distribution, noise)
+        return actions, self.policy.head.log_prob(distribution, actions), values
+
+    def _clip(self, actions: torch.Tensor) -> np.ndarray:
+        """Actions as sent to the environment: clipped to the action box (SB3), ``(S·copies, n)``."""
+        return np.clip(actions.reshape(-1, actions.shape[-1]).numpy(), self.low, self.high)
+
+    @torch.no_grad()
+    def collect_rollout(self) -> Rollout:
+        """One horizon of every copy (SB3's ``collect_rollouts`` with ``n_steps`` = horizon)."""
+        T, S, E = self.horizon, self.agents, self.copies
+        noise = self._noise(self.noise_streams, E)
+        obs_buffer = torch.zeros(T, S, E, self.obs_dim)
+        actions = torch.zeros(T, S, E, self.robot.n)
+        log_probs, values, rewards, episode_starts = (torch.zeros(T, S, E) for _ in range(4))
+        env_rewards = np.zeros((T, S, E), dtype=np.float32)
+        for t in range(T):
+            action, log_prob, value = self._act(self.obs, noise[t])
+            next_obs, reward, dones, infos = self.env.step(self._clip(action))
+            reward_t = torch.from_numpy(reward).view(S, E)
+            env_rewards[t] = reward.reshape(S, E)
+            done_t = torch.from_numpy(dones).view(S, E)
+            if dones.any():  # time-limit bootstrapping: r += γ V(terminal observation)
+                terminal = next_obs.copy()
+                for index in np.flatnonzero(dones):
+                    if infos[index].get("TimeLimit.truncated", False):
+                        terminal[index] = infos[index]["terminal_observation"]
+                truncated = torch.tensor([info.get("TimeLimit.truncated", False) for info in infos]).view(S, E)
+                terminal_values = self.policy.values(self._tensor(terminal, E))
+                reward_t = torch.where(done_t & truncated, reward_t + self.gamma * terminal_values, reward_t)
+            obs_buffer[t], actions[t], log_probs[t], values[t] = self.obs, action, log_prob, value
+            rewards[t], episode_starts[t] = reward_t, self.episode_starts
+            self.obs = self._tensor(next_obs, E)
+            self.episode_starts = done_t.float()
+        if not bool(self.episode_starts.all()):
+            raise TaskexpError("training-episode curve needs rollouts of exactly one episode per copy")
+        return Rollout(obs_buffer, actions, log_probs, values, rewards, episode_starts, env_rewards,
+                       self.policy.values(self.obs), self.episode_starts)
+
+    def train(self, rollout: Rollout) -> None:
+        """GAE, then the PPO update of every agent."""
+        advantages, returns = returns_and_advantages(rollout.rewards, rollout.values, rollout.episode_starts,
+                                                     rollout.last_values, rollout.last_dones, self.gamma,
+                                                     self.hp.gae_lambda)
+        batch = Batch.from_rollout(rollout, advantages, returns, self.policy.head)
+        samples = batch.advantages.shape[1]
+        ppo_update(self.policy, self.optimizer, batch, self.hp,
+                   lambda: torch.stack([torch.randperm(samples, generator=g) for g in self.minibatch_streams]))
+
+    @torch.no_grad()
+    def evaluate(self, episodes: int, deterministic: bool, seeds: Sequence[int]) -> list[Evaluation]:
+        """Every agent's :func:`taskexp.agents.evaluation.evaluate_policy`, all at once.
+
+        ``min(episodes, E)`` copies per agent facing its trial run ``ceil(episodes / copies)``
+        rounds of one horizon; stochastic actions are drawn from the agent's stream
+        ``seeds[s]``. Metrics as there (extra copies of the last round count for the action norm only).
+        """
+        copies = min(episodes, self.copies)
+        if copies not in self.eval_envs:
+            self.eval_envs[copies] = self._make_env(self.seeds, copies)
+        env = self.eval_envs[copies]
+        streams = [torch.Generator().manual_seed(seed) for seed in seeds]
+        rounds = -(-episodes // copies)
+        returns = np.zeros((rounds, self.agents, copies))
+        discounted = np.zeros((rounds, self.agents, copies))
+        squared_norms = np.zeros((self.agents, copies))
+        for round_ in range(rounds):
+            obs = self._tensor(env.reset(), copies)
+            noise = None if deterministic else self._noise(streams, copies)
+            for t in range(self.horizon):
+                actions = self._clip(self._act(obs, None if noise is None else noise[t])[0])
+                next_obs, rewards, _, _ = env.step(actions)
+                obs = self._tensor(next_obs, copies)
+                returns[round_] += rewards.reshape(self.agents, copies)
+                discounted[round_] += self.gamma**t * rewards.reshape(self.agents, copies)
+                squared_norms += np.sum(actions.astype(float) ** 2, axis=-1).reshape(self.agents, copies)
+        returns = returns.transpose(1, 0, 2).reshape(self.agents, -1)[:, :episodes]
+        discounted = discounted.transpose(1, 0, 2).reshape(self.agents, -1)[:, :episodes]
+        rms = np.sqrt(squared_norms.mean(-1) / (rounds * self.horizon))
+        return [Evaluation(mode="deterministic" if deterministic else "stochastic", episodes=episodes,
+                           mean_return=float(returns[s].mean()), performance=float(discounted[s].mean()),
+                           success=bool(returns[s].mean() >= SUCCESS_RETURN), rms_action_norm=float(rms[s]))
+                for s in range(self.agents)]
+
+    def close(self) -> None:
+        for env in (self.env, *self.eval_envs.values()):
+            env.close()
+
+
+def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None) -> list[ResultRows]:
+    """Train the runs ``configs`` as one batched group and evaluate them.
+
+    The schedule is the SB3 trainer's (:func:`taskexp.trainers.sb3.train`): ``ceil(steps / (E·T))``
+    updates; a periodic evaluation before training and after every ``curve_every``-th rollout
+    (before that rollout's update, as SB3's callback sees it); the final stochastic and
+    deterministic evaluations from the seed stream ``seed + EVAL_SEED_OFFSET``.
+
+    :param progress: called with the environment steps every run of the group has done, after every rollout.
+    :return: one list of result rows per config, in order: two ``eval`` rows, ``curve``,
+        ``train_curve`` and ``summary`` (``trainer: "batched"``, ``group_size``; ``wall_s`` is the group's).
+    """
+    tune_malloc()
+    group = BatchedPPO(configs)
+    first = configs[0]
+    steps_per_update = group.copies * group.horizon
+    updates = -(-first.steps // steps_per_update)
+    curves: list[list[dict]] = [[] for _ in configs]
+    train_curves: list[list[dict]] = [[] for _ in configs]
+    discount = first.gamma ** np.arange(group.horizon)
+
+    def curve_point(steps: int) -> None:
+        seeds = [config.seed + EVAL_SEED_OFFSET + steps for config in configs]
+        for curve, result in zip(curves, group.evaluate(first.curve_episodes, False, seeds)):
+            curve.append({"step": steps, **result.to_dict()})
+
+    started = time.perf_counter()
+    curve_point(0)
+    for update in range(1, updates + 1):
+        rollout = group.collect_rollout()
+        episode_returns = rollout.env_rewards.astype(float).sum(0).mean(-1)  # (S,)
+        episode_performance = np.einsum("t,tse->se", discount, rollout.env_rewards.astype(float)).mean(-1)
+        for s, curve in enumerate(train_curves):
+            curve.append({"step": (update - 1) * steps_per_update, "mean_return": float(episode_returns[s]),
+                          "performance": float(episode_performance[s])})
+        if update % first.curve_every == 0:
+            curve_point(update * steps_per_update)
+        if progress:
+            progress(update * steps_per_update)
+        group.train(rollout)
+    wall = time.perf_counter() - started
+    steps = updates * steps_per_update
+    seeds = [config.seed + EVAL_SEED_OFFSET for config in configs]
+    evaluations = [group.evaluate(first.eval_episodes, deterministic, seeds) for deterministic in (False, True)]
+    group.close()
+    return [[("eval", evaluations[0][s].to_dict()), ("eval", evaluations[1][s].to_dict()),
+             ("curve", curve_row(curves[s], episodes=first.curve_episodes)),
+             ("train_curve", curve_row(train_curves[s], episodes=group.copies)),
+             ("summary", {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "trainer": "batched",
+                          "group_size": len(configs)})]
+            for s in range(len(configs))]

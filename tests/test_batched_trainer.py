@@ -1,0 +1,347 @@
+"""The batched PPO trainer (issue 11): faithful to SB3, independent agents, grouping, rows.
+
+References: Stable-Baselines3's ``PPO.train()`` and ``RolloutBuffer`` (same weights, same data,
+same minibatch order), LAPACK's SVD, the NumPy planar kinematics and the SB3 trainer's rows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.logger import Logger
+
+from taskexp.agents.config import RunConfig
+from taskexp.agents.environments import make_vec_env
+from taskexp.agents.hyperparameters import PPOHyperparameters
+from taskexp.errors import TaskexpError
+from taskexp.kinematics.jacobian_methods import esvd
+from taskexp.kinematics.two_row_svd import two_row_esvd
+from taskexp.methods import get_method
+from taskexp.robots.planar import PlanarArm
+from taskexp.taas.distribution import TaskSpaceGaussian
+from taskexp.trainers import train
+from taskexp.trainers.batched import (
+    GROUP_SIZE,
+    Batch,
+    BatchedPPO,
+    group_key,
+    plan_groups,
+    ppo_update,
+    returns_and_advantages,
+    train_group,
+    tune_malloc,
+)
+
+EASY_SEED = 297  # tests/test_training.py: a trial that starts close to the goal
+#: Small updates for the tests that train: 2 copies, 3 epochs of 6 minibatches.
+SMALL = PPOHyperparameters(episodes_per_update=2, n_epochs=3, batch_size=100)
+
+
+def run_config(method: str, seed: int = 0, std: float = 0.7, steps: int = 3_000, **kwargs) -> RunConfig:
+    options = {"nsr": kwargs.pop("nsr", 50.0)} if method == "taas" else {}
+    return RunConfig("planar-reach", method, std=std, seed=seed, steps=steps, trainer=kwargs.pop("trainer", "batched"),
+                     **options, **kwargs)
+
+
+# ---- closed-form eSVD, sampling from given noise, torch kinematics ---------------------------------
+
+
+def planar_jacobians(count: int, seed: int = 0) -> torch.Tensor:
+    q = np.random.default_rng(seed).uniform(-np.pi, np.pi, (count, 4))
+    q[:3, 1:] = [[0.0, 0.0, 0.0], [np.pi, 0.0, 0.0], [1e-9, -1e-9, 1e-9]]  # singular and nearly singular arms
+    return torch.as_tensor(PlanarArm().jacobian(q))
+
+
+def test_two_row_esvd_is_an_esvd_with_lapacks_singular_values_and_subspaces():
+    jacobian = torch.cat([planar_jacobians(500), torch.randn(200, 2, 4, dtype=torch.float64),
+                          torch.randn(50, 2, 2, dtype=torch.float64).repeat(1, 1, 2)])  # rank ≤ 2 with equal columns
+    left, singular_values, right = two_row_esvd(jacobian)
+    lapack_left, lapack_singular_values, lapack_right = esvd(jacobian)
+    assert lapack_singular_values[:3, 1].max() <= 1e-6  # the test set has singular arms (floored)
+    assert torch.allclose(singular_values, lapack_singular_values, atol=1e-12)
+    assert torch.allclose(left.mT @ left, torch.eye(2, dtype=torch.float64), atol=1e-12)
+    assert torch.allclose(right.mT @ right, torch.eye(4, dtype=torch.float64), atol=1e-12)
+    # J = U S V_kᵀ up to the singular-value floor, and V's last columns span the null space.
+    reconstructed = (left * singular_values.unsqueeze(-2)) @ right[..., :2].mT
+    assert torch.allclose(reconstructed, jacobian, atol=2e-6)
+    assert (jacobian @ right[..., 2:]).abs().max() < 1e-12
+    # Where s₂ > 0 the row-space projector is unique: LAPACK's and ours agree.
+    regular = lapack_singular_values[:, 1] > 1e-3
+    projector = right[regular, :, :2] @ right[regular, :, :2].mT
+    assert torch.allclose(projector, lapack_right[regular, :, :2] @ lapack_right[regular, :, :2].mT, atol=1e-10)
+    # Singular vectors agree up to sign (U is a rotation here; LAPACK's may be a reflection).
+    assert torch.allclose((left * lapack_left).sum(-2).abs()[regular], torch.ones(int(regular.sum()), 2,
+                                                                                  dtype=torch.float64), atol=1e-9)
+
+
+@pytest.mark.parametrize("power", [0.0, -1.0, 1.0])
+def test_task_space_gaussian_is_the_same_distribution_with_the_closed_form_esvd(power):
+    jacobian = planar_jacobians(300, seed=1)[3:]
+    mean = torch.randn(len(jacobian), 4, dtype=torch.float64)
+    actions = mean + torch.randn(len(jacobian), 4, dtype=torch.float64)
+    arguments = (mean, jacobian, torch.tensor([0.4, 0.3], dtype=torch.float64), 0.2, power)
+    lapack, closed = TaskSpaceGaussian(*arguments), TaskSpaceGaussian(*arguments, decomposition=two_row_esvd)
+    assert torch.allclose(closed.log_prob(actions), lapack.log_prob(actions), atol=1e-9)
+    assert torch.allclose(closed.entropy(), lapack.entropy(), atol=1e-9)
+    assert torch.allclose(closed.covariance_matrix, lapack.covariance_matrix, atol=1e-9)
+
+
+def test_transform_of_standard_normal_draws_is_rsample():
+    jacobian = planar_jacobians(64, seed=2)
+    distribution = TaskSpaceGaussian(torch.randn(64, 4, dtype=torch.float64), jacobian, 0.5, 0.3)
+    torch.manual_seed(7)
+    sample = distribution.rsample()
+    torch.manual_seed(7)
+    task_noise, null_noise = torch.randn(64, 2, dtype=torch.float64), torch.randn(64, 2, dtype=torch.float64)
+    assert torch.equal(distribution.transform(task_noise, null_noise), sample)
+
+
+def test_planar_kinematics_on_torch_tensors_match_numpy():
+    q = np.random.default_rng(3).uniform(-np.pi, np.pi, (5, 7, 4))
+    arm = PlanarArm()
+    assert np.allclose(arm.jacobian(torch.from_numpy(q)).numpy(), arm.jacobian(q), atol=1e-14)
+    assert np.allclose(arm.fk(torch.from_numpy(q)).numpy(), arm.fk(q), atol=1e-14)
+
+
+# ---- GAE and time-limit bootstrapping -------------------------------------------------------------
+
+
+def test_returns_and_advantages_match_sb3_rollout_buffer():
+    rng = np.random.default_rng(4)
+    steps, envs = 17, 6
+    env = make_vec_env("planar-reach", envs, seed=0)
+    buffer = RolloutBuffer(steps, env.observation_space, env.action_space, "cpu", gae_lambda=0.98, gamma=0.99,
+                           n_envs=envs)
+    rewards = rng.normal(size=(steps, envs)).astype(np.float32)
+    values = rng.normal(size=(steps, envs)).astype(np.float32)
+    starts = (rng.uniform(size=(steps, envs)) < 0.2).astype(np.float32)
+    for t in range(steps):
+        buffer.add(np.zeros((envs, 8), np.float32), np.zeros((envs, 4), np.float32), rewards[t], starts[t],
+                   torch.from_numpy(values[t]), torch.zeros(envs))
+    last_values, last_dones = rng.normal(size=envs).astype(np.float32), rng.uniform(size=envs) < 0.5
+    buffer.compute_returns_and_advantage(torch.from_numpy(last_values), last_dones)
+    advantages, returns = returns_and_advantages(
+        torch.from_numpy(rewards), torch.from_numpy(values), torch.from_numpy(starts), torch.from_numpy(last_values),
+        torch.from_numpy(last_dones.astype(np.float32)), 0.99, 0.98)
+    assert np.allclose(advantages.numpy(), buffer.advantages, atol=1e-6)
+    assert np.allclose(returns.numpy(), buffer.returns, atol=1e-6)
+
+
+def test_truncated_last_step_bootstraps_with_the_value_of_the_terminal_observation():
+    group = BatchedPPO([run_config("ppo", seed=0), run_config("ppo", seed=1)])
+    rollout = group.collect_rollout()
+    env_rewards = torch.from_numpy(rollout.env_rewards)
+    assert torch.equal(rollout.rewards[:-1], env_rewards[:-1])  # no time limit before the horizon
+    assert bool(rollout.last_dones.all()) and bool(rollout.episode_starts[1:].eq(0).all())
+    # The terminal observation, rebuilt from the last observation and action: q ← q + Δt·clip(u).
+    obs, actions = rollout.obs[-1].double(), rollout.actions[-1].double()
+    q = torch.atan2(obs[..., :4], obs[..., 4:]) + 0.1 * actions.clamp(-math.pi, math.pi)
+    terminal = torch.cat([torch.sin(q), torch.cos(q)], -1).float()
+    with torch.no_grad():
+        expected = env_rewards[-1] + 0.99 * group.policy.values(terminal)
+    assert torch.allclose(rollout.rewards[-1], expected, atol=1e-5)
+
+
+# ---- one update against SB3's PPO.train() -----------------------------------------------------------
+
+
+def sb3_ppo(config: RunConfig, steps: int) -> PPO:
+    """SB3's PPO exactly as taskexp.trainers.sb3 builds it, with a rollout of ``steps`` steps per copy."""
+    hp, method = config.hyperparameters, get_method(config.method)
+    env = make_vec_env(config.env, hp.episodes_per_update, seed=config.seed)
+    policy_class, policy_kwargs = method.policy(config, env.get_attr("robot")[0])
+    model = PPO(policy_class, env, learning_rate=hp.learning_rate, n_steps=steps, batch_size=hp.batch_size,
+                n_epochs=hp.n_epochs, gamma=config.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range,
+                ent_coef=hp.ent_coef, max_grad_norm=hp.max_grad_norm, policy_kwargs=policy_kwargs, device="cpu",
+                seed=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
+def fill_rollout_buffer(model: PPO, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Random but plausible rollout data (sin/cos observations, actions around the policy's mean,
+    old log-probabilities a little off so that the ratio clips); returns copies of the arrays."""
+    buffer, steps, envs = model.rollout_buffer, model.n_steps, model.n_envs
+    buffer.reset()
+    for t in range(steps):
+        q = rng.uniform(-np.pi, np.pi, (envs, 4))
+        obs = np.concatenate([np.sin(q), np.cos(q)], -1).astype(np.float32)
+        with torch.no_grad():
+            actions = model.policy.get_distribution(torch.from_numpy(obs)).get_actions().numpy()
+            values, log_prob, _ = model.policy.evaluate_actions(torch.from_numpy(obs), torch.from_numpy(actions))
+        rewards = (rng.uniform(size=envs) < 0.3).astype(np.float32)
+        buffer.add(obs, actions, rewards, np.full(envs, float(t == 0), np.float32), values.flatten(),
+                   log_prob + torch.from_numpy(rng.normal(0, 0.3, envs).astype(np.float32)))
+    buffer.compute_returns_and_advantage(torch.from_numpy(rng.normal(size=envs).astype(np.float32)),
+                                         np.ones(envs, dtype=bool))
+
+    def flat(x: np.ndarray) -> np.ndarray:  # SB3's swap_and_flatten: (steps, envs, ...) -> (envs·steps, ...)
+        return x.swapaxes(0, 1).reshape(steps * envs, *x.shape[2:]).copy()
+
+    return {name: flat(getattr(buffer, name)) for name in ("observations", "actions", "log_probs", "advantages",
+                                                           "returns")}
+
+
+@pytest.mark.parametrize("method", ["ppo", "taas"])
+def test_one_update_with_one_agent_is_sb3s_ppo_train(method, monkeypatch):
+    hp = replace(PPOHyperparameters(), n_epochs=3, batch_size=40)
+    config = run_config(method, seed=5, hyperparameters=hp, **({"nsr": 60.0} if method == "taas" else {}))
+    model = sb3_ppo(replace(config, trainer="sb3"), steps=16)  # 16 steps × 10 copies = 4 minibatches
+    data = fill_rollout_buffer(model, np.random.default_rng(6))
+    group = BatchedPPO([config])
+    assert set(group.policy.sb3_state_dict(0)) == set(model.policy.state_dict())
+    group.policy.load_sb3_state_dict(0, model.policy.state_dict())
+    before = {name: tensor.clone() for name, tensor in model.policy.state_dict().items()}
+    rng = np.random.default_rng(8)
+    permutations = [rng.permutation(160) for _ in range(hp.n_epochs)]
+    pending = iter(permutations)
+    monkeypatch.setattr(np.random, "permutation", lambda size: next(pending))
+    model.train()
+
+    obs = torch.from_numpy(data["observations"])[None]
+    batch = Batch(obs, torch.from_numpy(data["actions"])[None], torch.from_numpy(data["log_probs"])[None],
+                  torch.from_numpy(data["advantages"])[None], torch.from_numpy(data["returns"])[None],
+                  group.policy.head.features(obs))
+    orders = iter(torch.from_numpy(p)[None] for p in permutations)
+    ppo_update(group.policy, group.optimizer, batch, hp, lambda: next(orders))
+    ours, theirs = group.policy.sb3_state_dict(0), model.policy.state_dict()
+    for name, tensor in theirs.items():
+        assert torch.allclose(ours[name], tensor, atol=1e-5, rtol=0), (name, (ours[name] - tensor).abs().max())
+    moved = max((tensor - before[name]).abs().max().item() for name, tensor in theirs.items())
+    assert moved > 1e-4  # the update did change the parameters (guard against a vacuous comparison)
+
+
+# ---- independence of the agents of a group ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["ppo", "taas"])
+def test_an_agent_learns_the_same_alone_as_in_a_group(method):
+    together = BatchedPPO([run_config(method, seed=seed, std=std, hyperparameters=SMALL)
+                           for seed, std in ((0, 0.5), (1, 0.7), (2, 1.0))])
+    alone = BatchedPPO([run_config(method, seed=1, std=0.7, hyperparameters=SMALL)])
+    for group in (together, alone):
+        for _ in range(2):
+            group.train(group.collect_rollout())
+    grouped, single = together.policy.sb3_state_dict(1), alone.policy.sb3_state_dict(0)
+    for name in single:
+        assert torch.allclose(grouped[name], single[name], atol=1e-6, rtol=0), name
+    assert not torch.allclose(together.policy.sb3_state_dict(0)["action_net.weight"], single["action_net.weight"])
+
+
+def assert_rows_close(ours, theirs) -> None:
+    """Equal rows up to float rounding (numbers to 1e-6 relative, everything else exactly)."""
+    if isinstance(ours, float):
+        assert ours == pytest.approx(theirs, rel=1e-6, abs=1e-9)
+    elif isinstance(ours, (list, tuple)):
+        assert type(ours) is type(theirs) and len(ours) == len(theirs)
+        for a, b in zip(ours, theirs):
+            assert_rows_close(a, b)
+    elif isinstance(ours, dict):
+        assert ours.keys() == theirs.keys()
+        for key in ours:
+            assert_rows_close(ours[key], theirs[key])
+    else:
+        assert ours == theirs
+
+
+def test_results_do_not_depend_on_the_group():
+    def rows(configs):
+        return [[(kind, data) for kind, data in result if kind != "summary"] for result in train_group(configs)]
+
+    configs = [run_config("taas", seed=seed, nsr=nsr, steps=1_200, curve_every=2, eval_episodes=3, curve_episodes=2,
+                          hyperparameters=SMALL) for seed, nsr in ((3, 0.0), (4, 90.0))]
+    grouped, alone = rows(configs)[1], rows(configs[1:])[0]
+    assert dict(grouped)["curve"]["step"] == [0, 1_200]
+    # Equal up to rounding: batched matrix products of 2 agents and of 1 may round differently.
+    assert_rows_close(grouped, alone)
+
+
+# ---- end to end ------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_short_batched_taas_run_learns_on_an_easy_trial():
+    config = run_config("taas", seed=EASY_SEED, std=0.5, steps=30_000, curve_every=5)
+    rows = train(config)  # a single batched run: a group of one
+    curve = next(data for kind, data in rows if kind == "curve")
+    stochastic = next(data for kind, data in rows if kind == "eval" and data["mode"] == "stochastic")
+    training = next(data for kind, data in rows if kind == "train_curve")
+    assert curve["step"] == [0, 15_000, 30_000]
+    assert training["step"] == list(range(0, 30_000, 3_000)) and training["episodes"] == 10
+    assert stochastic["mean_return"] > curve["mean_return"][0] + 50, (curve, stochastic)
+    assert training["mean_return"][-1] > training["mean_return"][0] + 50, training
+    assert next(data for kind, data in rows if kind == "eval" and data["mode"] == "deterministic")["success"]
+
+
+def test_rows_have_the_keys_of_the_sb3_trainer():
+    batched, reference = train(run_config("ppo", curve_every=1)), train(run_config("ppo", curve_every=1, trainer="sb3"))
+    assert [kind for kind, _ in batched] == [kind for kind, _ in reference]
+    for (kind, ours), (_, theirs) in zip(batched, reference):
+        extra = {"group_size"} if kind == "summary" else set()
+        assert set(ours) == set(theirs) | extra, kind
+        if kind in ("curve", "train_curve"):
+            assert ours["step"] == theirs["step"] and ours["episodes"] == theirs["episodes"]
+    summary = dict(batched)["summary"]
+    assert summary["trainer"] == "batched" and summary["group_size"] == 1 and summary["steps"] == 3_000
+
+
+# ---- groups ----------------------------------------------------------------------------------------
+
+
+def jobs(method: str, seeds: range, **kwargs) -> list[tuple[int, dict]]:
+    return [(seed, run_config(method, seed=seed, **kwargs).to_config()) for seed in seeds]
+
+
+def test_group_key_ignores_seed_std_and_nsr_but_not_the_null_space_parameter():
+    base = run_config("taas", seed=0).to_config()
+    assert group_key(base) == group_key(run_config("taas", seed=9, std=0.2, nsr=99.9).to_config())
+    assert group_key(base) != group_key(run_config("taas", nsr=100.0).to_config())
+    assert group_key(base) != group_key(run_config("ppo").to_config())
+    assert group_key(base) != group_key(run_config("taas", steps=6_000).to_config())
+    assert group_key(run_config("taas", trainer="sb3").to_config()) is None
+
+
+def test_plan_groups_covers_every_job_once_in_compatible_groups_sized_to_the_machine():
+    todo = (jobs("taas", range(0, 30), std=1.0) + jobs("taas", range(30, 60), std=0.3, nsr=0.0)
+            + jobs("taas", range(60, 70), nsr=100.0) + jobs("ppo", range(70, 73)) + jobs("ppo", range(73, 74),
+                                                                                        trainer="sb3"))
+    groups = plan_groups(todo, workers=2)
+    assert sorted(job for group in groups for job, _ in group) == list(range(74))
+    assert all(len({group_key(config) for _, config in group}) == 1 for group in groups)
+    assert all(len(group) <= GROUP_SIZE for group in groups)
+    assert [len(group) for group in groups] == sorted((len(group) for group in groups), reverse=True)
+    # 60 compatible TAAS jobs need 3 groups of ≤ 25; with the NSR-100 and PPO groups that makes 5, one
+    # short of a multiple of the 2 workers, so the largest kind is split once more: 4 even groups of 15.
+    sizes = sorted(len(group) for group in groups if group_key(group[0][1]) == group_key(todo[0][1]))
+    assert sizes == [15, 15, 15, 15]
+    assert [job for group in groups for job, _ in group if job >= 73] == [73]  # the SB3 job alone
+    assert sum(group_key(group[0][1]) is not None for group in groups) == 6
+
+
+def test_plan_groups_splits_a_small_sweep_over_the_workers():
+    groups = plan_groups(jobs("ppo", range(10)), workers=2)
+    assert [len(group) for group in groups] == [5, 5]
+    assert [job for group in groups for job, _ in group] == list(range(10))
+    assert [len(group) for group in plan_groups(jobs("ppo", range(1)), workers=4)] == [1]
+    assert [len(group) for group in plan_groups(jobs("ppo", range(60)), workers=1)] == [20, 20, 20]
+    with pytest.raises(TaskexpError):
+        plan_groups([], workers=0)
+
+
+def test_a_group_must_share_everything_but_seed_std_and_nsr():
+    with pytest.raises(TaskexpError, match="agree"):
+        BatchedPPO([run_config("taas", nsr=50.0), run_config("taas", nsr=100.0)])
+    with pytest.raises(TaskexpError, match="agree"):
+        BatchedPPO([run_config("ppo"), run_config("ppo", steps=6_000)])
+    with pytest.raises(TaskexpError, match="trainer 'batched'"):
+        BatchedPPO([run_config("ppo", trainer="sb3")])
+
+
+def test_malloc_tuning_is_applied_on_glibc():
+    assert tune_malloc()
