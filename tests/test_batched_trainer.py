@@ -222,9 +222,11 @@ def test_one_update_with_one_agent_is_sb3s_ppo_train(method, monkeypatch):
 
 @pytest.mark.parametrize("method", ["ppo", "taas"])
 def test_an_agent_learns_the_same_alone_as_in_a_group(method):
-    together = BatchedPPO([run_config(method, seed=seed, std=std, hyperparameters=SMALL)
-                           for seed, std in ((0, 0.5), (1, 0.7), (2, 1.0))])
-    alone = BatchedPPO([run_config(method, seed=1, std=0.7, hyperparameters=SMALL)])
+    def config(seed: int, std: float, nsr: float) -> RunConfig:
+        return run_config(method, seed=seed, std=std, hyperparameters=SMALL, **({"nsr": nsr} if method == "taas" else {}))
+
+    together = BatchedPPO([config(0, 0.5, 0.0), config(1, 0.7, 50.0), config(2, 1.0, 90.0)])
+    alone = BatchedPPO([config(1, 0.7, 50.0)])
     for group in (together, alone):
         for _ in range(2):
             group.train(group.collect_rollout())
@@ -240,7 +242,7 @@ def assert_rows_close(ours, theirs) -> None:
         assert ours == pytest.approx(theirs, rel=1e-6, abs=1e-9)
     elif isinstance(ours, (list, tuple)):
         assert type(ours) is type(theirs) and len(ours) == len(theirs)
-        for a, b in zip(ours, theirs):
+        for a, b in zip(ours, theirs, strict=True):
             assert_rows_close(a, b)
     elif isinstance(ours, dict):
         assert ours.keys() == theirs.keys()
@@ -254,8 +256,8 @@ def test_results_do_not_depend_on_the_group():
     def rows(configs):
         return [[(kind, data) for kind, data in result if kind != "summary"] for result in train_group(configs)]
 
-    configs = [run_config("taas", seed=seed, nsr=nsr, steps=1_200, curve_every=2, eval_episodes=3, curve_episodes=2,
-                          hyperparameters=SMALL) for seed, nsr in ((3, 0.0), (4, 90.0))]
+    configs = [run_config("ppo", seed=seed, std=std, steps=1_200, curve_every=2, eval_episodes=3, curve_episodes=2,
+                          hyperparameters=SMALL) for seed, std in ((3, 0.3), (4, 1.0))]
     grouped, alone = rows(configs)[1], rows(configs[1:])[0]
     assert dict(grouped)["curve"]["step"] == [0, 1_200]
     # Equal up to rounding: batched matrix products of 2 agents and of 1 may round differently.
@@ -282,7 +284,7 @@ def test_short_batched_taas_run_learns_on_an_easy_trial():
 def test_rows_have_the_keys_of_the_sb3_trainer():
     batched, reference = train(run_config("ppo", curve_every=1)), train(run_config("ppo", curve_every=1, trainer="sb3"))
     assert [kind for kind, _ in batched] == [kind for kind, _ in reference]
-    for (kind, ours), (_, theirs) in zip(batched, reference):
+    for (kind, ours), (_, theirs) in zip(batched, reference, strict=True):
         extra = {"group_size"} if kind == "summary" else set()
         assert set(ours) == set(theirs) | extra, kind
         if kind in ("curve", "train_curve"):

@@ -120,8 +120,11 @@ def two_row_esvd(jacobian: torch.Tensor, singular_floor: float = DEFAULT_SINGULA
     left = torch.stack([cos, -sin, sin, cos]).reshape(2, 2, -1)  # columns u₁, u₂ (batch last)
     v1 = _normalised(cos * a + sin * b)  # Jᵀu₁ / s₁
     v2 = _normalised(cos * b - sin * a, v1)  # Jᵀu₂ / s₂, made exactly orthogonal to v₁
-    right = torch.empty(n, n, a.shape[-1], dtype=jacobian.dtype, device=jacobian.device)  # V, batch last
+    # The null-space basis only has to be orthonormal to v₁, v₂ in the precision of the results.
+    v1, v2 = v1.to(dtype), v2.to(dtype)
+    right = torch.empty(n, n, a.shape[-1], dtype=dtype, device=jacobian.device)  # V, batch last
     right[:, 0], right[:, 1], right[:, 2:] = v1, v2, _householder_completion(v1, v2)
+
     def batch_first(x: torch.Tensor, *shape: int) -> torch.Tensor:
         return x.to(dtype).movedim(-1, 0).contiguous().reshape(*batch, *shape)
 

@@ -37,7 +37,7 @@ exact Gaussian ``N(μ_u, J_p† Σ_v J_p†ᵀ)`` (full rank) is used instead.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch.distributions import Distribution, constraints
@@ -199,8 +199,8 @@ class TaskSpaceGaussian(Distribution):
         """
         shape = torch.Size(sample_shape) + self.batch_shape
         like = dict(dtype=self.loc.dtype, device=self.loc.device)
-        task_noise = torch.randn(shape + (self.m,), **like)
-        null_noise = torch.randn(shape + (self.null_dim,), **like) if self.uses_null_space else None
+        task_noise = torch.randn((*shape, self.m), **like)
+        null_noise = torch.randn((*shape, self.null_dim), **like) if self.uses_null_space else None
         return self.transform(task_noise, null_noise)
 
     def transform(self, task_noise: torch.Tensor, null_noise: torch.Tensor | None = None) -> torch.Tensor:

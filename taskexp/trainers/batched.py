@@ -52,6 +52,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
+from itertools import pairwise
 
 import numpy as np
 import torch
@@ -133,7 +134,7 @@ def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
 def _even_chunks(items: list, count: int) -> list[list]:
     """``items`` in order, cut into ``count`` consecutive chunks whose sizes differ by at most one."""
     size, extra = divmod(len(items), count)
-    bounds = np.cumsum([0] + [size + (i < extra) for i in range(count)])
+    bounds = np.cumsum([0, *(size + (i < extra) for i in range(count))])
     return [items[bounds[i]:bounds[i + 1]] for i in range(count)]
 
 
@@ -169,7 +170,8 @@ def tune_malloc() -> bool:
         libc = ctypes.CDLL("libc.so.6")
     except OSError:
         return False
-    return bool(libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+    mmap_set = bool(libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
+    return mmap_set and bool(libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
 
 
 def agent_generator(seed: int, stream: str) -> torch.Generator:
@@ -232,7 +234,7 @@ class StackedMLP:
     def __init__(self, sizes: Sequence[int], agents: int):
         self.layers = [(torch.zeros(agents, fan_in, fan_out, requires_grad=True),
                         torch.zeros(agents, 1, fan_out, requires_grad=True))
-                       for fan_in, fan_out in zip(sizes[:-1], sizes[1:])]
+                       for fan_in, fan_out in pairwise(sizes)]
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         for index, (weight, bias) in enumerate(self.layers):
@@ -595,14 +597,11 @@ class BatchedPPO:
         shape = (self.horizon, copies, self.policy.head.noise_dim)
         return torch.stack([torch.randn(shape, generator=stream) for stream in streams], 1)
 
-    def _act(self, obs: torch.Tensor, noise: torch.Tensor | None):
-        """Actions (mean if ``noise`` is None), their log-probabilities (or None) and values."""
-        mean, values = self.policy.forward(obs)
-        if noise is None:
-            return mean, None, values
-        distribution = self.policy.head.distribution(self.policy.head.features(obs), mean)
-        actions = self.policy.head.sample(distribution, noise)
-        return actions, self.policy.head.log_prob(distribution, actions), values
+    def _sample(self, obs: torch.Tensor, mean: torch.Tensor, noise: torch.Tensor):
+        """Actions of the policy's distribution around ``mean`` for standard-normal ``noise``, and the distribution."""
+        head = self.policy.head
+        distribution = head.distribution(head.features(obs), mean)
+        return head.sample(distribution, noise), distribution
 
     def _clip(self, actions: torch.Tensor) -> np.ndarray:
         """Actions as sent to the environment: clipped to the action box (SB3), ``(S·copies, n)``."""
@@ -618,7 +617,9 @@ class BatchedPPO:
         log_probs, values, rewards, episode_starts = (torch.zeros(T, S, E) for _ in range(4))
         env_rewards = np.zeros((T, S, E), dtype=np.float32)
         for t in range(T):
-            action, log_prob, value = self._act(self.obs, noise[t])
+            mean, value = self.policy.forward(self.obs)
+            action, distribution = self._sample(self.obs, mean, noise[t])
+            log_prob = self.policy.head.log_prob(distribution, action)
             next_obs, reward, dones, infos = self.env.step(self._clip(action))
             reward_t = torch.from_numpy(reward).view(S, E)
             env_rewards[t] = reward.reshape(S, E)
@@ -671,7 +672,8 @@ class BatchedPPO:
             obs = self._tensor(env.reset(), copies)
             noise = None if deterministic else self._noise(streams, copies)
             for t in range(self.horizon):
-                actions = self._clip(self._act(obs, None if noise is None else noise[t])[0])
+                mean = self.policy.policy_net(obs)
+                actions = self._clip(mean if noise is None else self._sample(obs, mean, noise[t])[0])
                 next_obs, rewards, _, _ = env.step(actions)
                 obs = self._tensor(next_obs, copies)
                 returns[round_] += rewards.reshape(self.agents, copies)
@@ -713,7 +715,7 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
 
     def curve_point(steps: int) -> None:
         seeds = [config.seed + EVAL_SEED_OFFSET + steps for config in configs]
-        for curve, result in zip(curves, group.evaluate(first.curve_episodes, False, seeds)):
+        for curve, result in zip(curves, group.evaluate(first.curve_episodes, False, seeds), strict=True):
             curve.append({"step": steps, **result.to_dict()})
 
     started = time.perf_counter()
