@@ -6,11 +6,14 @@ NSR 50 % and Std 0.3 NSR 0 %, PPO cells Std 1.0 and Std 0.3) runs twice in this 
 1. **sb3**: every seed a job on ``ProcessPoolJobExecutor(workers)`` (the sweep's executor),
    ``taskexp.trainers.sb3.train`` in each worker;
 2. **batched**: the same jobs cut by ``plan_groups(workers=workers)`` into groups, each group
-   one ``train_group`` call on a pool of ``workers`` spawned processes (one torch thread each).
+   one job (``train_group``) on the same kind of pool.
 
-Both include everything a sweep job does (periodic and final evaluations). Printed per method:
-environment steps per second of wall time and per CPU second of the workers (the machine is
-shared: the CPU figure is less sensitive to other people's load), and the ratios. ``uptime``
+Both include everything a sweep job does (periodic and final evaluations). Each pool first runs
+one warm-up job per worker (imports; a process's first optimizer imports ``torch._dynamo``,
+seconds on this machine): the main figure is the steady state a long sweep runs at, the one
+"with start-up" counts the warm-up too. Printed per method: environment steps per second of
+wall time, and per CPU second of the workers (start-up included; the machine is shared, the CPU
+figure is less sensitive to other people's load), and the ratios. ``uptime``
 is printed before and after. ``--profile`` instead splits one group's time (CPU seconds of
 this process) into rollout, update and evaluation for several group sizes, with the minor page
 faults per update (``--untuned-malloc``: without :func:`~taskexp.trainers.batched.tune_malloc`).
@@ -23,13 +26,13 @@ Run::
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import resource
 import subprocess
 import time
-from concurrent.futures import ProcessPoolExecutor
+from typing import Any
 
-CELLS = {"taas": [dict(std=1.0, nsr=50.0), dict(std=0.3, nsr=0.0)], "ppo": [dict(std=1.0), dict(std=0.3)]}
+CELLS: dict[str, list[dict[str, Any]]] = {"taas": [dict(std=1.0, nsr=50.0), dict(std=0.3, nsr=0.0)],
+                                           "ppo": [dict(std=1.0), dict(std=0.3)]}
 
 
 def configs(method: str, seeds: int, steps: int, trainer: str) -> list[dict]:
@@ -44,48 +47,63 @@ def children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_sb3(jobs: list[dict], workers: int) -> tuple[float, float]:
-    """Wall and worker CPU seconds of the jobs on the sweep's process pool."""
+def warm_up(config: dict, progress) -> list:
+    """A worker's one-time start-up (imports; the first optimizer imports torch._dynamo)."""
+    import stable_baselines3  # noqa: F401
+    import torch
+
+    import taskexp.trainers.batched
+    import taskexp.trainers.sb3  # noqa: F401
+
+    torch.optim.Adam([torch.zeros(1, requires_grad=True)])
+    return [("warm", {})]
+
+
+def run_group(config: dict, progress) -> list:
+    """One batched group as an executor job (``kind: call``)."""
+    from taskexp.agents.config import RunConfig
+    from taskexp.trainers.batched import train_group
+
+    return [("group", {"runs": len(train_group([RunConfig.from_config(c) for c in config["group"]], progress))})]
+
+
+def run_on_pool(jobs: list[dict], workers: int) -> tuple[float, float, float]:
+    """``jobs`` on the sweep's process pool (``ProcessPoolJobExecutor``), after one warm-up job per
+    worker: wall seconds with and without the start-up, and the workers' CPU seconds (with it)."""
     from taskexp.jobs.executor import ProcessPoolJobExecutor
 
     cpu, started = children_cpu(), time.perf_counter()
     executor = ProcessPoolJobExecutor(workers)
-    queue, running = list(enumerate(jobs)), 0
-    while queue or running:
-        while queue and running < executor.capacity:
-            executor.submit(*queue.pop(0))
-            running += 1
-        for outcome in executor.wait(0.5):
-            running -= 1
-            if outcome.error:
-                raise RuntimeError(outcome.error)
+    warm = [{"kind": "call", "target": "benchmarks.bench_sweep:warm_up"}] * workers
+    for batch in (warm, jobs):
+        if batch is jobs:
+            warmed = time.perf_counter()
+        queue, running = list(enumerate(batch)), 0
+        while queue or running:
+            while queue and running < executor.capacity:
+                executor.submit(*queue.pop(0))
+                running += 1
+            for outcome in executor.wait(0.5):
+                running -= 1
+                if outcome.error:
+                    raise RuntimeError(outcome.error)
+    finished = time.perf_counter()
     executor.shutdown()
-    return time.perf_counter() - started, children_cpu() - cpu
+    return finished - warmed, finished - started, children_cpu() - cpu
 
 
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-
-
-def _train_group(group: list[dict]) -> int:
-    from taskexp.agents.config import RunConfig
-    from taskexp.trainers.batched import train_group
-
-    return len(train_group([RunConfig.from_config(config) for config in group]))
+def run_sb3(jobs: list[dict], workers: int) -> tuple[float, float, float]:
+    """Every run a job: ``taskexp.trainers.sb3.train`` in the workers."""
+    return run_on_pool(jobs, workers)
 
 
-def run_batched(jobs: list[dict], workers: int) -> tuple[float, float, list[int]]:
-    """Wall and worker CPU seconds of the jobs as batched groups on ``workers`` processes."""
+def run_batched(jobs: list[dict], workers: int) -> tuple[tuple[float, float, float], list[int]]:
+    """The runs cut by ``plan_groups(workers=workers)``, every group one job on the same pool."""
     from taskexp.trainers.batched import plan_groups
 
     groups = [[config for _, config in group] for group in plan_groups(list(enumerate(jobs)), workers=workers)]
-    cpu, started = children_cpu(), time.perf_counter()
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
-        assert sum(pool.map(_train_group, groups)) == len(jobs)
-    return time.perf_counter() - started, children_cpu() - cpu, [len(group) for group in groups]
+    calls = [{"kind": "call", "target": "benchmarks.bench_sweep:run_group", "group": group} for group in groups]
+    return run_on_pool(calls, workers), [len(group) for group in groups]
 
 
 def uptime() -> str:
@@ -96,14 +114,16 @@ def compare(args: argparse.Namespace) -> None:
     print(f"uptime before: {uptime()}")
     for method in args.methods.split(","):
         steps = len(CELLS[method]) * args.seeds * args.steps
-        sb3_wall, sb3_cpu = run_sb3(configs(method, args.seeds, args.steps, "sb3"), args.workers)
-        wall, cpu, sizes = run_batched(configs(method, args.seeds, args.steps, "batched"), args.workers)
+        sb3 = run_sb3(configs(method, args.seeds, args.steps, "sb3"), args.workers)
+        batched, sizes = run_batched(configs(method, args.seeds, args.steps, "batched"), args.workers)
         print(f"{method}: {len(CELLS[method])} cells x {args.seeds} seeds x {args.steps:,} steps = {steps:,} steps, "
               f"{args.workers} workers; batched groups {sizes}")
-        for name, (seconds, cpu_seconds) in (("sb3", (sb3_wall, sb3_cpu)), ("batched", (wall, cpu))):
-            print(f"  {name:<8} {steps / seconds:9,.0f} steps/s wall ({seconds:6.1f} s)  "
-                  f"{steps / cpu_seconds:9,.0f} steps/CPU-s")
-        print(f"  ratio    {sb3_wall / wall:9.1f}x wall {'':18} {sb3_cpu / cpu:9.1f}x CPU   (target >= 5x)")
+        print(f"  {'':8} {'steps/s wall':>14} {'(with start-up)':>17} {'steps/CPU-s':>13}")
+        for name, (wall, wall_total, cpu) in (("sb3", sb3), ("batched", batched)):
+            print(f"  {name:<8} {steps / wall:14,.0f} {steps / wall_total:17,.0f} {steps / cpu:13,.0f}"
+                  f"   ({wall:.1f} s; {wall_total:.1f} s; {cpu:.1f} CPU-s)")
+        print(f"  {'ratio':<8} {sb3[0] / batched[0]:13.1f}x {sb3[1] / batched[1]:16.1f}x {sb3[2] / batched[2]:12.1f}x"
+              "   (target >= 5x)")
     print(f"uptime after:  {uptime()}")
 
 

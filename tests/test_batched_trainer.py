@@ -223,7 +223,8 @@ def test_one_update_with_one_agent_is_sb3s_ppo_train(method, monkeypatch):
 @pytest.mark.parametrize("method", ["ppo", "taas"])
 def test_an_agent_learns_the_same_alone_as_in_a_group(method):
     def config(seed: int, std: float, nsr: float) -> RunConfig:
-        return run_config(method, seed=seed, std=std, hyperparameters=SMALL, **({"nsr": nsr} if method == "taas" else {}))
+        options = {"nsr": nsr} if method == "taas" else {}
+        return run_config(method, seed=seed, std=std, hyperparameters=SMALL, **options)
 
     together = BatchedPPO([config(0, 0.5, 0.0), config(1, 0.7, 50.0), config(2, 1.0, 90.0)])
     alone = BatchedPPO([config(1, 0.7, 50.0)])

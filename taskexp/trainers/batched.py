@@ -40,7 +40,7 @@ gradient, as :meth:`TAASPolicy.jacobian_at_mean`; eSVD in closed form,
 equal and their parameters have the same shapes: TAAS runs at 100 % NSR (no null-space
 standard deviation) form groups of their own. Std and NSR only set each agent's initial log
 standard deviations. Group size: at most :data:`GROUP_SIZE` = 25 agents; one core saturates
-there (≈ 130 k steps/s, ``docs/batched.md``).
+at about that size (``docs/batched.md``).
 """
 
 from __future__ import annotations
@@ -53,6 +53,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from itertools import pairwise
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
@@ -62,6 +63,9 @@ from taskexp.agents.evaluation import SUCCESS_RETURN, Evaluation
 from taskexp.agents.hyperparameters import PPOHyperparameters
 from taskexp.errors import TaskexpError
 from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
+
+if TYPE_CHECKING:  # pragma: no cover
+    from taskexp.taas.policy import ObservationKind
 
 #: Most agents per group: throughput saturates one core at about S = 25 (docs/batched.md).
 GROUP_SIZE = 25
@@ -136,6 +140,12 @@ def _even_chunks(items: list, count: int) -> list[list]:
     size, extra = divmod(len(items), count)
     bounds = np.cumsum([0, *(size + (i < extra) for i in range(count))])
     return [items[bounds[i]:bounds[i + 1]] for i in range(count)]
+
+
+def _option(value: float | None) -> float:
+    """A method option the method always resolves (TAAS: ``nsr``, ``power``)."""
+    assert value is not None, "option not resolved by the method"
+    return float(value)
 
 
 def check_group(configs: Sequence[RunConfig]) -> None:
@@ -259,11 +269,11 @@ class GaussianHead:
     def parameters(self) -> list[torch.Tensor]:
         return [self.log_std]
 
-    def features(self, obs: torch.Tensor) -> None:
+    def features(self, obs: torch.Tensor) -> np.ndarray | None:
         """What the distribution needs from an observation besides μ: nothing."""
         return None
 
-    def distribution(self, features: None, mean: torch.Tensor) -> torch.distributions.Normal:
+    def distribution(self, features: np.ndarray | None, mean: torch.Tensor) -> torch.distributions.Normal:
         return torch.distributions.Normal(mean, self.log_std.exp(), validate_args=False)
 
     def sample(self, distribution: torch.distributions.Normal, noise: torch.Tensor) -> torch.Tensor:
@@ -292,8 +302,8 @@ class TaskSpaceHead:
     def __init__(self, configs: Sequence[RunConfig], robot, observation: str):
         from taskexp.exploration.noise import nsr_standard_deviations
 
-        stds = [nsr_standard_deviations(robot.n, robot.m, config.std, config.nsr) for config in configs]
-        self.robot, self.observation, self.power = robot, observation, configs[0].power
+        stds = [nsr_standard_deviations(robot.n, robot.m, config.std, _option(config.nsr)) for config in configs]
+        self.robot, self.observation, self.power = robot, observation, _option(configs[0].power)
         self.task_log_std = torch.tensor([task for task, _ in stds]).log().view(-1, 1, 1).repeat(1, 1, robot.m)
         self.task_log_std.requires_grad_()
         self.null_log_std = None if stds[0][1] == 0 else torch.tensor([null for _, null in stds]).log().view(-1, 1)
@@ -305,21 +315,24 @@ class TaskSpaceHead:
     def parameters(self) -> list[torch.Tensor]:
         return [self.task_log_std] + ([self.null_log_std] if self.null_log_std is not None else [])
 
-    def features(self, obs: torch.Tensor) -> np.ndarray:
+    def features(self, obs: torch.Tensor) -> np.ndarray | None:
         """The joint angles ``q`` (float64) decoded from observations, as :meth:`TAASPolicy.jacobian_at_mean`
         decodes them (computed once per rollout step and once per update, not per minibatch)."""
         from taskexp.taas.policy import joint_angles
 
-        return joint_angles(obs.detach(), self.robot.n, self.observation).double().numpy()
+        kind = cast("ObservationKind", self.observation)
+        return joint_angles(obs.detach(), self.robot.n, kind).double().numpy()
 
     def jacobian_at_mean(self, q: np.ndarray, mean: torch.Tensor) -> torch.Tensor:
         """``J(q + Δt μ)`` in float64, without gradient (as :meth:`TAASPolicy.jacobian_at_mean`;
         the Jacobian itself evaluated on torch tensors)."""
         return self.robot.jacobian(torch.from_numpy(self.robot.step(q, mean.detach().double().numpy())))
 
-    def distribution(self, q: np.ndarray, mean: torch.Tensor):
+    def distribution(self, q: np.ndarray | None, mean: torch.Tensor):
         from taskexp.kinematics.two_row_svd import two_row_esvd
         from taskexp.taas.distribution import TaskSpaceGaussian
+
+        assert q is not None, "TAAS needs the joint angles (features)"
 
         null_std = None if self.null_log_std is None else self.null_log_std.exp()
         decomposition = partial(two_row_esvd, dtype=mean.dtype)  # float64 arithmetic, results in μ's dtype
@@ -507,10 +520,11 @@ def returns_and_advantages(rewards: torch.Tensor, values: torch.Tensor, episode_
 def clip_grad_norms_(parameters: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
     """Scale each agent's gradient to norm at most ``max_norm`` (``torch.nn.utils.clip_grad_norm_``
     per agent: factor ``min(1, max_norm / (‖g_s‖ + 1e-6))``); returns the norms ``(S,)``."""
-    norms = torch.stack([p.grad.pow(2).flatten(1).sum(1) for p in parameters]).sum(0).sqrt()
+    grads = [p.grad for p in parameters if p.grad is not None]
+    norms = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0).sqrt()
     factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)
-    for p in parameters:
-        p.grad.mul_(factor.view(-1, *([1] * (p.ndim - 1))))
+    for g in grads:
+        g.mul_(factor.view(-1, *([1] * (g.ndim - 1))))
     return norms
 
 
@@ -576,7 +590,9 @@ class BatchedPPO:
         self.agents, self.copies, self.horizon, self.gamma = len(configs), self.hp.episodes_per_update, \
             first.horizon, first.gamma
         self.seeds = [config.seed for config in configs]
-        self._make_env = get_group_env(first.env)
+        make_env = get_group_env(first.env)
+        assert make_env is not None  # check_group
+        self._make_env = make_env
         self.env = self._make_env(self.seeds, self.copies)
         self.robot = self.env.get_attr("robot")[0]
         self.low, self.high = self.env.action_space.low, self.env.action_space.high
@@ -585,7 +601,7 @@ class BatchedPPO:
         self.optimizer = make_optimizer(self.policy.parameters(), self.hp.learning_rate)
         self.noise_streams = [agent_generator(seed, "noise") for seed in self.seeds]
         self.minibatch_streams = [agent_generator(seed, "minibatch") for seed in self.seeds]
-        self.eval_envs: dict[int, object] = {}
+        self.eval_envs: dict[int, Any] = {}  # evaluation environments by copies per agent
         self.obs = self._tensor(self.env.reset(), self.copies)
         self.episode_starts = torch.ones(self.agents, self.copies)
 
