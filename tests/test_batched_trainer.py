@@ -25,8 +25,9 @@ from taskexp.kinematics.two_row_svd import two_row_esvd
 from taskexp.methods import get_method
 from taskexp.robots.planar import PlanarArm
 from taskexp.taas.distribution import TaskSpaceGaussian
-from taskexp.trainers import train
+from taskexp.trainers import BATCHED_ENVS, train
 from taskexp.trainers.batched import (
+    GROUP_ENVS,
     GROUP_SIZE,
     Batch,
     BatchedPPO,
@@ -344,6 +345,14 @@ def test_a_group_must_share_everything_but_seed_std_and_nsr():
         BatchedPPO([run_config("ppo"), run_config("ppo", steps=6_000)])
     with pytest.raises(TaskexpError, match="trainer 'batched'"):
         BatchedPPO([run_config("ppo", trainer="sb3")])
+
+
+def test_the_batched_trainer_is_the_default_exactly_where_it_runs():
+    assert set(GROUP_ENVS) == set(BATCHED_ENVS)
+    assert RunConfig("planar-reach", "taas", std=1.0, seed=0, steps=3_000).trainer == "batched"
+    assert RunConfig("tiago-reach", "taas", std=1.0, seed=0, steps=3_000).trainer == "sb3"
+    with pytest.raises(TaskexpError, match="runs only on planar-reach"):
+        RunConfig("tiago-reach", "ppo", std=1.0, seed=0, steps=3_000, trainer="batched")
 
 
 def test_malloc_tuning_is_applied_on_glibc():

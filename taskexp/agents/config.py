@@ -18,6 +18,7 @@ from taskexp.agents.hyperparameters import PPOHyperparameters
 from taskexp.envs import get_env_spec
 from taskexp.errors import ConfigError, TaskexpError
 from taskexp.methods import get_method
+from taskexp.trainers import BATCHED_ENVS
 
 EvalMode = Literal["stochastic", "deterministic"]
 
@@ -35,10 +36,11 @@ MAX_STEPS = 10**9
 def default_trainer(env: str, method: str) -> str:
     """The trainer a run uses unless told otherwise.
 
-    The batched trainer where the environment has a native vector environment and the
-    method supports it, else Stable-Baselines3 (the reference).
+    The batched trainer where it runs the environment (:data:`~taskexp.trainers.BATCHED_ENVS`:
+    a multi-trial native vector environment) and the method supports it, else
+    Stable-Baselines3 (the reference).
     """
-    if "batched" in TRAINERS and get_env_spec(env).vec_env is not None and "batched" in get_method(method).trainers:
+    if "batched" in TRAINERS and env in BATCHED_ENVS and "batched" in get_method(method).trainers:
         return "batched"
     return "sb3"
 
@@ -99,8 +101,8 @@ class RunConfig:
         if trainer not in method.trainers:
             raise TaskexpError(f"the {trainer} trainer cannot run method {self.method} "
                                f"(it runs with: {', '.join(method.trainers)})")
-        if trainer == "batched" and spec.vec_env is None:
-            raise TaskexpError(f"the batched trainer needs a native vector environment, which {self.env} lacks")
+        if trainer == "batched" and self.env not in BATCHED_ENVS:
+            raise TaskexpError(f"the batched trainer runs only on {', '.join(BATCHED_ENVS)}, not {self.env}")
         object.__setattr__(self, "trainer", trainer)
         if self.hyperparameters is None:
             object.__setattr__(self, "hyperparameters", method.hyperparameters(spec.hyperparameters))

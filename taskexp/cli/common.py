@@ -19,8 +19,8 @@ StepsOption = typer.Option(None, help="Environment steps of training per run (de
 BiasInitOption = typer.Option(None, "--bias-init", help="TSB: initial bias distribution (well-informed, shifted, "
                                                         "wide; default well-informed).", show_default=False)
 TrainerOption = typer.Option(None, help="sb3 (one Stable-Baselines3 PPO per run, the reference) or batched (all "
-                                        "seeds of a group in one network); default: batched where the environment "
-                                        "has a native vector environment and the method supports it, else sb3.",
+                                        "seeds of a group in one network); default: batched where it runs the "
+                                        "environment (planar-reach) and the method (ppo, taas), else sb3.",
                              show_default=False)
 
 

@@ -28,6 +28,10 @@ ResultRows = list[tuple[str, dict]]
 #: Evaluation sampling seed = run seed + offset (a stream of its own).
 EVAL_SEED_OFFSET = 1_000_003
 
+#: Environments the batched trainer runs: those with a multi-trial vector environment
+#: (:data:`taskexp.trainers.batched.GROUP_ENVS`; kept here so configuration needs no torch).
+BATCHED_ENVS = ("planar-reach",)
+
 
 def curve_row(points: list[dict], **extra) -> dict:
     """A learning curve as one row of arrays: ``{key: [point[key] for point in points]}`` for the
