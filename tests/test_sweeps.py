@@ -135,3 +135,23 @@ def test_a_killed_worker_fails_only_its_own_job(tmp_db):
     status = run_sweep(db, plan_sweep(db, configs), ProcessPoolJobExecutor(workers=2), poll_seconds=0.1)
     assert statuses(db) == {0: "failed", 1: "done", 2: "done"}
     assert status.failed == 1
+
+
+def test_sweep_runs_batched_jobs_as_groups_and_other_jobs_alone(tmp_db):
+    from taskexp.jobs.grid import expand_grid
+    from taskexp.jobs.sweep import plan_tasks
+
+    configs = [c.to_config() for c in expand_grid("planar-reach", "taas,ppo", [1.0], range(2), 3000, {"nsr": [50]})]
+    configs += [c.to_config() for c in expand_grid("planar-reach", "ppo", [1.0], range(1), 3000, trainer="sb3")]
+    db = Database(tmp_db)
+    plan = plan_sweep(db, configs)
+    tasks = plan_tasks(plan.todo, workers=1)
+    assert sorted(len(task) for task in tasks) == [1, 2, 2]  # taas seeds 0-1, ppo seeds 0-1, the sb3 run alone
+    status = run_sweep(db, plan, InlineExecutor())
+    assert (status.done, status.failed) == (5, 0)
+    sizes = {}
+    for job in db.jobs(kind="train"):
+        summary = next(r.data for r in db.find_done(job.key).results if r.kind == "summary")
+        sizes[(job.config["method"], job.config["trainer"], job.config["seed"])] = summary.get("group_size")
+    assert sizes == {("taas", "batched", 0): 2, ("taas", "batched", 1): 2, ("ppo", "batched", 0): 2,
+                     ("ppo", "batched", 1): 2, ("ppo", "sb3", 0): None}

@@ -77,7 +77,9 @@ def run_group(configs: list[dict], progress: Callable[[int], None] | None = None
         except ImportError as exc:
             raise RuntimeError(f"a task of {len(configs)} train jobs needs the batched trainer "
                                f"(taskexp.trainers.batched.train_group), which is not available: {exc}") from None
-        return train_group(configs, progress)
+        from taskexp.agents.config import RunConfig
+
+        return train_group([RunConfig.from_config(config) for config in configs], progress)
     if kinds == {"call"} and len({config.get("group_target") for config in configs}) == 1 and configs[0].get(
             "group_target"):
         return _function(configs[0]["group_target"])(configs, progress)

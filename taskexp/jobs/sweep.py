@@ -92,7 +92,7 @@ class _SweepRun:
     def __init__(self, db: Database, plan: Plan, executor: Executor, heartbeat: Heartbeat):
         self.db, self.plan, self.executor, self.heartbeat = db, plan, executor, heartbeat
         self.status = SweepStatus(total=plan.total, done=plan.done)
-        self.queue = deque(plan.todo)
+        self.queue: deque[list[tuple[int, dict]]] = deque(plan_tasks(plan.todo, executor.capacity))
         self.configs = dict(plan.todo)
         self.tasks: list[set[int]] = []  # job ids of each task in flight
         self.unstored: list[JobOutcome] = []
@@ -103,17 +103,24 @@ class _SweepRun:
         return bool(self.queue or self.tasks or self.status.waiting or self.unstored)
 
     def fill(self) -> None:
-        """Claim and submit jobs (tasks of one) while the executor has room."""
+        """Claim the jobs of the next tasks and submit what was claimed while the executor has room.
+
+        A task's jobs are claimed one by one; those another process holds or has settled are
+        left out of it (waited for or counted), the rest run together.
+        """
         while self.queue and len(self.tasks) < self.executor.capacity:
-            job_id, config = self.queue.popleft()
-            claim = self.db.claim_job(job_id, failed_before=self.plan.planned_at)
-            if claim is Claim.CLAIMED:
-                self.status.running.add(job_id)
-                self.heartbeat.add(job_id)
-                self.tasks.append({job_id})
-                self.executor.submit([(job_id, config)])
-            else:
-                self._settle(job_id, claim)
+            claimed = []
+            for job_id, config in self.queue.popleft():
+                claim = self.db.claim_job(job_id, failed_before=self.plan.planned_at)
+                if claim is Claim.CLAIMED:
+                    claimed.append((job_id, config))
+                    self.status.running.add(job_id)
+                    self.heartbeat.add(job_id)
+                else:
+                    self._settle(job_id, claim)
+            if claimed:
+                self.tasks.append({job_id for job_id, _ in claimed})
+                self.executor.submit(claimed)
 
     def _settle(self, job_id: int, claim: Claim) -> None:
         """Count a job this process could not claim (done or failed elsewhere), or wait for it (held)."""
@@ -174,7 +181,7 @@ class _SweepRun:
                 self._settle(job_id, Claim.FAILED)
             elif job.status != "running" or self.db.is_stale(job):
                 self.status.waiting.discard(job_id)
-                self.queue.appendleft((job_id, self.configs[job_id]))
+                self.queue.appendleft([(job_id, self.configs[job_id])])
 
     def give_up_unstored(self) -> None:
         if self.unstored:
@@ -190,6 +197,17 @@ class _SweepRun:
                 self.db.requeue_job(job_id, "interrupted")
             except Exception as exc:  # the owner check reclaims it later anyway
                 log.warning("job %d stays running (owner gone) until reclaimed: %s", job_id, exc)
+
+
+def plan_tasks(todo: list[tuple[int, dict]], workers: int) -> list[list[tuple[int, dict]]]:
+    """The executor tasks of a sweep's pending jobs: jobs of the batched trainer in groups that
+    share one network (:func:`taskexp.trainers.batched.plan_groups`, sized for ``workers``), every
+    other job a task of its own, in plan order."""
+    if not any(config.get("kind") == "train" and config.get("trainer") == "batched" for _, config in todo):
+        return [[job] for job in todo]
+    from taskexp.trainers.batched import plan_groups
+
+    return plan_groups(todo, workers=max(workers, 1))
 
 
 def _describe_config(config: dict) -> str:
