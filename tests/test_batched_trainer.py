@@ -1,7 +1,8 @@
 """The batched PPO trainer (issue 11): faithful to SB3, independent agents, grouping, rows.
 
 References: Stable-Baselines3's ``PPO.train()`` and ``RolloutBuffer`` (same weights, same data,
-same minibatch order), LAPACK's SVD, the NumPy planar kinematics and the SB3 trainer's rows.
+same minibatch order), LAPACK's SVD, the NumPy planar and URDF kinematics, ``make_vec_env`` (the
+environments of one SB3 run) and the SB3 trainer's rows. Planar reaching and both TIAGo tasks.
 """
 
 from __future__ import annotations
@@ -19,19 +20,25 @@ from stable_baselines3.common.logger import Logger
 from taskexp.agents.config import RunConfig
 from taskexp.agents.environments import make_vec_env
 from taskexp.agents.hyperparameters import PPOHyperparameters
+from taskexp.envs import get_env_spec
 from taskexp.errors import TaskexpError
+from taskexp.kinematics.batch_last import ChainJacobian, jacobi_esvd
 from taskexp.kinematics.jacobian_methods import esvd
 from taskexp.kinematics.two_row_svd import two_row_esvd
 from taskexp.methods import get_method
 from taskexp.robots.planar import PlanarArm
+from taskexp.robots.urdf import franka_panda, kuka_iiwa, tiago
 from taskexp.taas.distribution import TaskSpaceGaussian
-from taskexp.trainers import BATCHED_ENVS, train
+from taskexp.trainers import BATCHED_ENVS, EVAL_SEED_OFFSET, train
 from taskexp.trainers.batched import (
     GROUP_ENVS,
     GROUP_SIZE,
+    GROUP_SIZES,
     Batch,
     BatchedPPO,
     group_key,
+    group_size,
+    make_optimizer,
     plan_groups,
     ppo_update,
     returns_and_advantages,
@@ -44,9 +51,17 @@ EASY_SEED = 297  # tests/test_training.py: a trial that starts close to the goal
 SMALL = PPOHyperparameters(episodes_per_update=2, n_epochs=3, batch_size=100)
 
 
-def run_config(method: str, seed: int = 0, std: float = 0.7, steps: int = 3_000, **kwargs) -> RunConfig:
+#: TIAGo tests: 2 copies per agent, 2 epochs of 10 minibatches of the 1,000 samples of a 500-step rollout.
+def tiago_hyperparameters(env: str, **changes) -> PPOHyperparameters:
+    """The task's hyperparameters (policy width, entropy coefficient) with small updates."""
+    return replace(get_env_spec(env).hyperparameters, **{"episodes_per_update": 2, "n_epochs": 2, "batch_size": 100,
+                                                         **changes})
+
+
+def run_config(method: str, seed: int = 0, std: float = 0.7, steps: int = 3_000, env: str = "planar-reach",
+               **kwargs) -> RunConfig:
     options = {"nsr": kwargs.pop("nsr", 50.0)} if method == "taas" else {}
-    return RunConfig("planar-reach", method, std=std, seed=seed, steps=steps, trainer=kwargs.pop("trainer", "batched"),
+    return RunConfig(env, method, std=std, seed=seed, steps=steps, trainer=kwargs.pop("trainer", "batched"),
                      **options, **kwargs)
 
 
@@ -81,16 +96,79 @@ def test_two_row_esvd_is_an_esvd_with_lapacks_singular_values_and_subspaces():
                                                                                   dtype=torch.float64), atol=1e-9)
 
 
+def tiago_jacobians(count: int, seed: int = 0) -> torch.Tensor:
+    """Rank-deficient and nearly rank-deficient 3 × 7 matrices (6), then TIAGo Jacobians at random configurations."""
+    rng = np.random.default_rng(seed)
+    robot = tiago()
+    jacobian = torch.as_tensor(robot.jacobian(robot.sample_configurations(rng, count, 1.0)))
+    low_rank = [torch.as_tensor(rng.normal(size=(3, r)) @ rng.normal(size=(r, 7))) for r in (2, 2, 1)]
+    nearly = low_rank[0] + 1e-9 * torch.as_tensor(rng.normal(size=(3, 7)))
+    return torch.cat([torch.stack([*low_rank, nearly, torch.zeros(3, 7, dtype=torch.float64), low_rank[2]]), jacobian])
+
+
+@pytest.mark.parametrize("shape", [(3, 7), (2, 4), (3, 3), (4, 6)])
+def test_jacobi_esvd_is_an_esvd_with_lapacks_singular_values_and_subspaces(shape):
+    m, n = shape
+    rng = np.random.default_rng(11)
+    jacobian = tiago_jacobians(400) if shape == (3, 7) else torch.as_tensor(rng.normal(size=(300, m, n)))
+    if shape != (3, 7):  # rank-deficient members: two equal rows, a zero matrix
+        jacobian[0, 1], jacobian[1] = jacobian[0, 0], 0.0
+    left, singular_values, right = jacobi_esvd(jacobian.view(-1, 2, m, n))  # any leading batch shape
+    left, singular_values, right = left.reshape(-1, m, m), singular_values.reshape(-1, m), right.reshape(-1, n, n)
+    lapack_left, lapack_singular_values, lapack_right = esvd(jacobian)
+    assert (lapack_singular_values[:, -1] <= 1e-6).sum() >= 2  # the test set has rank-deficient matrices (floored)
+    assert torch.allclose(singular_values, lapack_singular_values, atol=1e-12, rtol=1e-10)
+    assert torch.allclose(left.mT @ left, torch.eye(m, dtype=torch.float64), atol=1e-12)
+    assert torch.allclose(right.mT @ right, torch.eye(n, dtype=torch.float64), atol=1e-12)
+    # J = U S V_kᵀ up to the singular-value floor, and V's last columns span the null space.
+    reconstructed = (left * singular_values.unsqueeze(-2)) @ right[..., :m].mT
+    assert torch.allclose(reconstructed, jacobian, atol=2e-6)
+    if n > m:
+        assert (jacobian @ right[..., m:]).abs().max() < 1e-12
+    # Where the smallest singular value is clear of 0 the row-space projector is unique: LAPACK's and ours agree;
+    # where the singular values are also well apart, so are the singular vectors (up to sign).
+    regular = lapack_singular_values[:, -1] > 1e-3
+    projector = right[regular, :, :m] @ right[regular, :, :m].mT
+    assert torch.allclose(projector, lapack_right[regular, :, :m] @ lapack_right[regular, :, :m].mT, atol=1e-10)
+    gaps = (lapack_singular_values[:, :-1] - lapack_singular_values[:, 1:]).min(-1).values
+    apart = regular & (gaps > 1e-2)
+    assert int(apart.sum()) > 100
+    assert torch.allclose((left * lapack_left).sum(-2).abs()[apart], torch.ones(int(apart.sum()), m,
+                                                                               dtype=torch.float64), atol=1e-9)
+
+
+def test_jacobi_esvd_with_float32_results_is_orthonormal_in_float32():
+    jacobian = tiago_jacobians(200, seed=3)
+    left, singular_values, right = jacobi_esvd(jacobian, dtype=torch.float32)
+    assert left.dtype == singular_values.dtype == right.dtype == torch.float32
+    assert torch.allclose(right.mT @ right, torch.eye(7), atol=2e-6)
+    assert torch.allclose(singular_values.double(), esvd(jacobian)[1], atol=1e-7, rtol=1e-6)
+    assert (jacobian.float() @ right[..., 3:]).abs().max() < 2e-6
+
+
 @pytest.mark.parametrize("power", [0.0, -1.0, 1.0])
-def test_task_space_gaussian_is_the_same_distribution_with_the_closed_form_esvd(power):
-    jacobian = planar_jacobians(300, seed=1)[3:]
-    mean = torch.randn(len(jacobian), 4, dtype=torch.float64)
-    actions = mean + torch.randn(len(jacobian), 4, dtype=torch.float64)
-    arguments = (mean, jacobian, torch.tensor([0.4, 0.3], dtype=torch.float64), 0.2, power)
-    lapack, closed = TaskSpaceGaussian(*arguments), TaskSpaceGaussian(*arguments, decomposition=two_row_esvd)
-    assert torch.allclose(closed.log_prob(actions), lapack.log_prob(actions), atol=1e-9)
-    assert torch.allclose(closed.entropy(), lapack.entropy(), atol=1e-9)
-    assert torch.allclose(closed.covariance_matrix, lapack.covariance_matrix, atol=1e-9)
+@pytest.mark.parametrize("decomposition", ["two_row_esvd", "jacobi_esvd"])
+def test_task_space_gaussian_is_the_same_distribution_with_our_esvds(decomposition, power):
+    if decomposition == "two_row_esvd":
+        jacobian, decompose, task_std = planar_jacobians(300, seed=1)[3:], two_row_esvd, [0.4, 0.3]
+    else:
+        jacobian, decompose, task_std = tiago_jacobians(300, seed=1)[6:], jacobi_esvd, [0.4, 0.3, 0.5]
+    n = jacobian.shape[-1]
+    mean = torch.randn(len(jacobian), n, dtype=torch.float64)
+    actions = mean + torch.randn(len(jacobian), n, dtype=torch.float64)
+    arguments = (mean, jacobian, torch.tensor(task_std, dtype=torch.float64), 0.2, power)
+    lapack, ours = TaskSpaceGaussian(*arguments), TaskSpaceGaussian(*arguments, decomposition=decompose)
+    assert torch.allclose(ours.log_prob(actions), lapack.log_prob(actions), atol=1e-9)
+    assert torch.allclose(ours.entropy(), lapack.entropy(), atol=1e-9)
+    assert torch.allclose(ours.covariance_matrix, lapack.covariance_matrix, atol=1e-9)
+
+
+def test_chain_jacobian_matches_the_urdf_kinematics():
+    for robot in (tiago(), kuka_iiwa(), franka_panda()):
+        q = robot.sample_configurations(np.random.default_rng(5), 60, 1.0).reshape(3, 20, 7)
+        jacobian = ChainJacobian(robot.chain)(torch.from_numpy(q))
+        assert jacobian.shape == (3, 20, 3, 7)
+        assert np.allclose(jacobian.numpy(), robot.jacobian(q), atol=1e-13), robot.name
 
 
 def test_transform_of_standard_normal_draws_is_rsample():
@@ -165,14 +243,22 @@ def sb3_ppo(config: RunConfig, steps: int) -> PPO:
     return model
 
 
-def fill_rollout_buffer(model: PPO, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Random but plausible rollout data (sin/cos observations, actions around the policy's mean,
-    old log-probabilities a little off so that the ratio clips); returns copies of the arrays."""
+def random_observations(env: str, space, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Plausible observations: sin/cos of random angles (planar), else uniform in the observation box
+    (TIAGo: joint angles within their limits, the shelf's goal within its region)."""
+    if get_env_spec(env).observation == "sincos":
+        q = rng.uniform(-np.pi, np.pi, (count, 4))
+        return np.concatenate([np.sin(q), np.cos(q)], -1).astype(np.float32)
+    return rng.uniform(space.low, space.high, (count, *space.shape)).astype(np.float32)
+
+
+def fill_rollout_buffer(model: PPO, env: str, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Random but plausible rollout data (observations as :func:`random_observations`, actions around the
+    policy's mean, old log-probabilities a little off so that the ratio clips); returns copies of the arrays."""
     buffer, steps, envs = model.rollout_buffer, model.n_steps, model.n_envs
     buffer.reset()
     for t in range(steps):
-        q = rng.uniform(-np.pi, np.pi, (envs, 4))
-        obs = np.concatenate([np.sin(q), np.cos(q)], -1).astype(np.float32)
+        obs = random_observations(env, model.observation_space, rng, envs)
         with torch.no_grad():
             actions = model.policy.get_distribution(torch.from_numpy(obs)).get_actions().numpy()
             values, log_prob, _ = model.policy.evaluate_actions(torch.from_numpy(obs), torch.from_numpy(actions))
@@ -189,18 +275,28 @@ def fill_rollout_buffer(model: PPO, rng: np.random.Generator) -> dict[str, np.nd
                                                            "returns")}
 
 
-@pytest.mark.parametrize("method", ["ppo", "taas"])
-def test_one_update_with_one_agent_is_sb3s_ppo_train(method, monkeypatch):
-    hp = replace(PPOHyperparameters(), n_epochs=3, batch_size=40)
-    config = run_config(method, seed=5, hyperparameters=hp, **({"nsr": 60.0} if method == "taas" else {}))
-    model = sb3_ppo(replace(config, trainer="sb3"), steps=16)  # 16 steps × 10 copies = 4 minibatches
-    data = fill_rollout_buffer(model, np.random.default_rng(6))
+#: The PPO hyperparameters of the update tests: the task's (network widths, entropy coefficient)
+#: with three epochs of four minibatches of 40 samples from a rollout of 16 steps (planar: 10 copies)
+#: or 40 steps (TIAGo: 4 copies); the shelf's entropy coefficient 0.004 is part of the comparison.
+UPDATE_CASES = [(env, method) for env in ("planar-reach", "tiago-reach", "tiago-shelf") for method in ("ppo", "taas")]
+
+
+@pytest.mark.parametrize(("env", "method"), UPDATE_CASES)
+def test_one_update_with_one_agent_is_sb3s_ppo_train(env, method, monkeypatch):
+    planar = env == "planar-reach"
+    hp = replace(get_env_spec(env).hyperparameters, n_epochs=3, batch_size=40, **({} if planar else
+                                                                                  {"episodes_per_update": 4}))
+    config = run_config(method, seed=5, env=env, hyperparameters=hp, **({"nsr": 60.0} if method == "taas" else {}))
+    steps = 16 if planar else 40
+    model = sb3_ppo(replace(config, trainer="sb3"), steps=steps)
+    samples = steps * hp.episodes_per_update
+    data = fill_rollout_buffer(model, env, np.random.default_rng(6))
     group = BatchedPPO([config])
     assert set(group.policy.sb3_state_dict(0)) == set(model.policy.state_dict())
     group.policy.load_sb3_state_dict(0, model.policy.state_dict())
     before = {name: tensor.clone() for name, tensor in model.policy.state_dict().items()}
     rng = np.random.default_rng(8)
-    permutations = [rng.permutation(160) for _ in range(hp.n_epochs)]
+    permutations = [rng.permutation(samples) for _ in range(hp.n_epochs)]
     pending = iter(permutations)
     monkeypatch.setattr(np.random, "permutation", lambda size: next(pending))
     model.train()
@@ -216,26 +312,103 @@ def test_one_update_with_one_agent_is_sb3s_ppo_train(method, monkeypatch):
         assert torch.allclose(ours[name], tensor, atol=1e-5, rtol=0), (name, (ours[name] - tensor).abs().max())
     moved = max((tensor - before[name]).abs().max().item() for name, tensor in theirs.items())
     assert moved > 1e-4  # the update did change the parameters (guard against a vacuous comparison)
+    if hp.ent_coef:  # the shelf: the comparison does see the entropy term (per agent and minibatch, as SB3's)
+        group.policy.load_sb3_state_dict(0, before)
+        orders = iter(torch.from_numpy(p)[None] for p in permutations)
+        ppo_update(group.policy, make_optimizer(group.policy.parameters(), hp.learning_rate), batch,
+                   replace(hp, ent_coef=0.0), lambda: next(orders))
+        without = group.policy.sb3_state_dict(0)
+        assert max((without[name] - tensor).abs().max().item() for name, tensor in theirs.items()) > 1e-4
+    group.close()
+    model.env.close()
 
 
 # ---- independence of the agents of a group ---------------------------------------------------------
 
 
-@pytest.mark.parametrize("method", ["ppo", "taas"])
-def test_an_agent_learns_the_same_alone_as_in_a_group(method):
+INDEPENDENCE_CASES = [("planar-reach", "ppo"), ("planar-reach", "taas"), ("tiago-reach", "ppo"),
+                      pytest.param("tiago-reach", "taas", marks=pytest.mark.slow),
+                      pytest.param("tiago-shelf", "taas", marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize(("env", "method"), INDEPENDENCE_CASES)
+def test_an_agent_learns_the_same_alone_as_in_a_group(env, method):
+    planar = env == "planar-reach"
+    updates, hp = (2, SMALL) if planar else (1, tiago_hyperparameters(env))
+
     def config(seed: int, std: float, nsr: float) -> RunConfig:
         options = {"nsr": nsr} if method == "taas" else {}
-        return run_config(method, seed=seed, std=std, hyperparameters=SMALL, **options)
+        return run_config(method, seed=seed, std=std, env=env, hyperparameters=hp, **options)
 
     together = BatchedPPO([config(0, 0.5, 0.0), config(1, 0.7, 50.0), config(2, 1.0, 90.0)])
     alone = BatchedPPO([config(1, 0.7, 50.0)])
     for group in (together, alone):
-        for _ in range(2):
+        for _ in range(updates):
             group.train(group.collect_rollout())
+        group.close()
     grouped, single = together.policy.sb3_state_dict(1), alone.policy.sb3_state_dict(0)
     for name in single:
         assert torch.allclose(grouped[name], single[name], atol=1e-6, rtol=0), name
     assert not torch.allclose(together.policy.sb3_state_dict(0)["action_net.weight"], single["action_net.weight"])
+
+
+@pytest.mark.parametrize("env", ["tiago-reach", "tiago-shelf"])
+def test_each_agents_copies_are_those_of_make_vec_env_for_its_seed(env):
+    """Training copies (seed s) and evaluation copies (episode seed s + EVAL_SEED_OFFSET) of agent s, as the
+    SB3 trainer builds them: the same goals, starts and trajectories, through the next episode's reset."""
+    seeds, copies = (3, 11), 2
+    for episode_seeds in (None, [seed + EVAL_SEED_OFFSET for seed in seeds]):
+        group = GROUP_ENVS[env](seeds, copies, episode_seeds)
+        alone = [make_vec_env(env, copies, seed, None if episode_seeds is None else episode_seeds[s])
+                 for s, seed in enumerate(seeds)]
+        actions = np.random.default_rng(4).uniform(-1, 1, (3, len(seeds) * copies, 7))
+        for _ in range(2):  # this episode, then the next (the shelf draws a new goal and start)
+            observations = [group.reset(), np.concatenate([vec.reset() for vec in alone])]
+            assert np.array_equal(*observations)
+            assert np.array_equal(group.get_attr("goal"), [goal for vec in alone for goal in vec.get_attr("goal")])
+            for action in actions:
+                obs, reward, _, _ = group.step(action)
+                single = [vec.step(action[s * copies:(s + 1) * copies]) for s, vec in enumerate(alone)]
+                assert np.array_equal(obs, np.concatenate([result[0] for result in single]))
+                assert np.array_equal(reward, np.concatenate([result[1] for result in single]))
+        goals = group.get_attr("goal")
+        assert (env == "tiago-reach") == np.allclose(goals[0], goals[1])  # a trial per seed; the shelf: per copy
+        for vec in (group, *alone):
+            vec.close()
+
+
+@pytest.mark.parametrize("env", ["planar-reach", pytest.param("tiago-reach", marks=pytest.mark.slow)])
+def test_an_evaluation_on_the_training_copies_leaves_training_as_it_was(env):
+    """Reaching evaluates on the training copies (they face the run's trial); afterwards every copy is back
+    where the rollout left it, so training continues exactly as without the evaluation."""
+    hp = SMALL if env == "planar-reach" else tiago_hyperparameters(env)
+    evaluated, plain = (BatchedPPO([run_config("ppo", seed=seed, env=env, hyperparameters=hp) for seed in (2, 5)])
+                        for _ in range(2))
+    for group in (evaluated, plain):
+        group.collect_rollout()
+    assert evaluated.evaluation_env(2)[0] is evaluated.env
+    evaluated.evaluate(3, False, [0, 1])  # 2 copies per agent, 2 rounds
+    rollouts = [group.collect_rollout() for group in (evaluated, plain)]
+    for field in ("obs", "actions", "rewards"):
+        assert torch.equal(getattr(rollouts[0], field), getattr(rollouts[1], field)), field
+    for group in (evaluated, plain):
+        group.close()
+
+
+def test_shelf_evaluations_have_episodes_of_their_own_and_start_afresh_after_training():
+    group = BatchedPPO([run_config("ppo", seed=seed, env="tiago-shelf", hyperparameters=tiago_hyperparameters(
+        "tiago-shelf")) for seed in (2, 5)])
+    env, copies = group.evaluation_env(2)
+    assert env is not group.env and copies == 2 and group.evaluation_env(2)[0] is env  # kept between curve points
+    reference = [make_vec_env("tiago-shelf", 2, seed, episode_seed=seed + EVAL_SEED_OFFSET) for seed in (2, 5)]
+    assert np.array_equal(env.get_attr("goal"), [goal for vec in reference for goal in vec.get_attr("goal")])
+    group.evaluate(2, True, [0, 1])
+    group.restart_evaluations()  # before the final evaluation: fresh copies, as the SB3 trainer's
+    assert group.evaluation_env(2)[0] is not env
+    assert np.array_equal(group.evaluation_env(2)[0].get_attr("goal"),
+                          [goal for vec in reference for goal in vec.get_attr("goal")])
+    for vec in (group, *reference):
+        vec.close()
 
 
 def assert_rows_close(ours, theirs) -> None:
@@ -283,16 +456,29 @@ def test_short_batched_taas_run_learns_on_an_easy_trial():
     assert next(data for kind, data in rows if kind == "eval" and data["mode"] == "deterministic")["success"]
 
 
-def test_rows_have_the_keys_of_the_sb3_trainer():
-    batched, reference = train(run_config("ppo", curve_every=1)), train(run_config("ppo", curve_every=1, trainer="sb3"))
+ROWS_CASES = [("planar-reach", "ppo"), pytest.param("tiago-reach", "taas", marks=pytest.mark.slow),
+              pytest.param("tiago-shelf", "ppo", marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize(("env", "method"), ROWS_CASES)
+def test_rows_have_the_keys_of_the_sb3_trainer(env, method):
+    if env == "planar-reach":
+        settings, steps = {"curve_every": 1}, 3_000
+    else:  # one update of 2 episodes; curve points before and after it; evaluations of 2 episodes
+        settings, steps = dict(curve_every=1, curve_episodes=2, eval_episodes=3, steps=1_000,
+                               hyperparameters=tiago_hyperparameters(env)), 1_000
+    batched = train(run_config(method, env=env, **settings))
+    reference = train(run_config(method, env=env, trainer="sb3", **settings))
     assert [kind for kind, _ in batched] == [kind for kind, _ in reference]
     for (kind, ours), (_, theirs) in zip(batched, reference, strict=True):
         extra = {"group_size"} if kind == "summary" else set()
         assert set(ours) == set(theirs) | extra, kind
         if kind in ("curve", "train_curve"):
             assert ours["step"] == theirs["step"] and ours["episodes"] == theirs["episodes"]
+        if kind == "eval":
+            assert ours["mode"] == theirs["mode"] and ours["episodes"] == theirs["episodes"]
     summary = dict(batched)["summary"]
-    assert summary["trainer"] == "batched" and summary["group_size"] == 1 and summary["steps"] == 3_000
+    assert summary["trainer"] == "batched" and summary["group_size"] == 1 and summary["steps"] == steps
 
 
 # ---- groups ----------------------------------------------------------------------------------------
@@ -347,12 +533,28 @@ def test_a_group_must_share_everything_but_seed_std_and_nsr():
         BatchedPPO([run_config("ppo", trainer="sb3")])
 
 
+def test_plan_groups_caps_tiago_groups_by_their_memory():
+    assert group_size("planar-reach") == GROUP_SIZE and group_size("tiago-reach") == GROUP_SIZES["tiago-reach"]
+    # A TIAGo copy is a PyBullet world (~29 MiB): caps keep a group's worlds within ~3.5 GiB.
+    assert GROUP_SIZES["tiago-reach"] * 10 * 29 <= 3_500 and GROUP_SIZES["tiago-shelf"] * 30 * 29 <= 3_500
+    reach = [(seed, run_config("taas", seed=seed, env="tiago-reach").to_config()) for seed in range(30)]
+    shelf = [(100 + seed, run_config("ppo", seed=seed, env="tiago-shelf").to_config()) for seed in range(9)]
+    groups = plan_groups(reach + shelf, workers=2)
+    sizes = {env: sorted(len(group) for group in groups if group[0][1]["env"] == env) for env in ("tiago-reach",
+                                                                                                 "tiago-shelf")}
+    assert sizes == {"tiago-reach": [10, 10, 10], "tiago-shelf": [3, 3, 3]}  # 6 groups: a multiple of 2 workers
+    assert [len(group) for group in plan_groups(reach, workers=2, max_size=30)] == [15, 15]
+
+
 def test_the_batched_trainer_is_the_default_exactly_where_it_runs():
-    assert set(GROUP_ENVS) == set(BATCHED_ENVS)
-    assert RunConfig("planar-reach", "taas", std=1.0, seed=0, steps=3_000).trainer == "batched"
-    assert RunConfig("tiago-reach", "taas", std=1.0, seed=0, steps=3_000).trainer == "sb3"
-    with pytest.raises(TaskexpError, match="runs only on planar-reach"):
-        RunConfig("tiago-reach", "ppo", std=1.0, seed=0, steps=3_000, trainer="batched")
+    assert set(GROUP_ENVS) == set(BATCHED_ENVS) == {"planar-reach", "tiago-reach", "tiago-shelf"}
+    for env in BATCHED_ENVS:
+        for method in ("ppo", "taas"):
+            assert RunConfig(env, method, std=1.0, seed=0, steps=3_000).trainer == "batched"
+    assert RunConfig("tiago-reach", "rrl", std=1.0, seed=0, steps=3_000).trainer == "sb3"
+    assert RunConfig("tiago-shelf", "tsb", std=1.0, seed=0, steps=3_000).trainer == "sb3"
+    with pytest.raises(TaskexpError, match="cannot run method rrl"):
+        RunConfig("tiago-reach", "rrl", std=1.0, seed=0, steps=3_000, trainer="batched")
 
 
 def test_malloc_tuning_is_applied_on_glibc():

@@ -15,10 +15,12 @@ batch). Other registered environments would run their copies in a ``DummyVecEnv`
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from taskexp.envs import get_env_spec
+from taskexp.errors import TaskexpError
 
 
 def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
@@ -35,9 +37,45 @@ def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = 
     if spec.vec_env is not None:
         module, _, function = spec.vec_env.partition(":")
         return getattr(importlib.import_module(module), function)(num_envs, seed, episode_seed)
-    first = episode_seed if episode_seed is not None else seed
-    per_copy_seeds = [first + i for i in range(num_envs)] if spec.new_goal_each_episode else [seed] * num_envs
-    return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed) for copy_seed in per_copy_seeds])
+    return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed)
+                        for copy_seed in copy_seeds(env, num_envs, seed, episode_seed)])
+
+
+def copy_seeds(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> list[int]:
+    """The seed each copy of ``make_vec_env(env, num_envs, seed, episode_seed)`` is reset with once:
+    the trial seed for every copy of a reaching task, ``episode_seed + i`` (default ``seed + i``)
+    for copy ``i`` of a task with a new goal every episode (shelf)."""
+    if not get_env_spec(env).new_goal_each_episode:
+        return [seed] * num_envs
+    first = seed if episode_seed is None else episode_seed
+    return [first + i for i in range(num_envs)]
+
+
+def make_group_vec_env(env: str, seeds: Sequence[int], num_envs: int,
+                       episode_seeds: Sequence[int | None] | None = None) -> VecEnv:
+    """The copies of several runs side by side in one vector environment (the batched trainer's).
+
+    Copies ``s·num_envs … (s+1)·num_envs − 1`` are exactly those of
+    ``make_vec_env(env, num_envs, seeds[s], episode_seeds[s])``: every copy is reset once with its
+    own :func:`copy_seeds` and evolves independently of the others. For the TIAGo tasks (one
+    :class:`~taskexp.envs.tiago.vec.TiagoVecEnv` of independently seeded copies) and environments
+    without a native vector environment; planar reaching has its own multi-trial builder in
+    :mod:`taskexp.trainers.batched`.
+
+    :param episode_seeds: per run, as ``make_vec_env``'s ``episode_seed`` (default ``None`` for all).
+    """
+    episode_seeds = [None] * len(seeds) if episode_seeds is None else list(episode_seeds)
+    if len(episode_seeds) != len(seeds):
+        raise TaskexpError(f"make_group_vec_env needs one episode seed per run, got {len(episode_seeds)} "
+                           f"for {len(seeds)} runs")
+    per_copy = [copy_seed for seed, episode_seed in zip(seeds, episode_seeds, strict=True)
+                for copy_seed in copy_seeds(env, num_envs, seed, episode_seed)]
+    spec = get_env_spec(env)
+    if spec.vec_env is None:
+        return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed) for copy_seed in per_copy])
+    if env not in TIAGO_TASKS:
+        raise TaskexpError(f"{env} has no vector environment of independently seeded copies")
+    return tiago_copies(env, per_copy)
 
 
 def planar_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
@@ -51,19 +89,27 @@ def planar_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) ->
 
 def tiago_reach_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
     """TIAGo reaching copies that all face the trial of ``seed`` (``episode_seed`` is unused)."""
-    from taskexp.envs.tiago.reach import TiagoReachEnv
-    from taskexp.envs.tiago.vec import tiago_vec_env
-
-    return tiago_vec_env(TiagoReachEnv, [seed] * num_envs, get_env_spec("tiago-reach").horizon)
+    return tiago_copies("tiago-reach", copy_seeds("tiago-reach", num_envs, seed, episode_seed))
 
 
 def tiago_shelf_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
     """TIAGo shelf copies, copy ``i`` seeded ``episode_seed + i`` (default ``seed + i``)."""
-    from taskexp.envs.tiago.shelf import TiagoShelfEnv
+    return tiago_copies("tiago-shelf", copy_seeds("tiago-shelf", num_envs, seed, episode_seed))
+
+
+#: The TIAGo tasks (:class:`~taskexp.envs.tiago.vec.TiagoVecEnv` copies of their :attr:`EnvSpec.entry_point`).
+TIAGO_TASKS = ("tiago-reach", "tiago-shelf")
+
+
+def tiago_copies(env: str, seeds: Sequence[int]) -> VecEnv:
+    """A :class:`~taskexp.envs.tiago.vec.TiagoVecEnv` of the TIAGo task ``env`` with one copy per
+    seed, copy ``i`` reset once with ``seeds[i]`` (then the trial restarts, or the shelf draws
+    its next episode, at every reset)."""
     from taskexp.envs.tiago.vec import tiago_vec_env
 
-    first = seed if episode_seed is None else episode_seed
-    return tiago_vec_env(TiagoShelfEnv, [first + i for i in range(num_envs)], get_env_spec("tiago-shelf").horizon)
+    spec = get_env_spec(env)
+    module, _, name = spec.entry_point.partition(":")
+    return tiago_vec_env(getattr(importlib.import_module(module), name), seeds, spec.horizon)
 
 
 def _seeded_factory(gym_id: str, seed: int):

@@ -2,7 +2,7 @@
 
 * :mod:`taskexp.trainers.sb3`: one Stable-Baselines3 PPO per run, the reference.
 * :mod:`taskexp.trainers.batched`: a group of runs (seeds) as one network with a leading
-  agent axis (:func:`~taskexp.trainers.batched.train_group`); planar reaching.
+  agent axis (:func:`~taskexp.trainers.batched.train_group`); planar and TIAGo reaching, the shelf.
 
 Every trainer returns the same result rows per run (``(kind, data)`` pairs, stored by the
 coordinating process):
@@ -30,7 +30,7 @@ EVAL_SEED_OFFSET = 1_000_003
 
 #: Environments the batched trainer runs: those with a multi-trial vector environment
 #: (:data:`taskexp.trainers.batched.GROUP_ENVS`; kept here so configuration needs no torch).
-BATCHED_ENVS = ("planar-reach",)
+BATCHED_ENVS = ("planar-reach", "tiago-reach", "tiago-shelf")
 
 
 def curve_row(points: list[dict], **extra) -> dict:

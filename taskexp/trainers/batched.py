@@ -67,8 +67,19 @@ from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 if TYPE_CHECKING:  # pragma: no cover
     from taskexp.taas.policy import ObservationKind
 
-#: Most agents per group: throughput saturates one core at about S = 25 (docs/batched.md).
+#: Most agents per group unless :data:`GROUP_SIZES` says otherwise: planar throughput saturates one
+#: core at about S = 25 (docs/batched.md).
 GROUP_SIZE = 25
+
+#: Most agents per group by environment (docs/batched.md). A TIAGo copy is a PyBullet world of
+#: ~29 MiB (:data:`PYBULLET_WORLD_MIB`); an agent holds its E training copies (reach 10, shelf 20)
+#: and, for the shelf, 10 evaluation copies: about 0.29 / 0.86 GiB per agent, so a group stays
+#: within ~3.5 GiB (reach 10 agents: 2.8 GiB; shelf 4: 3.4 GiB). Throughput hardly grows beyond
+#: that (the PyBullet steps dominate).
+GROUP_SIZES = {"planar-reach": GROUP_SIZE, "tiago-reach": 10, "tiago-shelf": 4}
+
+#: Resident memory of one PyBullet world (a DIRECT client alone takes 28 MiB; measured, docs/batched.md).
+PYBULLET_WORLD_MIB = 29
 
 #: SB3's PPO defaults our runs use (``vf_coef``; Adam's ``eps`` from ``ActorCriticPolicy``).
 VALUE_COEFFICIENT = 0.5
@@ -103,19 +114,20 @@ def group_key(config: dict) -> str | None:
 
 
 def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
-                max_size: int = GROUP_SIZE) -> list[list[tuple[int, dict]]]:
+                max_size: int | None = None) -> list[list[tuple[int, dict]]]:
     """Split pending jobs ``(job id, stored config)`` into groups the batched trainer runs together.
 
     Jobs of one :func:`group_key` are cut, in their order, into as few groups of at most
-    ``max_size`` as possible, of nearly equal size; when that makes fewer groups than a multiple
-    of ``workers``, the largest groups are split further (while they have more than one job), so
-    all workers stay busy to the end. Jobs the batched trainer does not run come back as groups
-    of one. Groups are returned largest first (longest first: the sweep's tail stays short).
+    ``max_size`` (default: the environment's :data:`GROUP_SIZES`) as possible, of nearly equal
+    size; when that makes fewer groups than a multiple of ``workers``, the largest groups are
+    split further (while they have more than one job), so all workers stay busy to the end. Jobs
+    the batched trainer does not run come back as groups of one. Groups are returned largest
+    first (longest first: the sweep's tail stays short).
 
     :param workers: worker processes that run groups side by side.
-    :param max_size: most jobs per group (:data:`GROUP_SIZE`).
+    :param max_size: most jobs per group, for every environment.
     """
-    if workers < 1 or max_size < 1:
+    if workers < 1 or (max_size is not None and max_size < 1):
         raise TaskexpError(f"plan_groups needs workers >= 1 and max_size >= 1, got {workers}, {max_size}")
     by_key: dict[str, list[tuple[int, dict]]] = {}
     singles: list[list[tuple[int, dict]]] = []
@@ -125,7 +137,7 @@ def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
             singles.append([job])
         else:
             by_key.setdefault(key, []).append(job)
-    counts = {key: math.ceil(len(jobs) / max_size) for key, jobs in by_key.items()}
+    counts = {key: math.ceil(len(jobs) / (max_size or group_size(jobs[0][1]["env"]))) for key, jobs in by_key.items()}
     jobs_total = sum(len(jobs) for jobs in by_key.values())
     target = min(jobs_total, math.ceil(sum(counts.values()) / workers) * workers)
     while sum(counts.values()) < target:
@@ -133,6 +145,11 @@ def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
         counts[key] += 1
     groups = [chunk for key, jobs in by_key.items() for chunk in _even_chunks(jobs, counts[key])]
     return sorted(groups + singles, key=len, reverse=True)
+
+
+def group_size(env: str) -> int:
+    """Most agents per group for ``env`` (:data:`GROUP_SIZES`, else :data:`GROUP_SIZE`)."""
+    return GROUP_SIZES.get(env, GROUP_SIZE)
 
 
 def _even_chunks(items: list, count: int) -> list[list]:
@@ -195,9 +212,10 @@ def agent_generator(seed: int, stream: str) -> torch.Generator:
 # ------------------------------------------------------------------------------------------
 
 
-def _planar_group_env(seeds: Sequence[int], copies: int):
+def _planar_group_env(seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None):
     """``len(seeds) × copies`` planar copies; agent i's copies face the trial of ``seeds[i]``,
-    taken from :func:`~taskexp.agents.environments.make_vec_env` for that seed."""
+    taken from :func:`~taskexp.agents.environments.make_vec_env` for that seed (``episode_seeds``:
+    unused, planar reaching keeps one trial)."""
     from taskexp.agents.environments import make_vec_env
     from taskexp.envs.planar_vec import PlanarReachVecEnv
 
@@ -222,8 +240,20 @@ def _planar_group_env(seeds: Sequence[int], copies: int):
     return env
 
 
-#: Environments with a multi-trial vector environment: ``f(seeds, copies_per_seed)``.
-GROUP_ENVS: dict[str, Callable] = {"planar-reach": _planar_group_env}
+def _tiago_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None):
+    """``len(seeds) × copies`` TIAGo copies in one :class:`~taskexp.envs.tiago.vec.TiagoVecEnv`; agent i's
+    copies are those of ``make_vec_env(env, copies, seeds[i], episode_seeds[i])``
+    (:func:`~taskexp.agents.environments.make_group_vec_env`)."""
+    from taskexp.agents.environments import make_group_vec_env
+
+    return make_group_vec_env(env, seeds, copies, episode_seeds)
+
+
+#: Environments with a multi-trial vector environment: ``f(seeds, copies_per_seed, episode_seeds=None)``,
+#: agent i's copies seeded as ``make_vec_env(env, copies_per_seed, seeds[i], episode_seeds[i])``.
+GROUP_ENVS: dict[str, Callable] = {"planar-reach": _planar_group_env,
+                                   "tiago-reach": partial(_tiago_group_env, "tiago-reach"),
+                                   "tiago-shelf": partial(_tiago_group_env, "tiago-shelf")}
 
 
 def get_group_env(name: str) -> Callable | None:
@@ -273,7 +303,8 @@ class GaussianHead:
         """What the distribution needs from an observation besides μ: nothing."""
         return None
 
-    def distribution(self, features: np.ndarray | None, mean: torch.Tensor) -> torch.distributions.Normal:
+    def distribution(self, features: np.ndarray | None, mean: torch.Tensor,
+                     update: bool = False) -> torch.distributions.Normal:
         return torch.distributions.Normal(mean, self.log_std.exp(), validate_args=False)
 
     def sample(self, distribution: torch.distributions.Normal, noise: torch.Tensor) -> torch.Tensor:
@@ -291,6 +322,36 @@ class GaussianHead:
     def sb3_parameters(self) -> dict[str, torch.Tensor]:
         """SB3 state-dict name → tensor ``(S, ...)`` of this head's parameters."""
         return {"log_std": self.log_std[:, 0, :]}
+
+
+def _lapack_esvd(jacobian: torch.Tensor, singular_floor: float, dtype: torch.dtype | None = None):
+    """:func:`~taskexp.kinematics.jacobian_methods.esvd` (LAPACK) with the results in ``dtype``."""
+    from taskexp.kinematics.jacobian_methods import esvd
+
+    return tuple(x if dtype is None else x.to(dtype) for x in esvd(jacobian, singular_floor))
+
+
+def task_kinematics(robot) -> tuple[Callable, Callable, Callable]:
+    """``(J, rollout eSVD, update eSVD)`` of a robot for TAAS: its Jacobian on float64 torch tensors
+    ``(..., n) → (..., m, n)`` and two eSVDs with the contract of
+    :func:`~taskexp.kinematics.jacobian_methods.esvd` (plus ``dtype`` of the results).
+
+    * planar task space (``m = 2``): the robot's own closed-form Jacobian and the closed-form
+      :func:`~taskexp.kinematics.two_row_svd.two_row_esvd` everywhere;
+    * a URDF chain (TIAGo, ``m = 3``): :class:`~taskexp.kinematics.batch_last.ChainJacobian`, LAPACK for a
+      rollout step's few hundred Jacobians (faster there: the Jacobi eSVD's ~400 kernels cost a fixed
+      ~3 ms) and :func:`~taskexp.kinematics.batch_last.jacobi_esvd` for an update's thousands (2–3× faster
+      than LAPACK there). Both are the same distribution (densities and entropies agree to rounding;
+      tested), so the choice depends only on the phase, never on the group.
+    """
+    from taskexp.kinematics.batch_last import ChainJacobian, jacobi_esvd
+    from taskexp.kinematics.two_row_svd import two_row_esvd
+    from taskexp.robots.urdf import UrdfRobot
+
+    if robot.m == 2:
+        return robot.jacobian, two_row_esvd, two_row_esvd
+    jacobian = ChainJacobian(robot.chain) if isinstance(robot, UrdfRobot) else robot.jacobian
+    return jacobian, _lapack_esvd, jacobi_esvd
 
 
 class TaskSpaceHead:
@@ -311,6 +372,7 @@ class TaskSpaceHead:
             self.null_log_std.requires_grad_()
         self.null_dim = robot.n - min(robot.m, robot.n) if self.null_log_std is not None else 0
         self.noise_dim = robot.m + self.null_dim
+        self.jacobian, self.rollout_esvd, self.update_esvd = task_kinematics(robot)
 
     def parameters(self) -> list[torch.Tensor]:
         return [self.task_log_std] + ([self.null_log_std] if self.null_log_std is not None else [])
@@ -325,19 +387,23 @@ class TaskSpaceHead:
 
     def jacobian_at_mean(self, q: np.ndarray, mean: torch.Tensor) -> torch.Tensor:
         """``J(q + Δt μ)`` in float64, without gradient (as :meth:`TAASPolicy.jacobian_at_mean`;
-        the Jacobian itself evaluated on torch tensors)."""
-        return self.robot.jacobian(torch.from_numpy(self.robot.step(q, mean.detach().double().numpy())))
+        the Jacobian itself evaluated on torch tensors, :func:`task_kinematics`)."""
+        return self.jacobian(torch.from_numpy(self.robot.step(q, mean.detach().double().numpy())))
 
-    def distribution(self, q: np.ndarray | None, mean: torch.Tensor):
-        from taskexp.kinematics.two_row_svd import two_row_esvd
+    def distribution(self, q: np.ndarray | None, mean: torch.Tensor, update: bool = False):
+        """The TAAS distribution around ``mean``.
+
+        :param update: for a PPO update's minibatch (thousands of Jacobians at once) rather than
+            a rollout step; only chooses how the eSVD is computed (:func:`task_kinematics`).
+        """
         from taskexp.taas.distribution import TaskSpaceGaussian
 
         assert q is not None, "TAAS needs the joint angles (features)"
 
         null_std = None if self.null_log_std is None else self.null_log_std.exp()
-        decomposition = partial(two_row_esvd, dtype=mean.dtype)  # float64 arithmetic, results in μ's dtype
+        decomposition = self.update_esvd if update else self.rollout_esvd
         return TaskSpaceGaussian(mean, self.jacobian_at_mean(q, mean), self.task_log_std.exp(), null_std,
-                                 self.power, decomposition=decomposition)
+                                 self.power, decomposition=partial(decomposition, dtype=mean.dtype))
 
     def sample(self, distribution, noise: torch.Tensor) -> torch.Tensor:
         """``u = μ + J_p† σ_v ε_v + V R σ₀ ε₀`` for standard-normal ``ε = (ε_v, ε₀)``."""
@@ -406,7 +472,7 @@ class BatchedPolicy:
         :param features: ``head.features(obs)``.
         """
         mean, values = self.forward(obs)
-        distribution = self.head.distribution(features, mean)
+        distribution = self.head.distribution(features, mean, update=True)
         return (values, self.head.log_prob(distribution, actions),
                 self.head.entropy(distribution) if entropy else None)
 
@@ -597,11 +663,15 @@ class BatchedPPO:
         self.robot = self.env.get_attr("robot")[0]
         self.low, self.high = self.env.action_space.low, self.env.action_space.high
         self.obs_dim = self.env.observation_space.shape[0]
-        self.policy = BatchedPolicy(configs, self.robot, get_env_spec(first.env).observation, self.obs_dim)
+        spec = get_env_spec(first.env)
+        self.policy = BatchedPolicy(configs, self.robot, spec.observation, self.obs_dim)
         self.optimizer = make_optimizer(self.policy.parameters(), self.hp.learning_rate)
         self.noise_streams = [agent_generator(seed, "noise") for seed in self.seeds]
         self.minibatch_streams = [agent_generator(seed, "minibatch") for seed in self.seeds]
-        self.eval_envs: dict[int, Any] = {}  # evaluation environments by copies per agent
+        #: Whether evaluations see episodes of their own (shelf: new goals from the evaluation seeds)
+        #: rather than the run's trial, which the training copies face already.
+        self.own_evaluation_episodes = spec.new_goal_each_episode
+        self.eval_envs: dict[int, Any] = {}  # evaluation environments by copies per agent (own episodes only)
         self.obs = self._tensor(self.env.reset(), self.copies)
         self.episode_starts = torch.ones(self.agents, self.copies)
 
@@ -667,34 +737,65 @@ class BatchedPPO:
         ppo_update(self.policy, self.optimizer, batch, self.hp,
                    lambda: torch.stack([torch.randperm(samples, generator=g) for g in self.minibatch_streams]))
 
+    def evaluation_env(self, copies: int):
+        """The environment of an evaluation with ``copies`` copies per agent (``copies ≤ E``), and its copies per agent.
+
+        As the SB3 trainer's curve and evaluation environments,
+        ``make_vec_env(env, copies, seed, episode_seed=seed + EVAL_SEED_OFFSET)`` per agent. Where a
+        run keeps one trial (reaching), those copies face exactly the trial the training copies face,
+        so the training environment itself serves (its first ``copies`` copies per agent count;
+        :meth:`evaluate` restarts it afterwards, which puts every copy back where the rollout left it:
+        at the start of its trial). Where every episode draws a new goal (shelf), the copies are
+        built once per copy count and continue their episode streams from one evaluation to the
+        next, as the SB3 trainer's curve environment does; :meth:`restart_evaluations` discards them.
+        """
+        if not self.own_evaluation_episodes:
+            return self.env, self.copies
+        if copies not in self.eval_envs:
+            self.eval_envs[copies] = self._make_env(self.seeds, copies,
+                                                    [seed + EVAL_SEED_OFFSET for seed in self.seeds])
+        return self.eval_envs[copies], copies
+
+    def restart_evaluations(self) -> None:
+        """Close the evaluation environments: the next evaluation gets fresh copies (as the SB3 trainer
+        builds its final evaluation environment after training; a PyBullet copy holds ~29 MiB)."""
+        for env in self.eval_envs.values():
+            env.close()
+        self.eval_envs.clear()
+
     @torch.no_grad()
     def evaluate(self, episodes: int, deterministic: bool, seeds: Sequence[int]) -> list[Evaluation]:
         """Every agent's :func:`taskexp.agents.evaluation.evaluate_policy`, all at once.
 
-        ``min(episodes, E)`` copies per agent facing its trial run ``ceil(episodes / copies)``
+        ``min(episodes, E)`` copies per agent (:meth:`evaluation_env`) run ``ceil(episodes / copies)``
         rounds of one horizon; stochastic actions are drawn from the agent's stream
         ``seeds[s]``. Metrics as there (extra copies of the last round count for the action norm only).
         """
         copies = min(episodes, self.copies)
-        if copies not in self.eval_envs:
-            self.eval_envs[copies] = self._make_env(self.seeds, copies)
-        env = self.eval_envs[copies]
+        env, env_copies = self.evaluation_env(copies)
+        if env is self.env and not bool(self.episode_starts.all()):
+            raise TaskexpError("an evaluation on the training copies needs them at the start of their episodes")
         streams = [torch.Generator().manual_seed(seed) for seed in seeds]
         rounds = -(-episodes // copies)
         returns = np.zeros((rounds, self.agents, copies))
         discounted = np.zeros((rounds, self.agents, copies))
         squared_norms = np.zeros((self.agents, copies))
+        sent = np.zeros((self.agents, env_copies, self.robot.n), dtype=np.float32)  # other copies stand still
         for round_ in range(rounds):
-            obs = self._tensor(env.reset(), copies)
+            obs = self._tensor(env.reset(), env_copies)[:, :copies]
             noise = None if deterministic else self._noise(streams, copies)
             for t in range(self.horizon):
                 mean = self.policy.policy_net(obs)
                 actions = self._clip(mean if noise is None else self._sample(obs, mean, noise[t])[0])
-                next_obs, rewards, _, _ = env.step(actions)
-                obs = self._tensor(next_obs, copies)
-                returns[round_] += rewards.reshape(self.agents, copies)
-                discounted[round_] += self.gamma**t * rewards.reshape(self.agents, copies)
+                sent[:, :copies] = actions.reshape(self.agents, copies, -1)
+                next_obs, rewards, _, _ = env.step(sent.reshape(-1, self.robot.n))
+                obs = self._tensor(next_obs, env_copies)[:, :copies]
+                rewards = rewards.reshape(self.agents, env_copies)[:, :copies]
+                returns[round_] += rewards
+                discounted[round_] += self.gamma**t * rewards
                 squared_norms += np.sum(actions.astype(float) ** 2, axis=-1).reshape(self.agents, copies)
+        if env is self.env:  # back to where the rollout left the training copies
+            self.obs = self._tensor(env.reset(), self.copies)
         returns = returns.transpose(1, 0, 2).reshape(self.agents, -1)[:, :episodes]
         discounted = discounted.transpose(1, 0, 2).reshape(self.agents, -1)[:, :episodes]
         rms = np.sqrt(squared_norms.mean(-1) / (rounds * self.horizon))
@@ -704,8 +805,8 @@ class BatchedPPO:
                 for s in range(self.agents)]
 
     def close(self) -> None:
-        for env in (self.env, *self.eval_envs.values()):
-            env.close()
+        self.restart_evaluations()
+        self.env.close()
 
 
 def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None) -> list[ResultRows]:
@@ -751,6 +852,7 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
     wall = time.perf_counter() - started
     steps = updates * steps_per_update
     seeds = [config.seed + EVAL_SEED_OFFSET for config in configs]
+    group.restart_evaluations()
     evaluations = [group.evaluate(first.eval_episodes, deterministic, seeds) for deterministic in (False, True)]
     group.close()
     return [[("eval", evaluations[0][s].to_dict()), ("eval", evaluations[1][s].to_dict()),
