@@ -20,14 +20,19 @@ a ``DummyVecEnv`` of 10 copies (``n_steps = 300``, minibatch 300), timed before 
 TIAGo runs (their mean is the reference); (b) is our PPO and TAAS (NSR 50 %, p = 0, σ = 1)
 training on ``tiago-reach`` and ``tiago-shelf`` exactly as ``taskexp train`` builds them
 (``make_vec_env``, ``policy_and_kwargs``, the task's hyperparameters, Tables A.10 and A.12), for
-``--updates`` updates after one warm-up update, without evaluation. The figure of merit is
-(b)/(a). The script only uses APIs that the starting commit has too, so the same file measures an
-older checkout (``PYTHONPATH=<old tree> python benchmarks/bench_training.py --section tiago``).
-Targets: reach ≥ 4× and shelf ≥ 2× the ratios of the starting commit (0.14 and 0.24 there).
+``--updates`` updates after one warm-up update, without evaluation, once with the SB3 trainer
+and once with the batched trainer (:class:`~taskexp.trainers.batched.BatchedPPO`, a group of
+``--group`` agents, default the sweep's cap for the task, ``GROUP_SIZES``: all agents of the
+group count; the resident memory the group's environments and tensors added is printed too).
+The figure of merit is (b)/(a), per wall-clock second and per CPU second of the process (the
+rate other processes disturb least). The SB3 part only uses APIs that the starting commit has
+too, so the same file measures an older checkout (``PYTHONPATH=<old tree> python
+benchmarks/bench_training.py --section tiago``; checkouts without a batched TIAGo trainer skip
+that part). Targets: reach ≥ 4× and shelf ≥ 2× the ratios of the starting commit.
 
 Run::
 
-    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago] [--steps 60000] [--updates 3]
+    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago] [--steps 60000] [--updates 3] [--group S]
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import subprocess
 import time
 from pathlib import Path
 
@@ -148,24 +154,74 @@ def tiago_model(env: str, method: str) -> tuple[PPO, int]:
     return model, config.horizon * hp.episodes_per_update
 
 
-def tiago_section(updates: int, reference_steps: int) -> None:
-    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+def batched_group(env: str, method: str, size: int | None):
+    """A batched-trainer group for ``env`` and ``method`` (seeds 0…S−1, Std 1, NSR 50 %), or ``None``
+    where this checkout's batched trainer does not run the task."""
+    try:
+        from taskexp.trainers.batched import GROUP_ENVS, BatchedPPO, group_size, tune_malloc
+    except ImportError:
+        return None
+    if env not in GROUP_ENVS:
+        return None
+    from taskexp.agents.config import RunConfig
+
+    tune_malloc()  # as train_group
+    options = dict(nsr=50.0, power=0.0) if method == "taas" else {}
+    return BatchedPPO([RunConfig(env=env, method=method, std=1.0, seed=seed, steps=1, trainer="batched", **options)
+                       for seed in range(size or group_size(env))])
+
+
+def timed_group(group, updates: int) -> tuple[float, float]:
+    """``(steps per wall-clock second, steps per CPU second)`` of ``updates`` rollouts and updates of
+    every agent of ``group``, after one untimed warm-up update."""
+    group.train(group.collect_rollout())
+    wall, cpu = time.perf_counter(), time.process_time()
+    for _ in range(updates):
+        group.train(group.collect_rollout())
+    steps = updates * group.agents * group.copies * group.horizon
+    return steps / (time.perf_counter() - wall), steps / (time.process_time() - cpu)
+
+
+def resident_mib() -> float:
+    """Resident memory of this process in MiB (Linux ``/proc/self/statm``)."""
+    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def uptime() -> str:
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "load average " + " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def tiago_section(updates: int, reference_steps: int, group: int | None) -> None:
+    print(f"uptime before: {uptime()}")
     reference = [timed_learn(stock_model(EPISODES), reference_steps, HORIZON * EPISODES)]
-    rates = {}
+    rates, memory = {}, {}
     for env in ("tiago-reach", "tiago-shelf"):
         for method in ("ppo", "taas"):
             model, rollout = tiago_model(env, method)
-            rates[env, method] = timed_learn(model, updates * rollout, warmup=rollout)
+            rates[env, method, "sb3"] = timed_learn(model, updates * rollout, warmup=rollout)
             model.env.close()
+            before = resident_mib()
+            batched = batched_group(env, method, group)
+            if batched is not None:
+                memory[env, method] = (batched.agents, resident_mib() - before)
+                rates[env, method, f"batched S={batched.agents}"] = timed_group(batched, updates)
+                batched.close()
     reference.append(timed_learn(stock_model(EPISODES), reference_steps, HORIZON * EPISODES))
-    print(f"load average after:  {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    print(f"uptime after:  {uptime()}")
     stock = np.mean(reference, axis=0)  # (wall, cpu)
     print("(a) stock SB3 PPO, planar, DummyVecEnv of 10 copies, minibatch 300: "
           + ", ".join(f"{wall:,.0f} steps/s ({cpu:,.0f} per CPU s)" for wall, cpu in reference)
           + f"; mean {stock[0]:,.0f} ({stock[1]:,.0f} per CPU s)")
-    print(f"{'(b) ours':<24} {'steps/s':>9} {'(b)/(a)':>8} {'per CPU s':>10} {'(b)/(a)':>8}")
-    for (env, method), (wall, cpu) in rates.items():
-        print(f"    {env + ' ' + method:<20} {wall:9,.0f} {wall / stock[0]:8.3f} {cpu:10,.0f} {cpu / stock[1]:8.3f}")
+    print(f"{'(b) ours':<36} {'steps/s':>9} {'(b)/(a)':>8} {'per CPU s':>10} {'(b)/(a)':>8}")
+    for (env, method, trainer), (wall, cpu) in rates.items():
+        print(f"    {env + ' ' + method + ', ' + trainer:<32} {wall:9,.0f} {wall / stock[0]:8.3f} {cpu:10,.0f} "
+              f"{cpu / stock[1]:8.3f}")
+    for (env, method), (agents, mib) in memory.items():
+        print(f"memory of a batched group, {env} {method}: {mib:,.0f} MiB for {agents} agents "
+              f"({mib / agents:,.0f} MiB per agent; training copies only, no evaluation copies)")
 
 
 def main() -> None:
@@ -173,13 +229,15 @@ def main() -> None:
     parser.add_argument("--section", choices=("planar", "tiago"), default="planar")
     parser.add_argument("--steps", type=int, default=60_000, help="timed training steps per planar agent")
     parser.add_argument("--updates", type=int, default=3, help="timed updates per TIAGo agent (after one warm-up)")
+    parser.add_argument("--group", type=int, default=None,
+                        help="agents per batched TIAGo group (default: the sweep's cap for the task)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
     if args.section == "planar":
         planar_section(args.steps)
     else:
-        tiago_section(args.updates, reference_steps=30_000)
+        tiago_section(args.updates, reference_steps=30_000, group=args.group)
 
 
 if __name__ == "__main__":

@@ -90,33 +90,39 @@ class ChainJacobian:
 def _symmetric_jacobi(gram: dict[tuple[int, int], torch.Tensor], m: int) -> list[torch.Tensor]:
     """Eigenvectors of symmetric ``m × m`` matrices by cyclic Jacobi rotations (Golub & Van Loan §8.5).
 
+    Rotation ``(p, q)`` zeroes ``a_pq`` with the angle ``φ = ½ atan(2 a_pq / (a_qq − a_pp))``
+    (``|φ| ≤ π/4``, the stable choice); sweeps repeat until the off-diagonal part is below
+    double precision relative to the diagonal (3 × 3: four sweeps from the start, checked from the third).
+
     :param gram: the upper triangle, ``(a, b) → (B,)`` for ``a ≤ b``; diagonalised in place
         (the eigenvalues end on its diagonal).
     :return: the eigenvectors, ``m`` tensors ``(m, B)`` (columns of ``U``).
     """
-    batch = gram[0, 0].shape[0]
-    columns = [torch.zeros(m, batch, dtype=gram[0, 0].dtype) for _ in range(m)]
+    batch, dtype = gram[0, 0].shape[0], gram[0, 0].dtype
+    columns = [torch.zeros(m, batch, dtype=dtype) for _ in range(m)]
     for j in range(m):
         columns[j][j] = 1.0
-    eps2 = torch.finfo(gram[0, 0].dtype).eps ** 2
-    for _ in range(MAX_SWEEPS):
+    zero = torch.zeros(batch, dtype=dtype)
+    eps2 = torch.finfo(dtype).eps ** 2
+    for sweep in range(MAX_SWEEPS):
         for p in range(m):
             for q in range(p + 1, m):
                 a_pq = gram[p, q]
-                d = gram[q, q] - gram[p, p]
-                # t = tan of the rotation angle that zeroes a_pq (the smaller root; 0/0 → 0 where a_pq = 0).
-                t = torch.nan_to_num(2 * a_pq / (d + torch.copysign(torch.hypot(d, 2 * a_pq), d)), nan=0.0)
-                c = torch.rsqrt(1 + t * t)
-                s = t * c
-                gram[p, p], gram[q, q], gram[p, q] = gram[p, p] - t * a_pq, gram[q, q] + t * a_pq, torch.zeros_like(a_pq)
+                angle = 0.5 * torch.nan_to_num(torch.atan(2 * a_pq / (gram[q, q] - gram[p, p])), nan=0.0)
+                c, s = torch.cos(angle), torch.sin(angle)
+                shift = s / c * a_pq  # t·a_pq with t = tan φ
+                gram[p, p], gram[q, q], gram[p, q] = gram[p, p] - shift, gram[q, q] + shift, zero
                 for r in range(m):
                     if r not in (p, q):
                         rp, rq = (min(r, p), max(r, p)), (min(r, q), max(r, q))
-                        gram[rp], gram[rq] = c * gram[rp] - s * gram[rq], s * gram[rp] + c * gram[rq]
-                columns[p], columns[q] = c * columns[p] - s * columns[q], s * columns[p] + c * columns[q]
-        off = sum(gram[a, b] ** 2 for a in range(m) for b in range(a + 1, m))
-        if bool((off <= eps2 * sum(gram[a, a] ** 2 for a in range(m))).all()):
-            break
+                        gram[rp], gram[rq] = torch.addcmul(c * gram[rp], s, gram[rq], value=-1), \
+                            torch.addcmul(c * gram[rq], s, gram[rp])
+                columns[p], columns[q] = torch.addcmul(c * columns[p], s, columns[q], value=-1), \
+                    torch.addcmul(c * columns[q], s, columns[p])
+        if sweep >= 2:
+            off = torch.stack([zero, *(gram[a, b] ** 2 for a in range(m) for b in range(a + 1, m))]).sum(0)
+            if bool((off <= eps2 * torch.stack([gram[a, a] ** 2 for a in range(m)]).sum(0)).all()):
+                break
     return columns
 
 

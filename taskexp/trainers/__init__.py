@@ -20,7 +20,7 @@ coordinating process):
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 ProgressFn = Callable[[int], None]
 ResultRows = list[tuple[str, dict]]
