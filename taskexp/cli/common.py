@@ -20,7 +20,8 @@ BiasInitOption = typer.Option(None, "--bias-init", help="TSB: initial bias distr
                                                         "wide; default well-informed).", show_default=False)
 TrainerOption = typer.Option(None, help="sb3 (one Stable-Baselines3 PPO per run, the reference) or batched (all "
                                         "seeds of a group in one network); default: batched where it runs the "
-                                        "environment (planar-reach) and the method (ppo, taas), else sb3.",
+                                        "environment (planar-reach, tiago-reach, tiago-shelf) and the method (ppo, "
+                                        "taas), else sb3.",
                              show_default=False)
 
 

@@ -4,23 +4,28 @@ A planar run costs little arithmetic (a 64-unit network on a 4-joint arm); what 
 per-operation overhead of Python and torch, which one-run-per-process pays once per seed.
 Here every tensor carries a leading axis of S agents (PureJaxRL's many-seeds idea; the layout
 follows CleanRL's ``ppo_continuous_action.py``), so the overhead is paid once for the group.
+Environments: planar reaching and both TIAGo tasks (:data:`GROUP_ENVS`; issue 9), whatever the
+task's observation (``sincos`` or ``angles``, with the goal where the task observes it) and
+hyperparameters (network widths, episodes per update, minibatch size, entropy coefficient).
 
 **Algorithm** (PPO, Schulman et al. 2017, with exactly the semantics of our Stable-Baselines3
-runs, :mod:`taskexp.trainers.sb3`; thesis Table A.8). Per update:
+runs, :mod:`taskexp.trainers.sb3`; thesis Tables A.8, A.10, A.12). Per update:
 
-1. *Rollout*: the S × E copies of one natively vectorised planar environment step in
-   lock-step for one horizon T (E = ``episodes_per_update``): agent s acts in its E copies,
-   which all face agent s's trial, exactly as :func:`taskexp.agents.environments.make_vec_env`
-   builds them for one seed. Actions ``u ~ π_θs(·|o)`` are sent clipped to the action box;
+1. *Rollout*: the S × E copies of one natively vectorised environment step in lock-step for
+   one horizon T (E = ``episodes_per_update``): agent s acts in its E copies, which are exactly
+   the copies :func:`taskexp.agents.environments.make_vec_env` builds for agent s's seed (the
+   run's trial in reaching; in the shelf copy i seeded ``seed + i``, a new goal every episode).
+   Actions ``u ~ π_θs(·|o)`` are sent clipped to the action box;
    their (unclipped) log-probabilities and the values ``V(o)`` are stored.
    *Time-limit bootstrapping*: a truncated step's reward gets ``+ γ V(o_terminal)`` (SB3).
 2. *GAE* (:func:`returns_and_advantages`): SB3's ``RolloutBuffer.compute_returns_and_advantage``
    on ``(T, S, E)`` arrays.
 3. *Update* (:func:`ppo_update`): ``n_epochs`` passes over shuffled minibatches of
    ``batch_size`` samples; the loss of agent s is SB3's ``L = L_clip + c_ent·L_ent + c_vf·L_vf``
-   with advantages normalised over agent s's minibatch, its gradient clipped to norm
-   ``max_grad_norm`` over agent s's parameters, then one Adam step (SB3's ``eps = 1e-5``).
-   Summing the S losses before ``backward`` gives every agent exactly its own gradient.
+   with advantages normalised over agent s's minibatch (and the entropy averaged over it), its
+   gradient clipped to norm ``max_grad_norm`` over agent s's parameters, then one Adam step
+   (SB3's ``eps = 1e-5``). Summing the S losses before ``backward`` gives every agent exactly its
+   own gradient.
 
 **Per agent**, as with one SB3 run per seed: the parameters (networks of Table A.8, weights and
 biases uniform in ±``init_uniform``, action-net bias 0, log-std parameterisation), the trial,
@@ -29,18 +34,21 @@ seed), the advantage normalisation, the gradient clipping and the evaluation str
 (seed + :data:`~taskexp.trainers.EVAL_SEED_OFFSET`, plus the step count for curve points).
 Shared: the environment object, the tensors and one Adam over the stacked parameters (Adam is
 element-wise, so it is one Adam per agent). A seed's result therefore does not depend on which
-seeds share its group (tested).
+seeds share its group (tested). Evaluations (:meth:`BatchedPPO.evaluation_env`): where a run
+keeps one trial (reaching) on the training copies themselves, restarted afterwards; where goals
+change every episode (shelf) on copies of their own, seeded as the SB3 trainer's.
 
 **Methods**: ``ppo`` (SB3's diagonal Gaussian, ``torch.distributions.Normal``) and ``taas``
 (:class:`~taskexp.taas.distribution.TaskSpaceGaussian`, Jacobian at ``q + Δt·μ`` without
-gradient, as :meth:`TAASPolicy.jacobian_at_mean`; eSVD in closed form,
-:func:`~taskexp.kinematics.two_row_svd.two_row_esvd`, the same distribution as LAPACK's).
+gradient, as :meth:`TAASPolicy.jacobian_at_mean`; the kinematics and eSVD of
+:func:`task_kinematics`: closed forms for the planar arm; for TIAGo a batch-last chain Jacobian,
+LAPACK in rollouts and a Jacobi eSVD in updates; all the same distribution as LAPACK's).
 
 **Groups** (:func:`plan_groups`): runs share a group when everything but seed, Std and NSR is
 equal and their parameters have the same shapes: TAAS runs at 100 % NSR (no null-space
 standard deviation) form groups of their own. Std and NSR only set each agent's initial log
-standard deviations. Group size: at most :data:`GROUP_SIZE` = 25 agents; one core saturates
-at about that size (``docs/batched.md``).
+standard deviations. Group size: at most :data:`GROUP_SIZES` agents (planar 25: one core
+saturates at about that size; TIAGo: capped by the PyBullet worlds' memory, ``docs/batched.md``).
 """
 
 from __future__ import annotations
