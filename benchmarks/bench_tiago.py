@@ -220,13 +220,13 @@ def policy_actions(env, episodes: int, steps: int, seed: int = 1) -> np.ndarray:
 def rollout(env, seed: int, actions: np.ndarray) -> dict[str, np.ndarray]:
     """End-effector path, joint angles, contact flags and one-step tracking errors of one episode."""
     env.reset(seed=seed)
-    q = env.sim.joint_positions()
+    q = env.sim.joint_angles()
     ee, contact, tracking, penetration = [], [], [], []
     lower, upper, dt = env.robot.joint_limits.lower, env.robot.joint_limits.upper, env.robot.control_dt
     for action in actions:
         free_before = not env.sim.robot_contacts(0.03)
         info = env.step(action)[4]
-        q_next = env.sim.joint_positions()
+        q_next = env.sim.joint_angles()
         contacts = env.sim.robot_contacts(0.005)
         ee.append(info["ee_position"])
         contact.append(bool(contacts))
@@ -253,7 +253,7 @@ def deviation(first: list[dict], second: list[dict]) -> tuple[float, float, floa
 
 def cartesian_command(env, velocity) -> np.ndarray:
     """Joint velocities moving the end-effector at ``velocity`` (pseudo-inverse), within the action limits."""
-    command = np.linalg.pinv(env.robot.jacobian(env.sim.joint_positions())) @ np.asarray(velocity, dtype=float)
+    command = np.linalg.pinv(env.robot.jacobian(env.sim.joint_angles())) @ np.asarray(velocity, dtype=float)
     return command / max(1.0, float(np.max(np.abs(command) / env.robot.action_limits)))
 
 

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from taskexp.errors import TaskexpError
-from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy
+from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy_of_covariance, histogram_entropy
 from taskexp.exploration.measure import EntropySpec, measure, measure_local
 from taskexp.exploration.noise import JointSpaceNoise, TaskSpaceNoise, nsr_standard_deviations
 from taskexp.robots import load
@@ -61,15 +61,15 @@ def sample_covariance_tolerance(covariance, count):
 def test_gaussian_entropy_matches_scipy(d):
     rng = np.random.default_rng(d)
     covariances = np.stack([random_spd(d, rng) for _ in range(4)])
-    got = gaussian_entropy(covariances)
+    got = gaussian_entropy_of_covariance(covariances)
     assert got.shape == (4,)
     for value, cov in zip(got, covariances, strict=True):
         assert value == pytest.approx(scipy.stats.multivariate_normal(np.zeros(d), cov).entropy(), abs=1e-10)
 
 
 def test_gaussian_entropy_of_a_singular_covariance_is_minus_infinity():
-    assert gaussian_entropy(np.diag([1.0, 0.0])) == -np.inf
-    assert gaussian_entropy(np.eye(2)) == pytest.approx(math.log(2 * math.pi * math.e))
+    assert gaussian_entropy_of_covariance(np.diag([1.0, 0.0])) == -np.inf
+    assert gaussian_entropy_of_covariance(np.eye(2)) == pytest.approx(math.log(2 * math.pi * math.e))
 
 
 @pytest.mark.parametrize("d", [2, 3])
@@ -81,7 +81,7 @@ def test_fitted_gaussian_entropy_converges(d):
     samples = rng.multivariate_normal(np.full(d, 3.0), cov, size=(2, count))  # batch of 2, non-zero mean
     got = fitted_gaussian_entropy(samples)
     assert got.shape == (2,)
-    np.testing.assert_allclose(got, gaussian_entropy(cov), atol=Z * math.sqrt(d / (2 * count)))
+    np.testing.assert_allclose(got, gaussian_entropy_of_covariance(cov), atol=Z * math.sqrt(d / (2 * count)))
 
 
 def test_fitted_gaussian_entropy_is_affine_equivariant():
@@ -252,7 +252,7 @@ def test_property_linearised_entropy_is_maximal_at_power_zero(jacobian, norm):
     m, n = jacobian.shape
 
     def entropy(noise):
-        return float(gaussian_entropy(jacobian @ noise.covariance(jacobian) @ jacobian.T))
+        return float(gaussian_entropy_of_covariance(jacobian @ noise.covariance(jacobian) @ jacobian.T))
 
     grid = np.round(np.linspace(-2, 2, 17), 12)
     values = np.array([entropy(TaskSpaceNoise.for_mean_squared_norm(jacobian, p, norm)) for p in grid])
@@ -272,7 +272,7 @@ def test_power_minus_one_and_one_are_symmetric_for_planar_tasks():
 
     def entropy(p):
         noise = TaskSpaceNoise.for_mean_squared_norm(jacobian, p, 0.5)
-        return float(gaussian_entropy(jacobian @ noise.covariance(jacobian) @ jacobian.T))
+        return float(gaussian_entropy_of_covariance(jacobian @ noise.covariance(jacobian) @ jacobian.T))
 
     for p in (0.5, 1.0, 2.0):
         assert entropy(p) == pytest.approx(entropy(-p), abs=1e-9)

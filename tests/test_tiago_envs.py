@@ -75,7 +75,7 @@ def inverse_kinematics(env: TiagoEnv, target, seed: int = 0, starts: int = 128, 
 
 def cartesian_velocity_command(env: TiagoEnv, velocity) -> np.ndarray:
     """Joint velocities moving the end-effector at ``velocity`` (pseudo-inverse), within the limits."""
-    q = env.sim.joint_positions()
+    q = env.sim.joint_angles()
     command = np.linalg.pinv(env.robot.jacobian(q)) @ np.asarray(velocity, dtype=float)
     return command / max(1.0, float(np.max(np.abs(command) / env.robot.action_limits)))
 
@@ -153,7 +153,7 @@ def test_joint_limits_are_never_exceeded(reach, sign):
     for t in range(120):  # 4.8 s at full speed: enough to reach every limit not blocked by a collision
         command = sign * 10.0 * reach.robot.action_limits  # far beyond the action limits, clipped
         obs = reach.step(command if t % 40 < 30 else -0.3 * command)[0]
-        q = reach.sim.joint_positions()
+        q = reach.sim.joint_angles()
         assert np.all(obs >= low) and np.all(obs <= high)
         assert np.all(q >= reach.robot.joint_limits.lower) and np.all(q <= reach.robot.joint_limits.upper)
         at_limit |= (q == reach.robot.joint_limits.lower) | (q == reach.robot.joint_limits.upper)
@@ -168,9 +168,9 @@ def test_a_command_that_would_leave_the_range_stops_at_the_limit(reach):
     command = np.zeros(7)
     command[3] = reach.robot.action_limits[3]  # would move 47 mrad in one step
     reach.step(command)  # clipped to reach the limit within the step: there up to the tracking error
-    assert 0.0 <= upper - reach.sim.joint_positions()[3] <= 1e-5
+    assert 0.0 <= upper - reach.sim.joint_angles()[3] <= 1e-5
     q = reach.step(command)[0]  # pressing on: the joint stays on the limit and stops
-    assert q[3] == np.float32(upper) and upper - reach.sim.joint_positions()[3] <= 1e-8
+    assert q[3] == np.float32(upper) and upper - reach.sim.joint_angles()[3] <= 1e-8
     assert abs(reach.sim.joint_velocities()[3]) < 1e-6
     reach.reset(seed=0)
 
@@ -186,12 +186,12 @@ def test_velocity_commands_are_tracked_in_free_space(kind, reach, shelf):
     checked = 0
     for start in ({"q0": FREE_CONFIGURATION}, {}, {}, {}):
         env.reset(seed=checked, options=start)
-        q = env.sim.joint_positions()
+        q = env.sim.joint_angles()
         for _ in range(25):
             command = rng.uniform(-1, 1, 7) * env.robot.action_limits
             free = not env.sim.robot_contacts(0.03)
             env.step(command)
-            q_next = env.sim.joint_positions()
+            q_next = env.sim.joint_angles()
             if free and not env.sim.robot_contacts(0.03) and np.all((q + dt * command > lower) & (q + dt * command < upper)):
                 np.testing.assert_allclose(q_next - q, dt * command, rtol=0, atol=TRACKING_TOLERANCE)
                 np.testing.assert_allclose(env.sim.joint_velocities(), command, rtol=0, atol=1e-2)

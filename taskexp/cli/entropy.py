@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict
 
 import typer
@@ -12,7 +13,6 @@ from taskexp.cli.ranges import parse_values
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
-
 
 
 @app.callback(invoke_without_command=True)
@@ -63,9 +63,9 @@ def entropy(
 
     Every row is stored in the results database; identical measurements are reused.
     """
+    from taskexp import validation as check
     from taskexp.envs import get_env_spec
-    from taskexp.errors import ConfigError
-    from taskexp.exploration.measure import robot_for_env
+    from taskexp.exploration.measure import MAX_NORM, robot_for_env
     from taskexp.exploration.noise import NORM_SCALINGS
     from taskexp.jobs.entropy import nsr_specs, power_specs, run_entropy
     from taskexp.reporting.entropy_table import entropy_frame
@@ -77,22 +77,20 @@ def entropy(
         raise TaskexpError("give either --power or --nsr, not both")
     if norm_scaling not in NORM_SCALINGS:
         raise TaskexpError(f"--norm-scaling must be one of {', '.join(NORM_SCALINGS)}, got {norm_scaling!r}")
-    if not (std > 0 and std < float("inf")):
-        raise TaskexpError(f"--std must be a finite positive number, got {std:g}")
+    check.number("step", step, positive=True)
+    robot = robot_for_env(env)
+    check.number("std", std, high=math.sqrt(MAX_NORM / robot.n), positive=True)  # E‖u‖² = n·σ_old² ≤ MAX_NORM
     if samples is None:
         samples = 100 if scope == "local" else 3
-    global_args = (env_spec.horizon if horizon is None else horizon, bins) if scope == "global" else (None, None)
-    robot = robot_for_env(env)
-    try:
-        if nsr is not None:
-            norms = parse_values(norm, step) if norm else [robot.n * std**2]
-            specs = nsr_specs(env, parse_values(nsr, step), norms, scope, configs, samples, seed, *global_args)
-        else:
-            norms = parse_values(norm, step) if norm else [0.5]
-            specs = power_specs(env, parse_values(power or "-1..2", step), norms, scope, configs, samples, seed,
-                                *global_args, norm_scaling=norm_scaling)
-    except ConfigError as exc:  # rejected before a database is created or a progress bar drawn
-        raise TaskexpError(exc.for_flag()) from None
+    rollout = {"horizon": env_spec.horizon if horizon is None else horizon, "bins": bins} if scope == "global" else {}
+    # (an option given as "" is an empty list, an error, never the default)
+    if nsr is not None:
+        norms = [robot.n * std**2] if norm is None else parse_values(norm, step)
+        specs = nsr_specs(env, parse_values(nsr, step), norms, scope, configs, samples, seed, **rollout)
+    else:
+        norms = [0.5] if norm is None else parse_values(norm, step)
+        specs = power_specs(env, parse_values("-1..2" if power is None else power, step), norms, scope, configs,
+                            samples, seed, **rollout, norm_scaling=norm_scaling)
     database = Database(db)
 
     from rich.progress import Progress

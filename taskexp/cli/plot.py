@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import typer
 
+from taskexp import validation as check
 from taskexp.cli.common import DbOption, EnvOption
 from taskexp.errors import TaskexpError
 
@@ -44,6 +45,8 @@ def entropy(
     """Local entropy against the Jacobian power p (thesis Fig. 4.6)."""
     from taskexp.reporting.plots import plot_entropy_vs_power
 
+    out = check.output_file("out", out)
+    check.number("norm", norm, positive=True)
     norm_scaling = _norm_scaling(norm_scaling)
     plot_entropy_vs_power(_records(db, env, norm_scaling), out, norm, norm_scaling=norm_scaling,
                           title=f"{env}: local entropy vs. power (E‖u‖² = {norm:g}, {norm_scaling} scaling)")
@@ -60,6 +63,7 @@ def norm_curve(
     """Local entropy against the RMS action norm, one line per method (thesis Fig. 4.5)."""
     from taskexp.reporting.plots import plot_entropy_vs_norm
 
+    out = check.output_file("out", out)
     norm_scaling = _norm_scaling(norm_scaling)
     plot_entropy_vs_norm(_records(db, env, norm_scaling), out, norm_scaling=norm_scaling,
                          title=f"{env}: local entropy vs. action norm ({norm_scaling} scaling)")
@@ -75,6 +79,7 @@ def nsr_curve(
     """Local and global entropy against Null Space Reduction (thesis Fig. 4.8)."""
     from taskexp.reporting.plots import plot_entropy_vs_nsr
 
+    out = check.output_file("out", out)
     plot_entropy_vs_nsr(_records(db, env), out, title=f"{env}: entropy vs. NSR")
     typer.echo(f"wrote {out}")
 
@@ -112,6 +117,7 @@ def curves(
     from taskexp.reporting.runs import CURVE_KINDS, load_selection, selection_curves
     from taskexp.storage import Database
 
+    out = check.output_file("out", out)
     if metric not in CURVE_METRICS:
         raise TaskexpError(f"--metric must be one of {', '.join(CURVE_METRICS)}, got {metric!r}")
     if curve not in CURVE_KINDS:
@@ -152,11 +158,12 @@ def _filtered(selection, std: str | None, nsr: str | None, method: str | None, b
     from taskexp.methods.bias_init import check_bias_init
     from taskexp.reporting.runs import Selection
 
-    stds = parse_values(std) if std else None
-    nsrs = parse_values(nsr) if nsr else None
-    methods = [m.name for m in parse_methods(method)] if method else None
-    inits = [check_bias_init(part.strip()) for part in bias_init.split(",")] if bias_init else None
-    chosen_seeds = _seeds(seeds) if seeds else None
+    # (an option given as "" is an empty list, an error, never "no filter")
+    stds = None if std is None else parse_values(std)
+    nsrs = None if nsr is None else parse_values(nsr)
+    methods = None if method is None else [m.name for m in parse_methods(method)]
+    inits = None if bias_init is None else [check_bias_init(part.strip()) for part in bias_init.split(",")]
+    chosen_seeds = None if seeds is None else _seeds(seeds)
 
     def among(value, values) -> bool:  # an option a method does not have (None) passes its filter
         return values is None or value is None or any(math.isclose(value, v) for v in values)
@@ -224,6 +231,8 @@ def bias(
     from taskexp.reporting.ch5_figures import BIAS_PANELS, plot_bias, stored_bias_row
     from taskexp.storage import Database
 
+    out = check.output_file("out", out)
+    check.seed(seed)
     get_env_spec(env)
     panels = {"both": BIAS_PANELS, **{panel: (panel,) for panel in BIAS_PANELS}}
     if figure not in panels:
@@ -257,6 +266,7 @@ def profiles(
     from taskexp.reporting.runs import load_selection
     from taskexp.storage import Database
 
+    out = check.output_file("out", out)
     if eval_mode not in ("stochastic", "deterministic"):
         raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
     selection = _filtered(load_selection(Database(db, create=False), env, eval_mode, steps=steps), std, nsr, method)
@@ -286,25 +296,13 @@ def samples(
         )),
 ) -> None:
     """Task-space sample patterns of joint noise and Jacobian methods at one configuration (thesis Fig. 4.7)."""
-    import numpy as np
-
     from taskexp.cli.ranges import parse_values
-    from taskexp.exploration.measure import robot_for_env
-    from taskexp.reporting.plots import plot_sample_patterns
+    from taskexp.reporting.requests import SamplePatternsRequest
 
-    robot = robot_for_env(env)
-    if count < 2 or not 0 < norm < float("inf") or configs < 1:
-        raise TaskexpError("--samples must be at least 2, --configs at least 1 and --norm finite and positive")
-    reference = robot.sample_configurations(np.random.default_rng(seed), configs)
-    if q is None:
-        configuration = robot.sample_configurations(np.random.default_rng(seed), 1)[0]
-    else:
-        configuration = np.array(parse_values(q))
-        if configuration.shape != (robot.n,):
-            raise TaskexpError(f"--q needs {robot.n} joint angles, got {configuration.size}")
-    plot_sample_patterns(robot, configuration, out, norm=norm, samples=count, seed=seed,
-                         norm_scaling=_norm_scaling(norm_scaling), reference=reference)
-    typer.echo(f"wrote {out}")
+    configuration = None if q is None else tuple(parse_values(q))
+    request = SamplePatternsRequest(out, env, configuration, norm, count, seed, norm_scaling, configs)
+    request.draw()
+    typer.echo(f"wrote {request.out}")
 
 
 @app.command("traces")
@@ -324,27 +322,10 @@ def traces(
     seed: int = typer.Option(0, help="Seed of the start configuration and of the noise (the same for every NSR)."),
 ) -> None:
     """End-effector traces of the kinematic random policy for several NSR values from one start (thesis Fig. 4.9)."""
-    import numpy as np
-
     from taskexp.cli.ranges import parse_values
-    from taskexp.envs import get_env_spec
-    from taskexp.exploration.measure import robot_for_env
-    from taskexp.reporting.traces import nsr_traces, plot_nsr_traces
+    from taskexp.reporting.requests import TracesRequest
 
-    spec = get_env_spec(env)
-    robot = robot_for_env(env)
-    nsrs = parse_values(nsr)
-    if any(not 0 <= value <= 100 for value in nsrs):
-        raise TaskexpError(f"--nsr values must lie in [0, 100] percent, got {nsr}")
-    if std <= 0:
-        raise TaskexpError(f"--std must be positive, got {std:g}")
-    steps = spec.horizon if steps is None else steps
-    if q is None:
-        fraction = 1.0 if robot.m == 2 else 0.8
-        start = robot.sample_configurations(np.random.default_rng(seed), 1, fraction)[0]
-    else:
-        start = np.array(parse_values(q))
-    positions = nsr_traces(robot, start, nsrs, steps, seed, std)
-    plot_nsr_traces(robot, start, positions, nsrs, out,
-                    title=f"{env}: end-effector traces, {steps} steps, σ_old = {std:g}, seed {seed}")
-    typer.echo(f"wrote {out}")
+    start = None if q is None else tuple(parse_values(q))
+    request = TracesRequest(out, env, tuple(parse_values(nsr)), steps, std, start, seed)
+    request.draw()
+    typer.echo(f"wrote {request.out}")

@@ -78,6 +78,7 @@ def report(
 
 
 def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int | None, power: float | None) -> None:
+    from taskexp import validation as check
     from taskexp.reporting.render import FORMATS
 
     if fmt not in FORMATS:
@@ -90,8 +91,8 @@ def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int
         raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
     if steps is not None and steps <= 0:
         raise TaskexpError(f"--steps must be positive, got {steps}")
-    if power is not None and power != power:
-        raise TaskexpError("--power must be a number")
+    if power is not None:
+        check.number("power", power)
 
 
 def _open(locations: list[str | None], several: bool):

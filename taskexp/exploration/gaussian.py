@@ -7,7 +7,7 @@ import numpy as np
 LOG_2PI_E = np.log(2 * np.pi * np.e)
 
 
-def gaussian_entropy(covariance: np.ndarray) -> np.ndarray:
+def gaussian_entropy_of_covariance(covariance: np.ndarray) -> np.ndarray:
     """Differential entropy ``½ log det(2πe Σ)`` of ``N(μ, Σ)`` (eq. 3.2), in nats.
 
     :param covariance: ``Σ`` of shape ``(..., d, d)``, symmetric positive definite.
@@ -26,7 +26,7 @@ def fitted_gaussian_entropy(samples: np.ndarray) -> np.ndarray:
     """
     centered = samples - samples.mean(axis=-2, keepdims=True)
     covariance = centered.swapaxes(-1, -2) @ centered / (samples.shape[-2] - 1)
-    return gaussian_entropy(covariance)
+    return gaussian_entropy_of_covariance(covariance)
 
 
 def histogram_entropy(points: np.ndarray, low: np.ndarray, high: np.ndarray, bins: int) -> np.ndarray:

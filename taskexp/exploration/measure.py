@@ -16,15 +16,14 @@ makes it exact at every configuration (and, globally, at every step).
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import asdict, dataclass
 from typing import Literal
 
 import numpy as np
 
+from taskexp import validation as check
 from taskexp.errors import ConfigError
-from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy
+from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy_of_covariance, histogram_entropy
 from taskexp.exploration.noise import NORM_SCALINGS, ActionNoise, JointSpaceNoise, NormScaling, TaskSpaceNoise
 from taskexp.robots import Robot
 from taskexp.stats import mean_and_ci95
@@ -34,20 +33,17 @@ Scope = Literal["local", "global"]
 
 SAMPLING_METHODS = ("joint", "jacobian", "taas")
 SCOPES = ("local", "global")
-MAX_SEED = 2**32 - 1
 MAX_ABS_POWER = 20.0
 """Largest |p| measured: beyond it ``s_i^{2p}`` leaves the floating-point range at the singular-value
 floor 1e-6 (``2·20·ln 1e6 ≈ 553 < 709``), and the rows would be NaN."""
-
-
-def _count(name: str, value, minimum: int = 1) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ConfigError(name, f"must be a whole number of at least {minimum}, got {value}")
-
-
-def _finite(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ConfigError(name, f"must be a finite number, got {value}")
+MAX_NORM = 1e6
+"""Largest ``E‖u‖²`` measured: far beyond the action limits of every robot (where all actions are clipped),
+and small enough that the variances derived from it stay finite."""
+MAX_DRAWS = 10**7
+"""Most end-effector positions one measurement draws (C·S locally, C·S·horizon globally; the thesis: 10⁴
+and 9·10⁴), which bounds its memory (an array of 3-D positions: 240 MB)."""
+MAX_BINS = 10**6
+"""Most histogram cells of a global measurement (the thesis: 400)."""
 
 
 @dataclass(frozen=True)
@@ -60,10 +56,11 @@ class EntropySpec:
     :param power: p for ``jacobian`` (|p| ≤ 20) and ``taas`` (default 0), ``None`` for ``joint``.
     :param nsr: Null Space Reduction in percent (``taas`` only, in [0, 100]), else ``None``.
     :param scope: ``local`` (one step from each configuration) or ``global`` (rollouts).
-    :param norm: requested mean squared action norm ``E‖u‖²`` before clipping (finite, positive).
-    :param configs: number of random joint configurations C.
+    :param norm: requested mean squared action norm ``E‖u‖²`` before clipping, in (0, 10⁶]
+        (:data:`MAX_NORM`).
+    :param configs: number of random joint configurations C (C·S, or C·S·horizon, at most :data:`MAX_DRAWS`).
     :param samples: actions per configuration S (local, at least 2) or trajectories per start (global).
-    :param seed: seed of configurations and noise, in [0, 2³² − 1].
+    :param seed: seed of configurations and noise, in [0, 2³² − 1] (:data:`taskexp.validation.MAX_SEED`).
     :param horizon: steps per trajectory (global only, else ``None``).
     :param bins: histogram cells over the workspace (global only, else ``None``).
     :param norm_scaling: how σ_v of a ``jacobian`` method meets ``norm``
@@ -94,19 +91,20 @@ class EntropySpec:
             raise ConfigError("method", f"must be one of {', '.join(SAMPLING_METHODS)}, got {self.method!r}")
         if self.scope not in SCOPES:
             raise ConfigError("scope", f"must be local or global, got {self.scope!r}")
-        _finite("norm", self.norm)
-        if self.norm <= 0:
-            raise ConfigError("norm", f"must be positive, got {self.norm:g}")
-        _count("configs", self.configs)
-        _count("samples", self.samples, 2 if self.scope == "local" else 1)
-        _count("seed", self.seed, 0)
-        if self.seed > MAX_SEED:
-            raise ConfigError("seed", f"must lie in [0, {MAX_SEED}], got {self.seed}")
+        check.number("norm", self.norm, high=MAX_NORM, positive=True)
+        check.whole("configs", self.configs, 1, MAX_DRAWS)
+        check.whole("samples", self.samples, 2 if self.scope == "local" else 1, MAX_DRAWS)
+        check.seed(self.seed)
+        draws = self.configs * self.samples
         if self.scope == "global":
-            _count("horizon", self.horizon)
-            _count("bins", self.bins)
+            check.whole("horizon", self.horizon, 1, MAX_DRAWS)
+            check.whole("bins", self.bins, 1, MAX_BINS)
+            draws *= self.horizon
         elif self.horizon is not None or self.bins is not None:
             raise ConfigError("horizon", "and bins apply to the global scope only")
+        if draws > MAX_DRAWS:
+            factors = "× configs × horizon" if self.scope == "global" else "× configs"
+            raise ConfigError("samples", f"{factors} = {draws:,} end-effector positions, more than {MAX_DRAWS:,}")
         self._check_method_options()
 
     def _check_method_options(self) -> None:
@@ -117,18 +115,13 @@ class EntropySpec:
         if self.method == "taas":
             self._check_nsr()
         if self.method != "joint":
-            _finite("power", self.power)
-            if abs(self.power) > MAX_ABS_POWER:
-                raise ConfigError("power", f"must lie in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], "
-                                                  f"got {self.power:g}")
+            check.number("power", self.power, -MAX_ABS_POWER, MAX_ABS_POWER)
         self._check_norm_scaling()
 
     def _check_nsr(self) -> None:
         if self.nsr is None:
             raise ConfigError("nsr", "is required for taas")
-        _finite("nsr", self.nsr)
-        if not 0 <= self.nsr <= 100:
-            raise ConfigError("nsr", f"must lie in [0, 100] percent, got {self.nsr:g}")
+        check.number("nsr", self.nsr, 0.0, 100.0)
         if self.power is None:
             object.__setattr__(self, "power", 0.0)
 
@@ -221,7 +214,7 @@ def measure_local(spec: EntropySpec, robot: Robot) -> EntropyRow:
     positions = robot.fk(robot.step(configs[:, None, :], actions))
     entropy, ci95 = mean_and_ci95(fitted_gaussian_entropy(positions))
     task_covariance = robot.control_dt**2 * jacobian @ noise.covariance(jacobian) @ jacobian.swapaxes(-1, -2)
-    analytic = float(np.mean(gaussian_entropy(task_covariance)))
+    analytic = float(np.mean(gaussian_entropy_of_covariance(task_covariance)))
     return EntropyRow(spec.method, spec.power, spec.nsr, spec.scope, spec.norm, _rms(actions), entropy, ci95, analytic)
 
 

@@ -9,8 +9,8 @@ from collections.abc import Callable
 from taskexp.errors import TaskexpError
 from taskexp.storage import Claim, Database
 from taskexp.storage.lease import HEARTBEAT_SECONDS, Heartbeat
+from taskexp.trainers import ResultRows
 
-ResultRows = list[tuple[str, dict]]
 log = logging.getLogger("taskexp.jobs")
 
 

@@ -25,7 +25,9 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from functools import partial
 
-ResultRows = list[tuple[str, dict]]
+from taskexp.errors import TaskexpError
+from taskexp.trainers import ResultRows
+
 Member = tuple[int, dict]  # (job id, job configuration)
 ReportFn = Callable[[int, int], None]  # report(job id, environment steps done)
 WATCHDOG_SECONDS = 0.5
@@ -54,7 +56,7 @@ def run_job(config: dict, progress: Callable[[int], None] | None = None) -> Resu
         return train(RunConfig.from_config(config), progress)
     if config["kind"] == "call":
         return _function(config["target"])(config, progress)
-    raise ValueError(f"unknown job kind {config['kind']!r}")
+    raise TaskexpError(f"unknown job kind {config['kind']!r}")
 
 
 def _function(target: str) -> Callable:
@@ -75,13 +77,13 @@ def run_group(configs: list[dict], progress: Callable[[int], None] | None = None
         try:
             from taskexp.trainers.batched import train_group
         except ImportError as exc:
-            raise RuntimeError(f"a task of {len(configs)} train jobs needs the batched trainer "
+            raise TaskexpError(f"a task of {len(configs)} train jobs needs the batched trainer "
                                f"(taskexp.trainers.batched.train_group), which is not available: {exc}") from None
         return train_group(configs, progress)
     if kinds == {"call"} and len({config.get("group_target") for config in configs}) == 1 and configs[0].get(
             "group_target"):
         return _function(configs[0]["group_target"])(configs, progress)
-    raise ValueError(f"jobs of kind {', '.join(sorted(kinds))} cannot run as one task of {len(configs)}")
+    raise TaskexpError(f"jobs of kind {', '.join(sorted(kinds))} cannot run as one task of {len(configs)}")
 
 
 def run_task(members: list[Member], report: ReportFn | None = None) -> list[JobOutcome]:
@@ -105,7 +107,7 @@ def run_task(members: list[Member], report: ReportFn | None = None) -> list[JobO
 
         rows = run_group([config for _, config in members], None if report is None else progress_all)
         if len(rows) != len(members):
-            raise RuntimeError(f"a task of {len(members)} jobs returned {len(rows)} results")
+            raise TaskexpError(f"a task of {len(members)} jobs returned {len(rows)} results")
         return [JobOutcome(job_id, rows=job_rows) for job_id, job_rows in zip(ids, rows, strict=True)]
     except Exception as exc:  # a failing job is an outcome, not a crash
         return [JobOutcome(job_id, error=_describe(exc)) for job_id in ids]

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taskexp.errors import TaskexpError
+from taskexp.errors import ConfigError
 from taskexp.exploration.noise import TaskSpaceNoise
 from taskexp.reporting.plots import pyplot, save_figure
 from taskexp.robots import Robot
@@ -34,9 +34,9 @@ def nsr_traces(robot: Robot, start: np.ndarray, nsrs: Sequence[float], steps: in
     """
     start = np.asarray(start, dtype=float)
     if start.shape != (robot.n,):
-        raise TaskexpError(f"the start configuration needs {robot.n} joint angles, got {start.size}")
+        raise ConfigError("start", f"needs {robot.n} joint angles, got {start.size}")
     if steps <= 0:
-        raise TaskexpError(f"--steps must be positive, got {steps}")
+        raise ConfigError("steps", f"must be positive, got {steps}")
     traces = np.empty((len(nsrs), steps + 1, robot.m))
     for k, nsr in enumerate(nsrs):
         noise = TaskSpaceNoise.null_space_reduction(robot.n, robot.m, std_old, float(nsr))

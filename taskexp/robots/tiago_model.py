@@ -29,6 +29,8 @@ from typing import Sequence
 
 import numpy as np
 
+from taskexp.errors import ConfigError
+
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 ARM_FACTS_PATH = DATA_DIR / "tiago_arm.json"
 URDF_PATH = DATA_DIR / "tiago.urdf"
@@ -217,7 +219,7 @@ def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LI
     torso = facts["torso"]
     lift = torso["torso_lift_joint"]
     if not lift["range_m"][0] <= torso_lift_height <= lift["range_m"][1]:
-        raise ValueError(f"torso lift height {torso_lift_height} outside {lift['range_m']}")
+        raise ConfigError("torso_lift_height", f"must lie in {lift['range_m']} m, got {torso_lift_height}")
     limits = facts["thesis_limits"]
     joints = facts["joints"]
     base_height = torso["base_link_height_above_floor_m"]

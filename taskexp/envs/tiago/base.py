@@ -150,7 +150,7 @@ class TiagoEnv(gym.Env, ABC):
         q0, goal = self._episode_start(seed is not None, options)
         self.goal = np.asarray(goal, dtype=float).copy()
         q0 = np.asarray(q0, dtype=float)
-        self.sim.set_joint_positions(q0)
+        self.sim.set_joint_angles(q0)
         return self.observe(q0, self.goal), self._info(q0, self.robot.fk(q0))
 
     def step(self, action):

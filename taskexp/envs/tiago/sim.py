@@ -234,7 +234,7 @@ class TiagoSim:
         self._call(pb.setJointMotorControlArray, self.robot_id, self.arm_joints, pb.VELOCITY_CONTROL,
                    targetVelocities=list(velocities), forces=self._motor_forces)
 
-    def joint_positions(self) -> np.ndarray:
+    def joint_angles(self) -> np.ndarray:
         """Current arm joint angles in rad, shape ``(7,)``."""
         return np.array([s[0] for s in self._call(pb.getJointStates, self.robot_id, self.arm_joints)])
 
@@ -242,7 +242,7 @@ class TiagoSim:
         """Current arm joint velocities in rad/s, shape ``(7,)``."""
         return np.array([s[1] for s in self._call(pb.getJointStates, self.robot_id, self.arm_joints)])
 
-    def set_joint_positions(self, q: Sequence[float] | np.ndarray) -> None:
+    def set_joint_angles(self, q: Sequence[float] | np.ndarray) -> None:
         """Teleport the arm to ``q`` with zero velocity."""
         angles = [float(angle) for angle in np.asarray(q, dtype=float).reshape(self.robot.n)]
         for joint, angle in zip(self.arm_joints, angles, strict=True):
@@ -271,7 +271,7 @@ class TiagoSim:
 
     def configuration_is_free(self, q: Sequence[float] | np.ndarray, clearance: float = START_CLEARANCE) -> bool:
         """Whether ``q`` keeps ``clearance`` from every obstacle and non-excluded link (the arm is left at ``q``)."""
-        self.set_joint_positions(q)
+        self.set_joint_angles(q)
         self._call(pb.performCollisionDetection)
         return all(point[8] >= clearance for point in self._call(pb.getContactPoints, self.robot_id))
 
