@@ -85,12 +85,12 @@ def entropy(
     rollout = {"horizon": env_spec.horizon if horizon is None else horizon, "bins": bins} if scope == "global" else {}
     # (an option given as "" is an empty list, an error, never the default)
     if nsr is not None:
-        norms = [robot.n * std**2] if norm is None else parse_values(norm, step)
-        specs = nsr_specs(env, parse_values(nsr, step), norms, scope, configs, samples, seed, **rollout)
+        norms = [robot.n * std**2] if norm is None else parse_values(norm, step, "norm")
+        specs = nsr_specs(env, parse_values(nsr, step, "nsr"), norms, scope, configs, samples, seed, **rollout)
     else:
-        norms = [0.5] if norm is None else parse_values(norm, step)
-        specs = power_specs(env, parse_values("-1..2" if power is None else power, step), norms, scope, configs,
-                            samples, seed, **rollout, norm_scaling=norm_scaling)
+        norms = [0.5] if norm is None else parse_values(norm, step, "norm")
+        powers = parse_values("-1..2" if power is None else power, step, "power")
+        specs = power_specs(env, powers, norms, scope, configs, samples, seed, **rollout, norm_scaling=norm_scaling)
     database = Database(db)
 
     from rich.progress import Progress

@@ -159,8 +159,8 @@ def _filtered(selection, std: str | None, nsr: str | None, method: str | None, b
     from taskexp.reporting.runs import Selection
 
     # (an option given as "" is an empty list, an error, never "no filter")
-    stds = None if std is None else parse_values(std)
-    nsrs = None if nsr is None else parse_values(nsr)
+    stds = None if std is None else parse_values(std, field="std")
+    nsrs = None if nsr is None else parse_values(nsr, field="nsr")
     methods = None if method is None else [m.name for m in parse_methods(method)]
     inits = None if bias_init is None else [check_bias_init(part.strip()) for part in bias_init.split(",")]
     chosen_seeds = None if seeds is None else _seeds(seeds)
@@ -204,7 +204,7 @@ def _where(runs, predicate):
 def _seeds(text: str) -> list[int]:
     from taskexp.cli.ranges import parse_values
 
-    values = parse_values(text, default_step=1)
+    values = parse_values(text, default_step=1, field="seeds")
     if any(value != int(value) or value < 0 for value in values):
         raise TaskexpError(f"--seeds needs whole non-negative numbers, got {text}")
     return [int(value) for value in values]
@@ -299,7 +299,7 @@ def samples(
     from taskexp.cli.ranges import parse_values
     from taskexp.reporting.requests import SamplePatternsRequest
 
-    configuration = None if q is None else tuple(parse_values(q))
+    configuration = None if q is None else tuple(parse_values(q, field="q"))
     request = SamplePatternsRequest(out, env, configuration, norm, count, seed, norm_scaling, configs)
     request.draw()
     typer.echo(f"wrote {request.out}")
@@ -325,7 +325,7 @@ def traces(
     from taskexp.cli.ranges import parse_values
     from taskexp.reporting.requests import TracesRequest
 
-    start = None if q is None else tuple(parse_values(q))
-    request = TracesRequest(out, env, tuple(parse_values(nsr)), steps, std, start, seed)
+    start = None if q is None else tuple(parse_values(q, field="q"))
+    request = TracesRequest(out, env, tuple(parse_values(nsr, field="nsr")), steps, std, start, seed)
     request.draw()
     typer.echo(f"wrote {request.out}")

@@ -73,15 +73,15 @@ def sweep(
     methods = parse_methods(method)
     if nsr is None and any("nsr" in m.options for m in methods):
         nsr = THESIS_NSRS
-    options = {"nsr": None if nsr is None else parse_values(nsr),
-               "power": None if power is None else parse_values(power),
+    options = {"nsr": None if nsr is None else parse_values(nsr, field="nsr"),
+               "power": None if power is None else parse_values(power, field="power"),
                "bias_init": None if bias_init is None else [part.strip() for part in bias_init.split(",")]}
     steps = get_env_spec(env).steps if steps is None else steps
     if std is None:
         from taskexp.reporting.thesis import thesis_stds
 
         std = "1.0,0.7,0.5,0.3" if thesis_stds(env) else "1.0"
-    configs = expand_grid(env, methods, parse_values(std), range(seeds), steps, options,
+    configs = expand_grid(env, methods, parse_values(std, field="std"), range(seeds), steps, options,
                           max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer)
     job_configs = [c.to_config() for c in configs]
     if dry_run:  # only reads: creates and changes nothing, not even a missing database
