@@ -6,9 +6,9 @@ without importing torch, Stable-Baselines3 or PyBullet.
 
 __version__ = "0.1.0"
 
-from taskexp.errors import TaskexpError  # noqa: E402
+from taskexp.errors import TaskexpError
 
-from taskexp.envs import register_envs as _register_envs  # noqa: E402
+from taskexp.envs import register_envs as _register_envs
 
 _register_envs()
 

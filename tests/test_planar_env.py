@@ -86,7 +86,8 @@ def test_step_integrates_clipped_velocities_at_10_hz_and_wraps_angles():
 
 @pytest.mark.parametrize(
     ("goal_offset", "expected_reward"),
-    [((0.0, 0.0), 1.0), ((0.5 - 1e-9, 0.0), 1.0), ((0.0, -0.5 + 1e-9), 1.0), ((0.5 + 1e-9, 0.0), 0.0), ((2.0, 1.0), 0.0)],
+    [((0.0, 0.0), 1.0), ((0.5 - 1e-9, 0.0), 1.0), ((0.0, -0.5 + 1e-9), 1.0), ((0.5 + 1e-9, 0.0), 0.0),
+     ((2.0, 1.0), 0.0)],
 )
 def test_reward_is_one_exactly_inside_the_goal_disc(goal_offset, expected_reward):
     env = make_env()
@@ -175,7 +176,7 @@ def test_trajectories_are_deterministic_under_a_seed():
             obs, reward, _, _, _ = env.step(action)
             trajectory.append(np.append(obs, reward))
         runs.append(trajectory)
-    for first, second in zip(*runs):
+    for first, second in zip(*runs, strict=True):
         np.testing.assert_array_equal(first, second)
 
 
@@ -256,7 +257,7 @@ def test_vec_env_equals_single_envs_copy_by_copy_including_auto_reset(num_envs):
     reference = DummyVecEnv([make_env for _ in range(num_envs)])
     reference.seed(seed)
     np.testing.assert_array_equal(vec_env.reset(), reference.reset())
-    for vec_info, single_info in zip(vec_env.reset_infos, reference.reset_infos):
+    for vec_info, single_info in zip(vec_env.reset_infos, reference.reset_infos, strict=True):
         assert_infos_equal(vec_info, single_info)
     first_trials = np.array(vec_env.get_attr("goal"))
 
@@ -274,7 +275,7 @@ def test_vec_env_equals_single_envs_copy_by_copy_including_auto_reset(num_envs):
         np.testing.assert_array_equal(rewards, ref_rewards)
         np.testing.assert_array_equal(dones, ref_dones)
         assert rewards.dtype == np.float32 and dones.dtype == bool
-        for vec_info, single_info in zip(infos, ref_infos):
+        for vec_info, single_info in zip(infos, ref_infos, strict=True):
             assert_infos_equal(vec_info, single_info)
         total_reward += float(rewards.sum())
         if dones.any():
@@ -282,7 +283,7 @@ def test_vec_env_equals_single_envs_copy_by_copy_including_auto_reset(num_envs):
             done_steps.append(step)
             assert all(info["TimeLimit.truncated"] for info in infos)
             assert "terminal_observation" in infos[0]
-            for vec_info, single_info in zip(vec_env.reset_infos, reference.reset_infos):
+            for vec_info, single_info in zip(vec_env.reset_infos, reference.reset_infos, strict=True):
                 assert_infos_equal(vec_info, single_info)
     assert done_steps == [HORIZON, 2 * HORIZON]
     assert total_reward > 100 * num_envs  # the controller reached the goals, so rewards were compared
@@ -351,7 +352,7 @@ def test_vec_env_seed_options_and_attribute_api():
     assert vec_env.has_attr("robot") and not vec_env.has_attr("no_such_attribute")
     with pytest.raises(TaskexpError):
         vec_env.set_attr("goal_radius", 1.0, indices=0)
-    obs, info = vec_env.env_method("reset", indices=[2], seed=7)[0]
+    _, info = vec_env.env_method("reset", indices=[2], seed=7)[0]
     _, expected = PlanarReachEnv().reset(seed=7)
     np.testing.assert_array_equal(info["goal"], expected["goal"])
     assert vec_env.env_is_wrapped(gym.Wrapper) == [False, False, False]

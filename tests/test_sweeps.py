@@ -30,7 +30,8 @@ def test_expand_grid_is_the_full_product_with_stable_keys():
     assert len({config_key(c.to_config()) for c in configs}) == 24
     again = expand_grid("planar-reach", "taas", [1.0, 0.3], range(4), 1000, {"nsr": [0, 50, 90]})
     assert [config_key(c.to_config()) for c in configs] == [config_key(c.to_config()) for c in again]
-    assert {(c.std, c.nsr, c.seed) for c in configs} == {(s, n, k) for s in (1.0, 0.3) for n in (0, 50, 90) for k in range(4)}
+    assert {(c.std, c.nsr, c.seed) for c in configs} == {(s, n, k) for s in (1.0, 0.3) for n in (0, 50, 90)
+                                                         for k in range(4)}
 
 
 def test_expand_grid_applies_options_only_to_the_methods_that_use_them():
@@ -119,7 +120,8 @@ def test_ctrl_c_keeps_finished_jobs_and_requeues_the_interrupted_one(tmp_db):
 
 def test_process_pool_runs_jobs_and_survives_a_killed_worker(tmp_db):
     db = Database(tmp_db)
-    configs = call_jobs("succeed", [0]) + call_jobs("crash", [1]) + call_jobs("succeed", [2, 3]) + call_jobs("fail", [4])
+    configs = (call_jobs("succeed", [0]) + call_jobs("crash", [1]) + call_jobs("succeed", [2, 3])
+               + call_jobs("fail", [4]))
     status = run_sweep(db, plan_sweep(db, configs), ProcessPoolJobExecutor(workers=1), poll_seconds=0.1)
     assert statuses(db) == {0: "done", 1: "failed", 2: "done", 3: "done", 4: "failed"}
     assert (status.done, status.failed) == (3, 2)

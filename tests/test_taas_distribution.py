@@ -50,7 +50,8 @@ def test_log_prob_equals_scipy_gaussian_with_taas_covariance(rng, m, n, power):
     dist = TaskSpaceGaussian(f64(mean), f64(jacobian), f64(task_std), f64(null_std), power)
     actions = dist.sample() + 0.3 * torch.randn(6, n, dtype=torch.float64)  # off-sample points too
     expected = [
-        stats.multivariate_normal(mean[i], reference_covariance(jacobian[i], power, task_std, null_std)).logpdf(actions[i].numpy())
+        stats.multivariate_normal(mean[i], reference_covariance(jacobian[i], power, task_std, null_std))
+        .logpdf(actions[i].numpy())
         for i in range(6)
     ]
     np.testing.assert_allclose(dist.log_prob(actions).numpy(), expected, rtol=1e-9, atol=1e-9)
@@ -135,9 +136,11 @@ def test_full_nsr_log_prob_is_density_on_task_subspace(rng, m, n, power):
         task = stats.multivariate_normal(np.zeros(m), np.diag(task_std**2)).logpdf(pseudo @ delta)
         assert log_prob[i] == pytest.approx(task - power * np.log(s).sum(), abs=1e-9)
         coordinate_cov = np.diag(s**power) @ u.T @ np.diag(task_std**2) @ u @ np.diag(s**power)
-        assert log_prob[i] == pytest.approx(stats.multivariate_normal(np.zeros(m), coordinate_cov).logpdf(vh[:m] @ delta), abs=1e-9)
+        coordinates = stats.multivariate_normal(np.zeros(m), coordinate_cov).logpdf(vh[:m] @ delta)
+        assert log_prob[i] == pytest.approx(coordinates, abs=1e-9)
     expected_entropy = [
-        stats.multivariate_normal(np.zeros(m), np.diag(task_std**2)).entropy() + power * np.log(np.linalg.svd(j)[1]).sum()
+        stats.multivariate_normal(np.zeros(m), np.diag(task_std**2)).entropy()
+        + power * np.log(np.linalg.svd(j)[1]).sum()
         for j in jacobian
     ]
     np.testing.assert_allclose(dist.entropy().numpy(), expected_entropy, atol=1e-9)

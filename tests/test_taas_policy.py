@@ -116,7 +116,7 @@ def test_uniform_init_policy_is_stock_gaussian_with_log_std_from_std():
     obs, _ = planar_observations(8)
     stock = copy_to_stock(policy, math.log(0.5))
     actions = torch.randn(8, 4)
-    for ours, theirs in zip(policy.evaluate_actions(obs, actions), stock.evaluate_actions(obs, actions)):
+    for ours, theirs in zip(policy.evaluate_actions(obs, actions), stock.evaluate_actions(obs, actions), strict=True):
         torch.testing.assert_close(ours, theirs)
 
 
@@ -216,14 +216,15 @@ def test_zero_nsr_power_zero_equals_stock_policy_before_and_after_parameter_chan
 
     def check():
         ours, theirs = policy.evaluate_actions(obs, actions), stock.evaluate_actions(obs, actions)
-        for a, b in zip(ours, theirs):
+        for a, b in zip(ours, theirs, strict=True):
             torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
         return ours, theirs
 
     check()
     with torch.no_grad():  # change the parameters equally: networks and every log std
         for module in ("mlp_extractor", "action_net", "value_net"):
-            for ours, theirs in zip(getattr(policy, module).parameters(), getattr(stock, module).parameters()):
+            pairs = zip(getattr(policy, module).parameters(), getattr(stock, module).parameters(), strict=True)
+            for ours, theirs in pairs:
                 ours.add_(0.05 * torch.randn_like(ours))
                 theirs.copy_(ours)
         policy.task_log_std.fill_(math.log(1.7))
@@ -264,13 +265,14 @@ def test_ppo_updates_stay_finite(nsr, power):
     model.learn(total_timesteps=128)
     after = list(model.policy.parameters())
     assert all(torch.isfinite(p).all() for p in after)
-    assert any(not torch.equal(a, b) for a, b in zip(after, before))
+    assert any(not torch.equal(a, b) for a, b in zip(after, before, strict=True))
     assert np.isfinite(model.logger.name_to_value["train/loss"])
     assert model.logger.name_to_value["train/approx_kl"] < 0.5
 
 
 def test_ppo_baseline_with_uniform_init_policy_and_save_load(tmp_path):
-    model = PPO(UniformInitPolicy, make_env(), n_steps=32, batch_size=32, n_epochs=1, seed=0, policy_kwargs=dict(std=1.0))
+    model = PPO(UniformInitPolicy, make_env(), n_steps=32, batch_size=32, n_epochs=1, seed=0,
+                policy_kwargs=dict(std=1.0))
     model.learn(total_timesteps=32)
     taas_model = PPO(TAASPolicy, make_env(), n_steps=32, batch_size=32, n_epochs=1, seed=0,
                      policy_kwargs=dict(robot="planar4", std=1.0, nsr=50.0, power=0.5))

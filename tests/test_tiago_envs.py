@@ -62,7 +62,8 @@ def inverse_kinematics(env: TiagoEnv, target, seed: int = 0, starts: int = 128, 
     target = np.asarray(target, dtype=float)
     for _ in range(150):
         x, jac = robot.fk_and_jacobian(q)
-        step = jac.swapaxes(-1, -2) @ np.linalg.solve(jac @ jac.swapaxes(-1, -2) + 1e-3 * np.eye(3), (target - x)[..., None])
+        damped = jac @ jac.swapaxes(-1, -2) + 1e-3 * np.eye(3)
+        step = jac.swapaxes(-1, -2) @ np.linalg.solve(damped, (target - x)[..., None])
         q = robot.joint_limits.clip(q + np.clip(step[..., 0], -0.2, 0.2))
     errors = np.linalg.norm(robot.fk(q) - target, axis=-1)
     for candidate in q[np.argsort(errors)]:
@@ -107,12 +108,14 @@ def test_spaces_rates_and_physics_follow_the_thesis_tables(kind, frequency, obs_
     assert env.observation_space.shape == (obs_size,) and env.observation_space.dtype == np.float32
     np.testing.assert_array_equal(env.observation_space.low[:7],
                                   np.float32([-1.17, -1.17, -0.78, -0.39, -2.09, -1.41, -2.09]))
-    np.testing.assert_array_equal(env.observation_space.high[:7], np.float32([1.57, 1.57, 3.92, 2.35, 2.09, 1.41, 2.09]))
+    np.testing.assert_array_equal(env.observation_space.high[:7],
+                                  np.float32([1.57, 1.57, 3.92, 2.35, 2.09, 1.41, 2.09]))
     assert env.control_frequency == frequency and env.robot.control_dt == pytest.approx(1 / frequency)
     assert env.goal_radius == 0.1
     assert isinstance(env.robot, UrdfRobot) and env.robot.ee_link == "arm_tool_link"
     physics = pb.getPhysicsEngineParameters(physicsClientId=env.sim.client_id)
-    assert (physics["gravityAccelerationX"], physics["gravityAccelerationY"], physics["gravityAccelerationZ"]) == (0, 0, 0)
+    gravity = (physics["gravityAccelerationX"], physics["gravityAccelerationY"], physics["gravityAccelerationZ"])
+    assert gravity == (0, 0, 0)
     assert physics["fixedTimeStep"] * env.substeps == pytest.approx(1 / frequency)
     env.close()
 
@@ -135,9 +138,9 @@ def test_observation_and_info_agree_with_the_kinematic_model(kind, reach, shelf)
 def test_reward_is_one_inside_the_goal_ball(reach):
     reach.reset(seed=0, options={"q0": FREE_CONFIGURATION})
     ee = reach.sim.ee_position()
-    reach.reset(options={"goal": ee + [0.0, 0.0, 0.09]})  # goal 9 cm away: inside the 10 cm ball
+    reach.reset(options={"goal": ee + np.array([0.0, 0.0, 0.09])})  # goal 9 cm away: inside the 10 cm ball
     assert reach.step(np.zeros(7))[1] == 1.0
-    reach.reset(options={"goal": ee + [0.0, 0.0, 0.11]})
+    reach.reset(options={"goal": ee + np.array([0.0, 0.0, 0.11])})
     assert reach.step(np.zeros(7))[1] == 0.0
     reach.reset(seed=0)  # restore a drawn trial for the other tests
 
@@ -192,7 +195,8 @@ def test_velocity_commands_are_tracked_in_free_space(kind, reach, shelf):
             free = not env.sim.robot_contacts(0.03)
             env.step(command)
             q_next = env.sim.joint_angles()
-            if free and not env.sim.robot_contacts(0.03) and np.all((q + dt * command > lower) & (q + dt * command < upper)):
+            inside = np.all((q + dt * command > lower) & (q + dt * command < upper))
+            if free and not env.sim.robot_contacts(0.03) and inside:
                 np.testing.assert_allclose(q_next - q, dt * command, rtol=0, atol=TRACKING_TOLERANCE)
                 np.testing.assert_allclose(env.sim.joint_velocities(), command, rtol=0, atol=1e-2)
                 checked += 1
@@ -282,6 +286,7 @@ def test_a_seed_fixes_the_whole_trajectory(kind):
     other, goal_other = rollout(second, 5)
     np.testing.assert_array_equal(trajectory, again)
     np.testing.assert_array_equal(trajectory, other)
+    np.testing.assert_array_equal(goal, goal_again)
     np.testing.assert_array_equal(goal, goal_other)
     assert not np.array_equal(rollout(second, 7)[1], goal)
     first.close()
@@ -341,7 +346,7 @@ def test_shelf_goals_lie_inside_the_shelf_and_clear_of_its_boxes(shelf):
     low, high = region.bounds
     assert low[0] >= geometry.front_x and high[0] <= geometry.back_x
     for box in region.boxes:  # the region keeps the documented margin from every board and wall
-        corners = np.array(np.meshgrid(*zip(box.low, box.high))).reshape(3, -1).T
+        corners = np.array(np.meshgrid(*zip(box.low, box.high, strict=True))).reshape(3, -1).T
         for _, centre, half in geometry.boxes():
             gap = np.max(np.abs(corners - centre) - half, axis=1)  # > 0: outside that box
             assert np.all(gap >= geometry.goal_margin - 1e-9)
@@ -394,7 +399,8 @@ def test_render_returns_an_rgb_image_of_the_scene():
 @pytest.mark.parametrize("env_name, extra", [("tiago-shelf", []), ("tiago-reach", ["--trace", "--steps", "15"])])
 def test_show_writes_a_png(cli, tmp_path, env_name, extra):
     out = tmp_path / "scene.png"
-    code, stdout, err = cli("show", "--env", env_name, "--seed", "0", "--width", "200", "--height", "150", "--out", out, *extra)
+    code, _, err = cli("show", "--env", env_name, "--seed", "0", "--width", "200", "--height", "150", "--out", out,
+                       *extra)
     assert code == 0, err
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000
@@ -403,7 +409,8 @@ def test_show_writes_a_png(cli, tmp_path, env_name, extra):
 def test_show_refuses_the_planar_env_and_bad_options_with_one_line_errors(cli, tmp_path):
     code, _, err = cli("show", "--env", "planar-reach", "--out", tmp_path / "x.png")
     assert code == 2 and "no 3-D scene" in err and len(err.strip().splitlines()) == 1
-    code, _, err = cli("show", "--env", "tiago-reach", "--trace", "--policy", tmp_path / "none.zip", "--out", tmp_path / "x.png")
+    code, _, err = cli("show", "--env", "tiago-reach", "--trace", "--policy", tmp_path / "none.zip",
+                       "--out", tmp_path / "x.png")
     assert code == 2 and "does not exist" in err and "Traceback" not in err
     code, _, err = cli("show", "--env", "tiago-reach", "--out", tmp_path / "x.jpg")
     assert code == 2 and ".png" in err

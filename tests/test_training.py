@@ -39,7 +39,8 @@ def test_training_is_reproducible_end_to_end():
 
 
 def test_train_command_stores_and_reuses_a_run(cli, tmp_db):
-    argv = ["train", "--method", "taas", "--nsr", "90", "--std", "0.7", "--seed", "1", "--steps", "3000", "--db", tmp_db]
+    argv = ["train", "--method", "taas", "--nsr", "90", "--std", "0.7", "--seed", "1", "--steps", "3000",
+            "--db", tmp_db]
     code, out, err = cli(*argv)
     assert code == 0, err
     assert "stochastic:" in out and "deterministic:" in out

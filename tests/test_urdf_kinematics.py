@@ -49,8 +49,8 @@ class PyBulletReference:
 
     def set(self, q: np.ndarray, others: np.ndarray) -> list[float]:
         """Set the chain to ``q`` and every other movable joint (e.g. fingers) to ``others``."""
-        values = dict(zip(self.movable, others))
-        values.update(zip(self.arm, q))
+        values = dict(zip(self.movable, others, strict=True))
+        values.update(zip(self.arm, q, strict=True))
         for joint, value in values.items():
             pb.resetJointState(self.body, joint, float(value), physicsClientId=self.client)
         return [values[j] for j in self.movable]
@@ -78,7 +78,7 @@ def test_fk_and_jacobian_agree_with_pybullet(name):
     others = rng.uniform(0.0, 0.04, (30, len(reference.movable)))  # Panda fingers move; they must not matter
     positions, jacobians = robot.fk(configs), robot.jacobian(configs)  # one batched call each
     try:
-        for q, other, x, jac in zip(configs, others, positions, jacobians):
+        for q, other, x, jac in zip(configs, others, positions, jacobians, strict=True):
             x_ref, jac_ref = reference.fk_and_jacobian(q, other)
             np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-6)
             np.testing.assert_allclose(jac, jac_ref, rtol=0, atol=1e-6)
@@ -163,8 +163,8 @@ def test_parser_folds_fixed_and_held_prismatic_joints_and_ignores_branches(tmp_p
     expected = np.array([np.cos(0.4) + 0.5 * np.cos(0.1), np.sin(0.4) + 0.5 * np.sin(0.1), 0.75])
     np.testing.assert_allclose(robot.fk(q), expected, atol=1e-12)
     # the same through the registry, by path
-    np.testing.assert_allclose(load(str(path), ee_link="tip", action_limits=[1, 2], fixed_positions={"lift": 0.25}).fk(q),
-                               expected, atol=1e-12)
+    loaded = load(str(path), ee_link="tip", action_limits=[1, 2], fixed_positions={"lift": 0.25})
+    np.testing.assert_allclose(loaded.fk(q), expected, atol=1e-12)
 
 
 def test_parser_and_registry_errors_are_one_line_taskexp_errors(tmp_path):

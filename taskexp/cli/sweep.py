@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Optional
-
 import typer
 
 from taskexp.cli.common import (
@@ -27,30 +25,31 @@ THESIS_NSRS = "0,50,90,99.9,100"
 def sweep(
     env: str = EnvOption,
     method: str = MethodsOption,
-    nsr: Optional[str] = typer.Option(None, help=f"TAAS: Null Space Reductions in percent (list or range; default "
-                                                 f"{THESIS_NSRS}).", show_default=False),
-    std: Optional[str] = typer.Option(None, show_default=False, help=(
+    nsr: str | None = typer.Option(None, help=f"TAAS: Null Space Reductions in percent (list or range; default "
+                                             f"{THESIS_NSRS}).", show_default=False),
+    std: str | None = typer.Option(None, show_default=False, help=(
         "Initial standard deviations (list or range; default 1.0,0.7,0.5,0.3 where the thesis tabulates a Std "
         "grid (the reaching tasks), else 1.0 (the shelf, Table A.12).")),
     seeds: int = typer.Option(25, help="Seeds 0..N-1 per cell (each seed is one trial: goal and start)."),
-    power: Optional[str] = typer.Option(None, help="TAAS: Jacobian powers p (list or range; default 0).", show_default=False),
-    bias_init: Optional[str] = BiasInitOption,
-    steps: Optional[int] = StepsOption,
-    trainer: Optional[str] = TrainerOption,
-    workers: Optional[int] = typer.Option(
+    power: str | None = typer.Option(None, help="TAAS: Jacobian powers p (list or range; default 0).",
+                                     show_default=False),
+    bias_init: str | None = BiasInitOption,
+    steps: int | None = StepsOption,
+    trainer: str | None = TrainerOption,
+    workers: int | None = typer.Option(
         None, show_default=False,
         help="Worker processes on this machine, one torch thread each (default 2); with --executor processes, "
              "0 runs the jobs in this process."),
     executor: str = typer.Option(
         "processes", help="processes (a pool of local worker processes) or dask (a Dask cluster: the one at "
                           "--scheduler, else a local cluster of --workers single-threaded processes)."),
-    scheduler: Optional[str] = typer.Option(
+    scheduler: str | None = typer.Option(
         None, show_default=False, metavar="ADDRESS",
         help="Address of a running Dask scheduler, e.g. tcp://HOST:8786 (needs --executor dask; its workers "
              "must have this taskexp version installed). See docs/cluster.md."),
     connect_timeout: float = typer.Option(10.0, help="Seconds to reach the --scheduler before giving up."),
     yes: bool = typer.Option(False, "--yes", help="Accept a grid larger than the safety limit (5,000 runs)."),
-    db: Optional[str] = DbOption,
+    db: str | None = DbOption,
     dry_run: bool = typer.Option(False, "--dry-run", help="Only print how many jobs would run."),
 ) -> None:
     """Train every (method, Std, option values, seed) of the grid; finished jobs are kept, the rest run (again).
@@ -125,7 +124,7 @@ def _run_with_display(database, plan, executor, steps_per_job: int):
                TimeRemainingColumn())
     with Progress(*columns, console=stderr_console()) as progress:
         task = progress.add_task("sweep", total=plan.total, completed=plan.done, running=0, waiting=0, failed=0,
-                                 rate="–")  # noqa: RUF001 - an en dash for "no rate yet"
+                                 rate="–")
 
         def update(status) -> None:
             # Progress in job units, refined by the steps of running jobs for a smooth ETA.

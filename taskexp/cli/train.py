@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Optional
-
 import typer
 
-from taskexp.cli.common import BiasInitOption, DbOption, EnvOption, MethodOption, StepsOption, TrainerOption, stderr_console
+from taskexp.cli.common import (
+    BiasInitOption,
+    DbOption,
+    EnvOption,
+    MethodOption,
+    StepsOption,
+    TrainerOption,
+    stderr_console,
+)
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
@@ -16,13 +22,15 @@ def train(
     env: str = EnvOption,
     method: str = MethodOption,
     std: float = typer.Option(1.0, help="Initial standard deviation σ_old (the thesis' Std)."),
-    nsr: Optional[float] = typer.Option(None, help="TAAS: Null Space Reduction in percent (default 0).", show_default=False),
-    power: Optional[float] = typer.Option(None, help="TAAS: Jacobian power p (default 0, as in the thesis).", show_default=False),
-    bias_init: Optional[str] = BiasInitOption,
+    nsr: float | None = typer.Option(None, help="TAAS: Null Space Reduction in percent (default 0).",
+                                     show_default=False),
+    power: float | None = typer.Option(None, help="TAAS: Jacobian power p (default 0, as in the thesis).",
+                                       show_default=False),
+    bias_init: str | None = BiasInitOption,
     seed: int = typer.Option(0, help="Seed of the trial (goal, initial configuration), network and noise."),
-    steps: Optional[int] = StepsOption,
-    trainer: Optional[str] = TrainerOption,
-    db: Optional[str] = DbOption,
+    steps: int | None = StepsOption,
+    trainer: str | None = TrainerOption,
+    db: str | None = DbOption,
     force: bool = typer.Option(False, "--force", help="Train again even if this run is stored (the old one is kept)."),
 ) -> None:
     """Train one agent, evaluate it (stochastic and deterministic) and store everything."""
@@ -48,5 +56,6 @@ def train(
             typer.echo(f"{data['mode']:>13}: success={data['success']} return={data['mean_return']:.1f} "
                        f"performance={data['performance']:.1f} rms_action_norm={data['rms_action_norm']:.3f}")
         if kind == "summary":
-            typer.echo(f"{'steps':>13}: {data['steps']:,} in {data['wall_s']:.0f} s ({data['steps_per_s']:,.0f} steps/s)")
+            typer.echo(f"{'steps':>13}: {data['steps']:,} in {data['wall_s']:.0f} s "
+                       f"({data['steps_per_s']:,.0f} steps/s)")
     typer.echo(("reused stored run from " if reused else "stored in ") + database.url, err=True)

@@ -8,7 +8,7 @@ shares with the natively vectorized :class:`taskexp.envs.planar_vec.PlanarReachV
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, SupportsFloat
+from typing import Any, ClassVar, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -193,7 +193,7 @@ class PlanarReachEnv(gym.Env[np.ndarray, np.ndarray]):
     `env.unwrapped.robot` is the :class:`taskexp.robots.planar.PlanarArm` (kinematics, Jacobians).
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 10}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 10}
 
     def __init__(
         self,

@@ -166,7 +166,7 @@ class PlanarReachVecEnv(VecEnv):
             self.configurations[done_indices] = self.initial_configurations[done_indices]
             self.elapsed_steps[done_indices] = 0
             observations[done_indices] = observe(self.configurations[done_indices])
-            for index, reset_info in zip(done_indices, self._infos(done_indices)):
+            for index, reset_info in zip(done_indices, self._infos(done_indices), strict=True):
                 self.reset_infos[index] = reset_info
         return observations, rewards.astype(np.float32), dones, infos
 
@@ -258,7 +258,7 @@ class PlanarReachVecEnv(VecEnv):
             for k in range(len(configurations))
         ]
         if truncated is not None:
-            for info, is_truncated in zip(infos, truncated.tolist()):
+            for info, is_truncated in zip(infos, truncated.tolist(), strict=True):
                 info["TimeLimit.truncated"] = is_truncated
         return infos
 

@@ -16,8 +16,8 @@ MAX_GRID_RUNS = 5_000
 
 
 def expand_grid(env: str, methods: Sequence[str | Method] | str, stds: Iterable[float], seeds: Iterable[int],
-                steps: int, options: dict[str, Sequence[Any] | None] | None = None, max_runs: int | None = MAX_GRID_RUNS,
-                **run_options) -> list[RunConfig]:
+                steps: int, options: dict[str, Sequence[Any] | None] | None = None,
+                max_runs: int | None = MAX_GRID_RUNS, **run_options) -> list[RunConfig]:
     """One :class:`RunConfig` per (method, Std, option values, seed), in that nesting order, without repeats.
 
     :param methods: method names (or a comma list).
@@ -45,7 +45,8 @@ def expand_grid(env: str, methods: Sequence[str | Method] | str, stds: Iterable[
     for method in chosen:
         names = [name for name in method.options if name in options]
         for std, values, seed in itertools.product(stds, itertools.product(*(options[n] for n in names)), seeds):
-            configs.append(RunConfig(env, method.name, std, seed, steps, **dict(zip(names, values)), **run_options))
+            chosen_options = dict(zip(names, values, strict=True))
+            configs.append(RunConfig(env, method.name, std, seed, steps, **chosen_options, **run_options))
     unique = {config_key(c.to_config()): c for c in configs}
     return list(unique.values())
 

@@ -25,8 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from taskexp.kinematics.arrays import array_namespace
 
 DEFAULT_SINGULAR_FLOOR = 1e-6

@@ -7,7 +7,7 @@ from eq. 4.5) and ``power`` (the Jacobian power p; the thesis' runs use p = 0).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 from taskexp.errors import ConfigError
 from taskexp.methods.base import Method
@@ -22,7 +22,7 @@ class TAASMethod(Method):
 
     name = "taas"
     help = "Task-Space-Aware Action Sampling with Null Space Reduction (--nsr, --power)"
-    defaults = {"nsr": 0.0, "power": 0.0}
+    defaults: ClassVar[dict[str, Any]] = {"nsr": 0.0, "power": 0.0}
     trainers = ("sb3", "batched")
 
     def check_options(self, options: dict[str, Any]) -> None:
@@ -30,7 +30,8 @@ class TAASMethod(Method):
         if not _is_number(nsr) or not 0 <= nsr <= 100:
             raise ConfigError("nsr", f"must be a percentage in [0, 100], got {nsr!r}")
         if not _is_number(power) or abs(power) > MAX_ABS_POWER:
-            raise ConfigError("power", f"must be a finite number in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], got {power!r}")
+            raise ConfigError("power", f"must be a finite number in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], "
+                                       f"got {power!r}")
         options["nsr"], options["power"] = float(nsr), float(power)
 
     def policy(self, config, robot) -> tuple[type, dict[str, Any]]:

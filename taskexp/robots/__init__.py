@@ -9,7 +9,7 @@ user's URDF: ``load("my_arm.urdf", ee_link="tool0")``.
 from __future__ import annotations
 
 import importlib
-from typing import Callable
+from collections.abc import Callable
 
 from taskexp.errors import TaskexpError
 from taskexp.robots.base import Limits, Robot

@@ -25,7 +25,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -227,8 +227,8 @@ def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LI
 
     # Mobile-base envelope: the cylinder from just above the floor up (base_link frame).
     cylinder = torso["base_cylinder_m"]
-    base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2 - base_height), (0.0, 0.0, 0.0),
-                           (cylinder["radius"], cylinder["height"]))
+    base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2 - base_height),
+                           (0.0, 0.0, 0.0), (cylinder["radius"], cylinder["height"]))
     # Torso column: the box given in base_link coordinates, moved into torso_fixed_link.
     column = torso["torso_column_box_m"]
     column_centre = np.subtract(column["center_in_base_link"], fixed_joint["xyz"])
@@ -244,7 +244,8 @@ def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LI
     shoulder = joints[0]["xyz"]
     bracket_bottom = shoulder[2] + ARM_LINK_RADII[0] + SHOULDER_BRACKET_GAP
     bracket_x = (x1, shoulder[0] + ARM_LINK_RADII[0])
-    bracket_shape = Primitive("box", ((bracket_x[0] + bracket_x[1]) / 2, shoulder[1], (bracket_bottom + UPPER_TORSO_TOP) / 2),
+    bracket_centre = ((bracket_x[0] + bracket_x[1]) / 2, shoulder[1], (bracket_bottom + UPPER_TORSO_TOP) / 2)
+    bracket_shape = Primitive("box", bracket_centre,
                               (0.0, 0.0, 0.0), (bracket_x[1] - bracket_x[0], SHOULDER_BRACKET_WIDTH,
                                                 UPPER_TORSO_TOP - bracket_bottom))
 

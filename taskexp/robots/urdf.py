@@ -28,7 +28,8 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -191,7 +192,8 @@ def _urdf_text(source: str | Path) -> tuple[str, str]:
 def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
     """``Rz(yaw) · Ry(pitch) · Rx(roll)``, the URDF origin rotation."""
     roll, pitch, yaw = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
     return np.array([
         [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
@@ -240,7 +242,7 @@ class KinematicChain:
 
     @classmethod
     def from_model(cls, model: UrdfModel, ee_link: str,
-                   fixed_positions: Mapping[str, float] | None = None) -> "KinematicChain":
+                   fixed_positions: Mapping[str, float] | None = None) -> KinematicChain:
         """Build the chain root → ``ee_link``.
 
         :param fixed_positions: displacement at which to hold prismatic joints of the path
@@ -365,10 +367,7 @@ class BatchedChainKinematics:
         running = [turns[..., 0, :, :]]
         for i in range(1, self.chain.n):
             running.append(running[-1] @ turns[..., i, :, :])
-        if xp is np:
-            identity = np.broadcast_to(c.identity, running[0].shape)
-        else:
-            identity = c.identity.expand(*running[0].shape)
+        identity = np.broadcast_to(c.identity, running[0].shape) if xp is np else c.identity.expand(*running[0].shape)
         before = xp.stack([identity, *running[:-1]], -3)  # rotation in front of joint i's offset
         # p_i = Σ_{k ≤ i} R_{k-1} t_k and z_i = R_{i-1} O_i a_i.
         steps = (before @ c.offset_translations[..., None])[..., 0]
@@ -439,8 +438,9 @@ class UrdfRobot(Robot):
         if action_limits is None:
             velocities = [j.velocity for j in joints]
             if any(v is None or v <= 0 for v in velocities):
+                missing = ", ".join(j.name for j, v in zip(joints, velocities, strict=True) if not v or v <= 0)
                 raise TaskexpError(f"{self.model.source}: give action_limits; the URDF has no positive velocity "
-                                   f"limit for {', '.join(j.name for j, v in zip(joints, velocities) if not v or v <= 0)}")
+                                   f"limit for {missing}")
             action_limits = velocities
         action_limits = np.asarray(action_limits, dtype=float)
         if action_limits.shape != (self.chain.n,) or np.any(action_limits <= 0):

@@ -24,4 +24,4 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'taskexp.taas' has no attribute {name!r}")
 
 
-__all__ = ["TaskSpaceGaussian", "TAASPolicy", "UniformInitPolicy", "joint_angles"]
+__all__ = ["TAASPolicy", "TaskSpaceGaussian", "UniformInitPolicy", "joint_angles"]

@@ -212,7 +212,8 @@ class TAASPolicy(UniformInitPolicy):
             raise TaskexpError(f"unknown observation kind {kind!r}; choose 'sincos' or 'angles'")
         shape = getattr(observation_space, "shape", None)
         if not isinstance(observation_space, spaces.Box) or shape is None or len(shape) != 1 or shape[0] < needed:
-            raise TaskexpError(f"observation {kind!r} needs a flat Box with at least {needed} entries, got {observation_space}")
+            raise TaskexpError(f"observation {kind!r} needs a flat Box with at least {needed} entries, "
+                               f"got {observation_space}")
 
     # ------------------------------------------------------------------ building
     def _build(self, lr_schedule: Schedule) -> None:
@@ -273,7 +274,8 @@ class TAASPolicy(UniformInitPolicy):
         return self.mlp_extractor.forward_actor(pi_features), self.mlp_extractor.forward_critic(vf_features)
 
     # ------------------------------------------------------------- SB3 interface
-    def forward(self, obs: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # type: ignore[override]
+    def forward(self, obs: torch.Tensor, deterministic: bool = False  # type: ignore[override]
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Actions, values and log-probabilities for a batch of observations (rollout)."""
         latent_pi, latent_vf = self._latents(obs)
         values = self.value_net(latent_vf)
@@ -282,7 +284,8 @@ class TAASPolicy(UniformInitPolicy):
         log_prob = distribution.log_prob(actions)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob  # type: ignore[misc]
 
-    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # type: ignore[override]
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor  # type: ignore[override]
+                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Values, log-probabilities and entropies (PPO update)."""
         latent_pi, latent_vf = self._latents(obs)
         distribution = self._distribution(obs, latent_pi)
