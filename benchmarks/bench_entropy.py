@@ -27,13 +27,17 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from scipy import stats
 
 from taskexp.exploration.measure import EntropySpec, measure
 from taskexp.robots import load
+
+T = TypeVar("T")
 
 ENV, NORM, CONFIGS, SAMPLES, SEED = "planar-reach", 0.5, 100, 100, 0
 POWERS = [-1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0]
@@ -69,7 +73,9 @@ def loop_measure(spec: EntropySpec, robot) -> tuple[float, float, float]:
     config_rng = np.random.default_rng(spec.seed)
     noise_rng = np.random.default_rng([spec.seed, 1])
     configs = [config_rng.uniform(-np.pi, np.pi, size=n) for _ in range(spec.configs)]
-    entropies, squared_norms = [], []
+    entropies: list[float] = []
+    squared_norms: list[np.ndarray] = []
+    power = float(spec.power or 0.0)  # (a Jacobian method has one)
     for q in configs:
         if spec.method == "joint":
             actions = math.sqrt(spec.norm / n) * noise_rng.standard_normal((spec.samples, n))
@@ -78,29 +84,29 @@ def loop_measure(spec: EntropySpec, robot) -> tuple[float, float, float]:
             u, s, vt = np.linalg.svd(jac)
             s = np.maximum(s, SINGULAR_FLOOR)
             k = len(s)
-            method = vt[:k].T @ np.diag(s**spec.power) @ u[:, :k].T  # J_p† = V P S^p Uᵀ
-            task_std = math.sqrt(spec.norm / np.sum(s ** (2 * spec.power)))
+            method = vt[:k].T @ np.diag(s**power) @ u[:, :k].T  # J_p† = V P S^p Uᵀ
+            task_std = math.sqrt(spec.norm / np.sum(s ** (2 * power)))
             actions = (task_std * noise_rng.standard_normal((spec.samples, 2))) @ method.T
         actions = np.clip(actions, -limit, limit)
         squared_norms.append(np.sum(actions**2, axis=1))
         positions = planar_fk(q + dt * actions, lengths)
         covariance = np.cov(positions, rowvar=False)
         entropies.append(0.5 * math.log(np.linalg.det(2 * math.pi * math.e * covariance)))
-    entropies = np.array(entropies)
-    half = stats.t.ppf(0.975, len(entropies) - 1) * stats.sem(entropies)
-    return float(entropies.mean()), float(half), float(np.sqrt(np.mean(np.concatenate(squared_norms))))
+    values = np.array(entropies)
+    half = stats.t.ppf(0.975, len(values) - 1) * stats.sem(values)
+    return float(values.mean()), float(half), float(np.sqrt(np.mean(np.concatenate(squared_norms))))
 
 
 # --- timing ---------------------------------------------------------------------------------
 
 
-def best_of(function, repeats=REPEATS) -> tuple[float, object]:
-    best, result = math.inf, None
+def best_of(function: Callable[[], T], repeats: int = REPEATS) -> tuple[float, T]:
+    timings = []
     for _ in range(repeats):
         start = time.perf_counter()
         result = function()
-        best = min(best, time.perf_counter() - start)
-    return best, result
+        timings.append(time.perf_counter() - start)
+    return min(timings), result
 
 
 def cli_wall_time() -> float:

@@ -37,6 +37,7 @@ import math
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -50,8 +51,8 @@ from taskexp.agents.environments import make_vec_env
 from taskexp.taas.policy import TAASPolicy, UniformInitPolicy
 
 HORIZON, EPISODES, LINKS = 300, 10, 4
-HYPERPARAMETERS = dict(learning_rate=3e-4, batch_size=300, n_epochs=10, gamma=0.99, gae_lambda=0.98, clip_range=0.2,
-                       ent_coef=0.0, device="cpu", verbose=0)
+HYPERPARAMETERS: dict[str, Any] = dict(learning_rate=3e-4, batch_size=300, n_epochs=10, gamma=0.99, gae_lambda=0.98,
+                                       clip_range=0.2, ent_coef=0.0, device="cpu", verbose=0)
 NET = dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)
 
 
@@ -156,7 +157,8 @@ def tiago_section(updates: int, reference_steps: int) -> None:
         for method in ("ppo", "taas"):
             model, rollout = tiago_model(env, method)
             rates[env, method] = timed_learn(model, updates * rollout, warmup=rollout)
-            model.env.close()
+            if model.env is not None:
+                model.env.close()
     reference.append(timed_learn(stock_model(EPISODES), reference_steps, HORIZON * EPISODES))
     print(f"load average after:  {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     stock = np.mean(reference, axis=0)  # (wall, cpu)

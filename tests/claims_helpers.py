@@ -40,14 +40,15 @@ def add_runs(db: Database, env: str, method: str, std: float, nsr: float | None,
              bias_init: str | None = None, steps: int = 1000, power: float | None = None, first_seed: int = 0) -> None:
     """Store one finished run per seed; metrics not given get neutral values."""
     n = len(next(v for v in (performance, success, norm, curves) if v is not None))
-    performance = np.full(n, 50.0) if performance is None else np.asarray(performance, dtype=float)
-    success = [p > 40 for p in performance] if success is None else list(success)
-    norm = np.full(n, 1.0) if norm is None else np.asarray(norm, dtype=float)
+    scores = np.full(n, 50.0) if performance is None else np.asarray(performance, dtype=float)
+    won = [p > 40 for p in scores] if success is None else list(success)
+    norms = np.full(n, 1.0) if norm is None else np.asarray(norm, dtype=float)
     for i in range(n):
         config = train_config(env, method, std, nsr, first_seed + i, steps, bias_init, power)
-        rows = [("eval", {"mode": mode, "episodes": 10, "mean_return": 150.0 if success[i] else 10.0,
-                          "performance": float(performance[i]), "success": bool(success[i]),
-                          "rms_action_norm": float(norm[i])}) for mode in ("stochastic", "deterministic")]
+        rows: list[tuple[str, dict]] = [
+            ("eval", {"mode": mode, "episodes": 10, "mean_return": 150.0 if won[i] else 10.0,
+                      "performance": float(scores[i]), "success": bool(won[i]), "rms_action_norm": float(norms[i])})
+            for mode in ("stochastic", "deterministic")]
         if curves is not None:
             step, values = curves[i]
             rows.append(("train_curve", {"step": list(map(float, step)), "mean_return": list(map(float, values)),

@@ -44,6 +44,7 @@ def cli(capsys):
 
     def run(*argv: str):
         capsys.readouterr()  # drop anything printed before
+        code: int | None
         try:
             main([str(a) for a in argv])
         except SystemExit as exc:

@@ -40,14 +40,16 @@ def store_run(db: Database, method: str, seed: int, final: float, train_curve, b
               env: str = "tiago-shelf", bias: dict | None = None, steps: int = 40_000) -> None:
     """One finished run with the rows the SB3 trainer writes."""
     config = RunConfig(env, method, std=1.0, seed=seed, steps=steps, bias_init=bias_init).to_config()
-    evals = [("eval", {"mode": mode, "episodes": 10, "mean_return": 2 * final, "performance": final,
-                       "success": final > 50, "rms_action_norm": 0.5 + seed / 10})
-             for mode in ("stochastic", "deterministic")]
+    evals: list[tuple[str, dict]] = [
+        ("eval", {"mode": mode, "episodes": 10, "mean_return": 2 * final, "performance": final,
+                  "success": final > 50, "rms_action_norm": 0.5 + seed / 10})
+        for mode in ("stochastic", "deterministic")]
     train = {"step": SHELF_STEPS[:len(train_curve)], "mean_return": [2 * v for v in train_curve],
              "performance": list(map(float, train_curve)), "episodes": 20}
     curve = {"step": [0, steps], "mean_return": [0.0, 2 * final], "performance": [0.0, final],
              "success": [0.0, float(final > 50)], "rms_action_norm": [1.0, 0.5], "episodes": 10}
-    rows = [*evals, ("curve", curve), ("train_curve", train)] + ([("bias", bias)] if bias else [])
+    rows: list[tuple[str, dict]] = [*evals, ("curve", curve), ("train_curve", train)]
+    rows += [("bias", bias)] if bias else []
     rows.append(("summary", {"steps": steps, "wall_s": 1.0, "steps_per_s": steps, "trainer": "sb3"}))
     db.finish_job(db.start_job(config, seed=seed), rows)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+from typing import Any
 
 import numpy as np
 import pytest
@@ -40,7 +41,8 @@ def nsr_grid(db, env, metric: str, values: dict[float, float], sd: float = 1.0, 
         if metric == "success":
             add_runs(db, env, "taas", std, nsr, success=successes(round(centre * n), n))
         else:
-            add_runs(db, env, "taas", std, nsr, **{metric: spread(centre, n, sd)})
+            metrics: dict[str, Any] = {metric: spread(centre, n, sd)}
+            add_runs(db, env, "taas", std, nsr, **metrics)
 
 
 # --- entropy claims (planar) ---------------------------------------------------------------------

@@ -21,6 +21,7 @@ import pytest
 from taskexp.jobs.dask_executor import DaskJobExecutor, SchedulerLost
 from taskexp.jobs.sweep import plan_sweep, run_sweep
 from taskexp.storage import Database
+from taskexp.storage.models import Job
 
 TESTS = Path(__file__).resolve().parent
 START_TIMEOUT_S = 60
@@ -35,7 +36,14 @@ def statuses(db: Database) -> dict[int, str]:
 
 
 def result_counts(db: Database) -> list[int]:
-    return [len(db.find_done(job.key).results) for job in db.jobs(status="done")]
+    return [len(done(db, job.key).results) for job in db.jobs(status="done")]
+
+
+def done(db: Database, key: str) -> Job:
+    """The finished job of ``key`` (there must be one)."""
+    job = db.find_done(key)
+    assert job is not None, key
+    return job
 
 
 def _environment() -> dict[str, str]:
@@ -152,7 +160,7 @@ def test_dask_sweep_gives_the_numbers_of_the_process_pool(cli, tmp_path, two_wor
 
     def stored(path: Path) -> dict[str, list]:
         db = Database(str(path))
-        return {job.key: [(r.kind, r.data) for r in db.find_done(job.key).results if r.kind != "summary"]
+        return {job.key: [(r.kind, r.data) for r in done(db, job.key).results if r.kind != "summary"]
                 for job in db.jobs(status="done")}
 
     from_pool, from_dask = stored(pool), stored(dask)

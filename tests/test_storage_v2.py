@@ -32,6 +32,7 @@ from taskexp.storage.models import APPLICATION_ID
 DATA = Path(__file__).resolve().parent / "data"
 FIXTURE = DATA / "schema1.sqlite"
 _spec = importlib.util.spec_from_file_location("schema1_goldens", DATA / "regen_schema1_goldens.py")
+assert _spec is not None and _spec.loader is not None
 goldens = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(goldens)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -150,7 +151,7 @@ class TargetRecorder(BaseCallback):
         self.bias_consistent: list[bool] = []
 
     def _on_step(self) -> bool:
-        env = self.training_env
+        env: Any = self.training_env  # the TSB wrapper: targets and robot besides the VecEnv interface
         obs = self.locals["obs_tensor"].numpy()
         q = np.arctan2(obs[:, :4], obs[:, 4:8])
         self.targets.append(env.targets.copy())

@@ -62,14 +62,14 @@ def evaluate_policy(policy, vec_env, episodes: int, horizon: int, gamma: float, 
                 squared_norms.append(np.sum(np.asarray(executed, dtype=float) ** 2, axis=-1))
             returns.append(episode_return)
             discounted.append(episode_discounted)
-    returns = np.concatenate(returns)[:episodes]
-    discounted = np.concatenate(discounted)[:episodes]
+    episode_returns = np.concatenate(returns)[:episodes]
+    episode_performances = np.concatenate(discounted)[:episodes]
     norms = np.stack(squared_norms).reshape(rounds * horizon, -1)
     return Evaluation(
         mode="deterministic" if deterministic else "stochastic",
         episodes=episodes,
-        mean_return=float(returns.mean()),
-        performance=float(discounted.mean()),
-        success=bool(returns.mean() >= SUCCESS_RETURN),
+        mean_return=float(episode_returns.mean()),
+        performance=float(episode_performances.mean()),
+        success=bool(episode_returns.mean() >= SUCCESS_RETURN),
         rms_action_norm=float(np.sqrt(norms.mean())),
     )

@@ -55,7 +55,8 @@ def report(
     from taskexp.reporting.render import render_report
 
     _check(table, fmt, compare, eval_mode, steps, power)
-    databases = _open(db or [None], several=table == "claims")
+    locations: list[str | None] = list(db) if db else [None]
+    databases = _open(locations, several=table == "claims")
     filters = {"steps": steps, "power": power, "trainer": trainer}
     if table == "entropy":
         from taskexp.reporting.entropy_table import entropy_report, stored_entropy_records

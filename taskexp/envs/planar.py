@@ -8,7 +8,7 @@ shares with the natively vectorized :class:`taskexp.envs.planar_vec.PlanarReachV
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar, SupportsFloat
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -193,7 +193,7 @@ class PlanarReachEnv(gym.Env[np.ndarray, np.ndarray]):
     `env.unwrapped.robot` is the :class:`taskexp.robots.planar.PlanarArm` (kinematics, Jacobians).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 10}
+    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 10}  # noqa: RUF012 - gymnasium's Env declares it
 
     def __init__(
         self,
@@ -224,7 +224,7 @@ class PlanarReachEnv(gym.Env[np.ndarray, np.ndarray]):
         """Restart the current trial, or start a new one when a seed is given (see class docstring)."""
         super().reset(seed=seed)
         options = options or {}
-        if seed is not None or self.goal is None or options.get("new_trial", False):
+        if seed is not None or self.goal is None or self.q0 is None or options.get("new_trial", False):
             goal, initial_q = sample_trial(self.np_random, self.robot)
             self.goal = goal if self.fixed_goal is None else self.fixed_goal.copy()
             self.q0 = wrap_angles(initial_q) if self.fixed_q0 is None else self.fixed_q0.copy()
@@ -237,21 +237,27 @@ class PlanarReachEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Move ``q ← wrap(q + Δt·clip(u))``; reward +1 if the end-effector is then in the goal disc."""
-        if self.q is None:
-            raise TaskexpError("PlanarReachEnv.step() called before reset()")
+        q, _ = self._trial()
         velocity = np.asarray(action, dtype=float).reshape(self.robot.n)
-        self.q = wrap_angles(self.robot.step(self.q, velocity))
+        self.q = wrap_angles(self.robot.step(q, velocity))
         info = self._info()
         reward = float(in_goal_reward(info["distance"], self.goal_radius))
         return observe(self.q), reward, False, False, info
 
+    def _trial(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current configuration and goal."""
+        if self.q is None or self.goal is None:
+            raise TaskexpError("PlanarReachEnv.step() called before reset()")
+        return self.q, self.goal
+
     def _info(self) -> dict[str, Any]:
-        ee_position = self.robot.fk(self.q)
-        distance = distance_to_goal(ee_position, self.goal)
+        q, goal = self._trial()
+        ee_position = self.robot.fk(q)
+        distance = distance_to_goal(ee_position, goal)
         return {
             "ee_position": ee_position,
-            "goal": self.goal.copy(),
-            "q": self.q.copy(),
+            "goal": goal.copy(),
+            "q": q.copy(),
             "distance": float(distance),
             "in_goal": bool(distance <= self.goal_radius),
         }

@@ -10,7 +10,7 @@ and PPO's ``n_steps=300`` every rollout is exactly 10 full episodes (Table A.8).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -108,7 +108,8 @@ class PlanarReachVecEnv(VecEnv):
 
     def _start_trial(self, index: int) -> None:
         """Draw copy ``index``'s next trial from its generator (same draws as PlanarReachEnv.reset)."""
-        goal, initial_q = sample_trial(self._rngs[index], self.robot)
+        rng = cast(np.random.Generator, self._rngs[index])  # (created by _reset_copy before the first trial)
+        goal, initial_q = sample_trial(rng, self.robot)
         self.goals[index] = goal if self.fixed_goal is None else self.fixed_goal
         self.initial_configurations[index] = wrap_angles(initial_q) if self.fixed_q0 is None else self.fixed_q0
         self._has_trial[index] = True
@@ -162,7 +163,7 @@ class PlanarReachVecEnv(VecEnv):
             for index in done_indices:
                 infos[index]["terminal_observation"] = observations[index].copy()
                 if self.new_trial_each_episode:
-                    self._start_trial(index)
+                    self._start_trial(int(index))
             self.configurations[done_indices] = self.initial_configurations[done_indices]
             self.elapsed_steps[done_indices] = 0
             observations[done_indices] = observe(self.configurations[done_indices])

@@ -17,19 +17,16 @@ makes it exact at every configuration (and, globally, at every step).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Literal
+from typing import cast
 
 import numpy as np
 
 from taskexp import validation as check
 from taskexp.errors import ConfigError
 from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy_of_covariance, histogram_entropy
-from taskexp.exploration.noise import NORM_SCALINGS, ActionNoise, JointSpaceNoise, NormScaling, TaskSpaceNoise
+from taskexp.exploration.noise import NORM_SCALINGS, ActionNoise, JointSpaceNoise, TaskSpaceNoise
 from taskexp.robots import Robot
 from taskexp.stats import mean_and_ci95
-
-SamplingMethod = Literal["joint", "jacobian", "taas"]
-Scope = Literal["local", "global"]
 
 SAMPLING_METHODS = ("joint", "jacobian", "taas")
 SCOPES = ("local", "global")
@@ -71,17 +68,17 @@ class EntropySpec:
     """
 
     env: str
-    method: SamplingMethod
+    method: str
     power: float | None
     nsr: float | None
-    scope: Scope
+    scope: str
     norm: float
     configs: int
     samples: int
     seed: int
     horizon: int | None = None
     bins: int | None = None
-    norm_scaling: NormScaling | None = None
+    norm_scaling: str | None = None
 
     def __post_init__(self):
         from taskexp.envs import get_env_spec
@@ -97,9 +94,8 @@ class EntropySpec:
         check.seed(self.seed)
         draws = self.configs * self.samples
         if self.scope == "global":
-            check.whole("horizon", self.horizon, 1, MAX_DRAWS)
+            draws *= check.whole("horizon", self.horizon, 1, MAX_DRAWS)
             check.whole("bins", self.bins, 1, MAX_BINS)
-            draws *= self.horizon
         elif self.horizon is not None or self.bins is not None:
             raise ConfigError("horizon", "and bins apply to the global scope only")
         if draws > MAX_DRAWS:
@@ -187,11 +183,12 @@ def make_noise(spec: EntropySpec, robot: Robot, jacobian: np.ndarray, reference:
     """
     if spec.method == "joint":
         return JointSpaceNoise.for_mean_squared_norm(spec.norm, robot.n)
+    # (power and norm_scaling are set for a Jacobian method, nsr for TAAS: EntropySpec.__post_init__)
     if spec.method == "jacobian":
-        return TaskSpaceNoise.for_mean_squared_norm(jacobian, spec.power, spec.norm, spec.norm_scaling,
-                                                    reference)
-    std_old = np.sqrt(spec.norm / robot.n)  # taas: E‖u‖² = n σ_old²
-    return TaskSpaceNoise.null_space_reduction(robot.n, robot.m, std_old, spec.nsr)
+        return TaskSpaceNoise.for_mean_squared_norm(jacobian, cast(float, spec.power), spec.norm,
+                                                    cast(str, spec.norm_scaling), reference)
+    std_old = float(np.sqrt(spec.norm / robot.n))  # taas: E‖u‖² = n σ_old²
+    return TaskSpaceNoise.null_space_reduction(robot.n, robot.m, std_old, cast(float, spec.nsr))
 
 
 def _rms(actions: np.ndarray) -> float:
@@ -230,10 +227,11 @@ def measure_global(spec: EntropySpec, robot: Robot) -> EntropyRow:
     starts = robot.sample_configurations(np.random.default_rng(spec.seed), spec.configs)
     noise_rng = np.random.default_rng([spec.seed, 1])
     reference = robot.jacobian(starts)  # fixes σ_v under mean scaling
+    horizon, bins = cast(int, spec.horizon), cast(int, spec.bins)  # (set for the global scope)
     q = np.repeat(starts[:, None, :], spec.samples, axis=1)  # (C, T, n)
-    positions = np.empty((spec.horizon, *q.shape[:2], robot.m))
-    squared_norms = np.empty((spec.horizon, *q.shape[:2]))
-    for t in range(spec.horizon):
+    positions = np.empty((horizon, *q.shape[:2], robot.m))
+    squared_norms = np.empty((horizon, *q.shape[:2]))
+    for t in range(horizon):
         jacobian = robot.jacobian(q)
         actions = make_noise(spec, robot, jacobian, reference).sample(jacobian, noise_rng, 1)[..., 0, :]
         actions = np.clip(actions, -robot.action_limits, robot.action_limits)
@@ -242,7 +240,7 @@ def measure_global(spec: EntropySpec, robot: Robot) -> EntropyRow:
         positions[t] = robot.fk(q)
     per_start = positions.transpose(1, 0, 2, 3).reshape(spec.configs, -1, robot.m)
     low, high = robot.workspace_bounds()
-    entropy, ci95 = mean_and_ci95(histogram_entropy(per_start, low, high, spec.bins))
+    entropy, ci95 = mean_and_ci95(histogram_entropy(per_start, low, high, bins))
     rms = float(np.sqrt(squared_norms.mean()))
     return EntropyRow(spec.method, spec.power, spec.nsr, spec.scope, spec.norm, rms, entropy, ci95, None)
 

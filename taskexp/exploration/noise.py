@@ -17,15 +17,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
 from taskexp.errors import TaskexpError
 from taskexp.kinematics import JacobianMethod
 
-NormScaling = Literal["mean", "per-config"]
-NORM_SCALINGS: tuple[NormScaling, ...] = ("mean", "per-config")
+NORM_SCALINGS = ("mean", "per-config")
 
 
 class ActionNoise(ABC):
@@ -98,7 +96,7 @@ class TaskSpaceNoise(ActionNoise):
 
     @classmethod
     def for_mean_squared_norm(cls, jacobian: np.ndarray, power: float, mean_squared_norm: float,
-                              scaling: NormScaling = "per-config", reference: np.ndarray | None = None
+                              scaling: str = "per-config", reference: np.ndarray | None = None
                               ) -> TaskSpaceNoise:
         """Pure Jacobian method of power p with σ_v from :func:`task_std_for_norm`.
 
@@ -119,7 +117,7 @@ class TaskSpaceNoise(ActionNoise):
 
 
 def task_std_for_norm(jacobian: np.ndarray, power: float, mean_squared_norm: float,
-                      scaling: NormScaling) -> float | np.ndarray:
+                      scaling: str) -> float | np.ndarray:
     """Task-space standard deviation σ_v of the Jacobian method of power p for a requested ``E‖u‖²``.
 
     ``u = J_p† v`` with ``v ~ N(0, σ_v² I_m)`` has ``E‖u‖² = σ_v² Σ s_i^{2p}`` (§4.1, Definition 1).

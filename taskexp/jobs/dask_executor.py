@@ -155,7 +155,10 @@ class DaskJobExecutor(Executor):
                 reason = " ".join(str(exc).split()) or type(exc).__name__
                 raise TaskexpError(f"cannot reach the Dask scheduler at {scheduler} within {connect_timeout:g} s: "
                                    f"{reason}") from None
-        self.address: str = self._client.scheduler.address
+        scheduler_rpc = self._client.scheduler
+        if scheduler_rpc is None or not scheduler_rpc.address:
+            raise TaskexpError("the Dask client is connected to no scheduler")
+        self.address: str = scheduler_rpc.address
         self._client.subscribe_topic(PROGRESS_TOPIC, self._on_progress)
         self._refresh_capacity(force=True)
 

@@ -7,17 +7,18 @@ a stored result is reused unless ``force`` is given (:func:`taskexp.jobs.cached.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from functools import partial
 
 from taskexp.exploration.measure import EntropyRow, EntropySpec, measure, robot_for_env
-from taskexp.exploration.noise import NormScaling
 from taskexp.jobs.cached import run_cached
 from taskexp.robots import Robot
 from taskexp.storage import Database
+from taskexp.trainers import ResultRows
 
 
 def power_specs(env: str, powers: Iterable[float], norms: Iterable[float], scope: str, configs: int,
                 samples: int, seed: int, horizon: int | None = None, bins: int | None = None,
-                norm_scaling: NormScaling = "mean") -> list[EntropySpec]:
+                norm_scaling: str = "mean") -> list[EntropySpec]:
     """Joint-space baseline plus one Jacobian method per power, for every norm (Figs. 4.5, 4.6)."""
     specs = []
     for norm in norms:
@@ -47,10 +48,13 @@ def run_entropy(db: Database, specs: list[EntropySpec], force: bool = False,
     for spec in specs:
         if spec.env not in robots:
             robots[spec.env] = robot_for_env(spec.env)
-        robot = robots[spec.env]
-        rows, reused = run_cached(db, spec.to_config(), lambda spec=spec, robot=robot: [
-            ("entropy", measure(spec, robot).to_dict())], seed=spec.seed, force=force)
+        rows, reused = run_cached(db, spec.to_config(), partial(_measured_rows, spec, robots[spec.env]),
+                                  seed=spec.seed, force=force)
         out.append((spec, EntropyRow(**rows[0][1]), reused))
         if on_row:
             on_row(spec, reused)
     return out
+
+
+def _measured_rows(spec: EntropySpec, robot: Robot) -> ResultRows:
+    return [("entropy", measure(spec, robot).to_dict())]

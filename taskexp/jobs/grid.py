@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from taskexp.agents.config import RunConfig
@@ -16,7 +16,7 @@ MAX_GRID_RUNS = 5_000
 
 
 def expand_grid(env: str, methods: Sequence[str | Method] | str, stds: Iterable[float], seeds: Iterable[int],
-                steps: int, options: dict[str, Sequence[Any] | None] | None = None,
+                steps: int, options: Mapping[str, Sequence[Any] | None] | None = None,
                 max_runs: int | None = MAX_GRID_RUNS, **run_options) -> list[RunConfig]:
     """One :class:`RunConfig` per (method, Std, option values, seed), in that nesting order, without repeats.
 
@@ -29,8 +29,8 @@ def expand_grid(env: str, methods: Sequence[str | Method] | str, stds: Iterable[
     """
     chosen = [get_method(m) if isinstance(m, str) else m
               for m in (methods.split(",") if isinstance(methods, str) else methods)]
-    options = {name: values for name, values in (options or {}).items() if values is not None}
-    for name in options:
+    given = {name: values for name, values in (options or {}).items() if values is not None}
+    for name in given:
         if name not in OPTION_FIELDS:
             raise TaskexpError(f"unknown method option {name!r}")
         if not any(name in method.options for method in chosen):
@@ -38,13 +38,13 @@ def expand_grid(env: str, methods: Sequence[str | Method] | str, stds: Iterable[
             raise TaskexpError(f"{name} does not apply to method {', '.join(m.name for m in chosen)} "
                                f"(only to {', '.join(users) or 'no method'})")
     stds, seeds = list(stds), list(seeds)
-    count = sum(len(stds) * len(seeds) * _product_size(method, options) for method in chosen)
+    count = sum(len(stds) * len(seeds) * _product_size(method, given) for method in chosen)
     if max_runs is not None and count > max_runs:
         raise TaskexpError(f"the grid has {count:,} runs, more than {max_runs:,}; narrow it or confirm with --yes")
     configs = []
     for method in chosen:
-        names = [name for name in method.options if name in options]
-        for std, values, seed in itertools.product(stds, itertools.product(*(options[n] for n in names)), seeds):
+        names = [name for name in method.options if name in given]
+        for std, values, seed in itertools.product(stds, itertools.product(*(given[n] for n in names)), seeds):
             chosen_options = dict(zip(names, values, strict=True))
             configs.append(RunConfig(env, method.name, std, seed, steps, **chosen_options, **run_options))
     unique = {config_key(c.to_config()): c for c in configs}

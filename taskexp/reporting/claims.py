@@ -24,7 +24,7 @@ series of configurations per scope (:attr:`ClaimData.entropy`).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -170,7 +170,7 @@ def claim(env: str, text: str, source: str, statistic: str) -> Callable[[Check],
 # --- deciding ----------------------------------------------------------------------------------
 
 
-def judge_pairs(pairs: list[tuple[str, Side | None, Side | None]], strict: bool = True,
+def judge_pairs(pairs: Sequence[tuple[str, Side | None, Side | None]], strict: bool = True,
                 nothing: str = "no cells to compare") -> Outcome:
     """Decide "first side above second side" over all pairs (module docstring). A pair with a side
     missing or under :data:`MIN_SEEDS` runs counts as missing data."""
@@ -208,8 +208,7 @@ def _nsr_side(data: ClaimData, std: float, nsr: float, column: str, success: boo
 
 
 def _taas_stds(data: ClaimData) -> list[float]:
-    stds = {c.std for c in data.cells(method="taas")}
-    return sorted(stds, key=lambda s: -(s or 0.0))
+    return sorted({c.std for c in data.cells(method="taas") if c.std is not None}, reverse=True)
 
 
 def nsr_pairs(data: ClaimData, above: float, below: float, column: str, success: bool = False
@@ -292,7 +291,7 @@ def _nsr_rows(data: ClaimData, scope: str) -> dict[float, dict]:
        "§4.6.2, L823: “the task space entropy is larger for a stronger NSR”",
        "one-sided Welch t-test of each stored NSR ≤ 90 % above the next lower one, local and global")
 def nsr_raises_entropy(data: ClaimData) -> Outcome:
-    pairs = []
+    pairs: list[tuple[str, Side | None, Side | None]] = []
     for scope in ("local", "global"):
         rows = _nsr_rows(data, scope)
         levels = sorted(nsr for nsr in rows if nsr <= 90)
@@ -335,8 +334,8 @@ def nsr_success_at_least_joint(data: ClaimData) -> Outcome:
 
 
 def _does_not_learn(data: ClaimData) -> Outcome:
-    sides = [(f"Std {std:g}", _nsr_side(data, std, 99.9, "success", True)) for std in _taas_stds(data)]
-    sides = [(label, side) for label, side in sides if side is not None]
+    found = [(f"Std {std:g}", _nsr_side(data, std, 99.9, "success", True)) for std in _taas_stds(data)]
+    sides = [(label, side) for label, side in found if side is not None]
     if not sides:
         return Outcome(NOT_ENOUGH, _no_runs(data, "NSR 99.9 %"))
     counts = "; ".join(f"{label}: {round(s.mean * s.n)} of {s.n} successful" for label, s in sides)

@@ -149,7 +149,7 @@ def learning_report(selection: Selection, table: str, env: str, mode: str = "sto
     build = _TableBuilder(selection, table, env, compare, stat)
     if tabulated:  # the thesis' grid: Std rows, one column per NSR of its method, then the other methods
         columns = sorted({Cell(c.method, None, c.nsr, c.bias_init) for c in cells}, key=_column_order)
-        for std in sorted({c.std for c in cells}, reverse=True):
+        for std in sorted({c.std for c in cells if c.std is not None}, reverse=True):
             build.add_row({"Std / NSR": f"{std:g}"},
                           [(column.column, Cell(column.method, std, column.nsr, column.bias_init))
                            for column in columns])

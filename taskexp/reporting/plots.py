@@ -138,7 +138,7 @@ def plot_sample_patterns(robot, q: np.ndarray, out: str | Path, norm: float = 0.
         does at this configuration with that σ_v. Each panel's title gives its ``E‖u‖²`` here.
     :param reference: joint configurations ``(C, n)`` for ``mean`` scaling (default: ``q`` alone).
     """
-    from taskexp.exploration.noise import JointSpaceNoise, TaskSpaceNoise
+    from taskexp.exploration.noise import ActionNoise, JointSpaceNoise, TaskSpaceNoise
 
     if robot.m != 2:
         raise TaskexpError("sample patterns are drawn for planar (m = 2) robots only")
@@ -147,7 +147,7 @@ def plot_sample_patterns(robot, q: np.ndarray, out: str | Path, norm: float = 0.
     jacobian = robot.jacobian(q[None])
     reference_jacobian = robot.jacobian(q[None] if reference is None else reference)
     x0 = robot.fk(q)
-    noises = [("joint space", JointSpaceNoise.for_mean_squared_norm(norm, robot.n))]
+    noises: list[tuple[str, ActionNoise]] = [("joint space", JointSpaceNoise.for_mean_squared_norm(norm, robot.n))]
     noises += [(f"p = {p:g}", TaskSpaceNoise.for_mean_squared_norm(jacobian, p, norm, norm_scaling, reference_jacobian))
                for p in powers]
     clouds = []

@@ -8,7 +8,7 @@ A robot maps joint configurations ``q`` (shape ``(..., n)``) to end-effector pos
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,6 +19,7 @@ class Limits:
 
     lower: np.ndarray
     upper: np.ndarray
+    _bounded: bool = field(init=False, repr=False, compare=False)  # (cached by __post_init__)
 
     @property
     def bounded(self) -> bool:

@@ -151,11 +151,15 @@ class Primitive:
 
 def segment_capsule(start: Sequence[float], end: Sequence[float], radius: float) -> Primitive:
     """Capsule whose axis runs from ``start`` to ``end`` (a sphere if they coincide)."""
-    start, end = np.asarray(start, float), np.asarray(end, float)
-    length = float(np.linalg.norm(end - start))
+    a, b = np.asarray(start, float), np.asarray(end, float)
+    length = float(np.linalg.norm(b - a))
     if length < 1e-9:
-        return Primitive("sphere", tuple(start), (0.0, 0.0, 0.0), (radius,))
-    return Primitive("capsule", tuple((start + end) / 2), _rpy_aligning_z(end - start), (radius, length))
+        return Primitive("sphere", _point(a), (0.0, 0.0, 0.0), (radius,))
+    return Primitive("capsule", _point((a + b) / 2), _rpy_aligning_z(b - a), (radius, length))
+
+
+def _point(xyz: np.ndarray) -> tuple[float, float, float]:
+    return float(xyz[0]), float(xyz[1]), float(xyz[2])
 
 
 def _link(name: str, primitives: Sequence[Primitive], mass: float, colour: str | None) -> str:

@@ -128,9 +128,15 @@ def _floats(text: str | None, default: Sequence[float]) -> np.ndarray:
 
 
 def _optional_float(element: ET.Element | None, key: str) -> float | None:
-    if element is None or element.get(key) is None:
-        return None
-    return float(element.get(key))
+    value = None if element is None else element.get(key)
+    return None if value is None else float(value)
+
+
+def _attribute(element: ET.Element, key: str, label: str) -> str:
+    value = element.get(key)
+    if value is None:
+        raise TaskexpError(f"{label}: a <{element.tag}> element lacks its {key!r} attribute")
+    return value
 
 
 def parse_urdf(source: str | Path) -> UrdfModel:
@@ -146,7 +152,7 @@ def parse_urdf(source: str | Path) -> UrdfModel:
         raise TaskexpError(f"{label}: not valid URDF XML ({exc})") from None
     if root.tag != "robot":
         raise TaskexpError(f"{label}: the root element is <{root.tag}>, expected <robot>")
-    links = tuple(link.get("name") for link in root.findall("link"))
+    links = tuple(_attribute(link, "name", label) for link in root.findall("link"))
     joints = []
     for element in root.findall("joint"):
         origin, axis, limit = element.find("origin"), element.find("axis"), element.find("limit")
@@ -159,10 +165,10 @@ def parse_urdf(source: str | Path) -> UrdfModel:
         if joint_type in MOVABLE_TYPES and norm == 0:
             raise TaskexpError(f"{label}: joint {element.get('name')!r} has a zero axis")
         joints.append(UrdfJoint(
-            name=element.get("name"),
+            name=_attribute(element, "name", label),
             type=joint_type,
-            parent=parent.get("link"),
-            child=child.get("link"),
+            parent=_attribute(parent, "link", label),
+            child=_attribute(child, "link", label),
             xyz=_floats(origin.get("xyz") if origin is not None else None, (0.0, 0.0, 0.0)),
             rpy=_floats(origin.get("rpy") if origin is not None else None, (0.0, 0.0, 0.0)),
             axis=axis_vector / norm if norm > 0 else axis_vector,
@@ -189,7 +195,7 @@ def _urdf_text(source: str | Path) -> tuple[str, str]:
 # --------------------------------------------------------------------------------------
 
 
-def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
+def rpy_matrix(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """``Rz(yaw) · Ry(pitch) · Rx(roll)``, the URDF origin rotation."""
     roll, pitch, yaw = rpy
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
@@ -436,20 +442,19 @@ class UrdfRobot(Robot):
         if joint_limits is None:
             joint_limits = Limits(np.array([_lower(j) for j in joints]), np.array([_upper(j) for j in joints]))
         if action_limits is None:
-            velocities = [j.velocity for j in joints]
-            if any(v is None or v <= 0 for v in velocities):
-                missing = ", ".join(j.name for j, v in zip(joints, velocities, strict=True) if not v or v <= 0)
+            missing = [j.name for j in joints if not j.velocity or j.velocity <= 0]
+            if missing:
                 raise TaskexpError(f"{self.model.source}: give action_limits; the URDF has no positive velocity "
-                                   f"limit for {missing}")
-            action_limits = velocities
-        action_limits = np.asarray(action_limits, dtype=float)
-        if action_limits.shape != (self.chain.n,) or np.any(action_limits <= 0):
-            raise TaskexpError(f"action_limits must be {self.chain.n} positive numbers, got {action_limits.tolist()}")
+                                   f"limit for {', '.join(missing)}")
+            action_limits = [float(j.velocity or 0.0) for j in joints]
+        limits = np.asarray(action_limits, dtype=float)
+        if limits.shape != (self.chain.n,) or np.any(limits <= 0):
+            raise TaskexpError(f"action_limits must be {self.chain.n} positive numbers, got {limits.tolist()}")
         if joint_limits.lower.shape != (self.chain.n,) or np.any(joint_limits.lower > joint_limits.upper):
             raise TaskexpError("joint limits must be ordered pairs, one per actuated joint")
         if control_dt <= 0:
             raise TaskexpError(f"control_dt must be positive, got {control_dt:g}")
-        super().__init__(name or self.model.name or Path(str(urdf)).stem, joint_limits, action_limits, control_dt)
+        super().__init__(name or self.model.name or Path(str(urdf)).stem, joint_limits, limits, control_dt)
 
     @property
     def n(self) -> int:

@@ -144,8 +144,9 @@ class UniformInitPolicy(ActorCriticPolicy):
                 module.weight.uniform_(-bound, bound)
                 if module.bias is not None:
                     module.bias.uniform_(-bound, bound)
-        if self.action_net.bias is not None:
-            self.action_net.bias.zero_()
+        last = self.action_net
+        if isinstance(last, nn.Linear) and last.bias is not None:
+            last.bias.zero_()
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -262,7 +263,7 @@ class TAASPolicy(UniformInitPolicy):
         jacobian = self.jacobian_at_mean(obs, mean_actions)
         return TaskSpaceGaussian(mean_actions, jacobian, self.task_std, self.null_std, self.power)
 
-    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):  # type: ignore[override]
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):
         raise NotImplementedError("TAAS needs the observation for the Jacobian: use _distribution(obs, latent_pi)")
 
     def _latents(self, obs: PyTorchObs) -> tuple[torch.Tensor, torch.Tensor]:
@@ -274,8 +275,8 @@ class TAASPolicy(UniformInitPolicy):
         return self.mlp_extractor.forward_actor(pi_features), self.mlp_extractor.forward_critic(vf_features)
 
     # ------------------------------------------------------------- SB3 interface
-    def forward(self, obs: torch.Tensor, deterministic: bool = False  # type: ignore[override]
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(self, obs: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor,
+                                                                              torch.Tensor]:
         """Actions, values and log-probabilities for a batch of observations (rollout)."""
         latent_pi, latent_vf = self._latents(obs)
         values = self.value_net(latent_vf)
