@@ -275,8 +275,8 @@ class TAASPolicy(UniformInitPolicy):
         return self.mlp_extractor.forward_actor(pi_features), self.mlp_extractor.forward_critic(vf_features)
 
     # ------------------------------------------------------------- SB3 interface
-    def forward(self, obs: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor,
-                                                                              torch.Tensor]:
+    def forward(self, obs: torch.Tensor,
+                deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Actions, values and log-probabilities for a batch of observations (rollout)."""
         latent_pi, latent_vf = self._latents(obs)
         values = self.value_net(latent_vf)
