@@ -55,7 +55,8 @@ def report(
     from taskexp.reporting.render import render_report
 
     _check(table, fmt, compare, eval_mode, steps, power)
-    databases = _open(db or [None], several=table == "claims")
+    locations: list[str | None] = list(db) if db else [None]
+    databases = _open(locations, several=table == "claims")
     filters = {"steps": steps, "power": power, "trainer": trainer}
     if table == "entropy":
         from taskexp.reporting.entropy_table import entropy_report, stored_entropy_records
@@ -78,6 +79,7 @@ def report(
 
 
 def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int | None, power: float | None) -> None:
+    from taskexp import validation as check
     from taskexp.reporting.render import FORMATS
 
     if fmt not in FORMATS:
@@ -90,8 +92,8 @@ def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int
         raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
     if steps is not None and steps <= 0:
         raise TaskexpError(f"--steps must be positive, got {steps}")
-    if power is not None and power != power:
-        raise TaskexpError("--power must be a number")
+    if power is not None:
+        check.number("power", power)
 
 
 def _open(locations: list[str | None], several: bool):

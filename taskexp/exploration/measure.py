@@ -16,38 +16,31 @@ makes it exact at every configuration (and, globally, at every step).
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import asdict, dataclass
-from typing import Literal
+from typing import cast
 
 import numpy as np
 
+from taskexp import validation as check
 from taskexp.errors import ConfigError
-from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy, histogram_entropy
-from taskexp.exploration.noise import NORM_SCALINGS, ActionNoise, JointSpaceNoise, NormScaling, TaskSpaceNoise
+from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy_of_covariance, histogram_entropy
+from taskexp.exploration.noise import NORM_SCALINGS, ActionNoise, JointSpaceNoise, TaskSpaceNoise
 from taskexp.robots import Robot
 from taskexp.stats import mean_and_ci95
 
-SamplingMethod = Literal["joint", "jacobian", "taas"]
-Scope = Literal["local", "global"]
-
 SAMPLING_METHODS = ("joint", "jacobian", "taas")
 SCOPES = ("local", "global")
-MAX_SEED = 2**32 - 1
 MAX_ABS_POWER = 20.0
 """Largest |p| measured: beyond it ``s_i^{2p}`` leaves the floating-point range at the singular-value
 floor 1e-6 (``2·20·ln 1e6 ≈ 553 < 709``), and the rows would be NaN."""
-
-
-def _count(name: str, value, minimum: int = 1) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ConfigError(name, f"must be a whole number of at least {minimum}, got {value}")
-
-
-def _finite(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ConfigError(name, f"must be a finite number, got {value}")
+MAX_NORM = 1e6
+"""Largest ``E‖u‖²`` measured: far beyond the action limits of every robot (where all actions are clipped),
+and small enough that the variances derived from it stay finite."""
+MAX_DRAWS = 10**7
+"""Most end-effector positions one measurement draws (C·S locally, C·S·horizon globally; the thesis: 10⁴
+and 9·10⁴), which bounds its memory (an array of 3-D positions: 240 MB)."""
+MAX_BINS = 10**6
+"""Most histogram cells of a global measurement (the thesis: 400)."""
 
 
 @dataclass(frozen=True)
@@ -60,10 +53,11 @@ class EntropySpec:
     :param power: p for ``jacobian`` (|p| ≤ 20) and ``taas`` (default 0), ``None`` for ``joint``.
     :param nsr: Null Space Reduction in percent (``taas`` only, in [0, 100]), else ``None``.
     :param scope: ``local`` (one step from each configuration) or ``global`` (rollouts).
-    :param norm: requested mean squared action norm ``E‖u‖²`` before clipping (finite, positive).
-    :param configs: number of random joint configurations C.
+    :param norm: requested mean squared action norm ``E‖u‖²`` before clipping, in (0, 10⁶]
+        (:data:`MAX_NORM`).
+    :param configs: number of random joint configurations C (C·S, or C·S·horizon, at most :data:`MAX_DRAWS`).
     :param samples: actions per configuration S (local, at least 2) or trajectories per start (global).
-    :param seed: seed of configurations and noise, in [0, 2³² − 1].
+    :param seed: seed of configurations and noise, in [0, 2³² − 1] (:data:`taskexp.validation.MAX_SEED`).
     :param horizon: steps per trajectory (global only, else ``None``).
     :param bins: histogram cells over the workspace (global only, else ``None``).
     :param norm_scaling: how σ_v of a ``jacobian`` method meets ``norm``
@@ -74,17 +68,17 @@ class EntropySpec:
     """
 
     env: str
-    method: SamplingMethod
+    method: str
     power: float | None
     nsr: float | None
-    scope: Scope
+    scope: str
     norm: float
     configs: int
     samples: int
     seed: int
     horizon: int | None = None
     bins: int | None = None
-    norm_scaling: NormScaling | None = None
+    norm_scaling: str | None = None
 
     def __post_init__(self):
         from taskexp.envs import get_env_spec
@@ -94,19 +88,19 @@ class EntropySpec:
             raise ConfigError("method", f"must be one of {', '.join(SAMPLING_METHODS)}, got {self.method!r}")
         if self.scope not in SCOPES:
             raise ConfigError("scope", f"must be local or global, got {self.scope!r}")
-        _finite("norm", self.norm)
-        if self.norm <= 0:
-            raise ConfigError("norm", f"must be positive, got {self.norm:g}")
-        _count("configs", self.configs)
-        _count("samples", self.samples, 2 if self.scope == "local" else 1)
-        _count("seed", self.seed, 0)
-        if self.seed > MAX_SEED:
-            raise ConfigError("seed", f"must lie in [0, {MAX_SEED}], got {self.seed}")
+        check.number("norm", self.norm, high=MAX_NORM, positive=True)
+        check.whole("configs", self.configs, 1, MAX_DRAWS)
+        check.whole("samples", self.samples, 2 if self.scope == "local" else 1, MAX_DRAWS)
+        check.seed(self.seed)
+        draws = self.configs * self.samples
         if self.scope == "global":
-            _count("horizon", self.horizon)
-            _count("bins", self.bins)
+            draws *= check.whole("horizon", self.horizon, 1, MAX_DRAWS)
+            check.whole("bins", self.bins, 1, MAX_BINS)
         elif self.horizon is not None or self.bins is not None:
             raise ConfigError("horizon", "and bins apply to the global scope only")
+        if draws > MAX_DRAWS:
+            factors = "× configs × horizon" if self.scope == "global" else "× configs"
+            raise ConfigError("samples", f"{factors} = {draws:,} end-effector positions, more than {MAX_DRAWS:,}")
         self._check_method_options()
 
     def _check_method_options(self) -> None:
@@ -117,18 +111,13 @@ class EntropySpec:
         if self.method == "taas":
             self._check_nsr()
         if self.method != "joint":
-            _finite("power", self.power)
-            if abs(self.power) > MAX_ABS_POWER:
-                raise ConfigError("power", f"must lie in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], "
-                                                  f"got {self.power:g}")
+            check.number("power", self.power, -MAX_ABS_POWER, MAX_ABS_POWER)
         self._check_norm_scaling()
 
     def _check_nsr(self) -> None:
         if self.nsr is None:
             raise ConfigError("nsr", "is required for taas")
-        _finite("nsr", self.nsr)
-        if not 0 <= self.nsr <= 100:
-            raise ConfigError("nsr", f"must lie in [0, 100] percent, got {self.nsr:g}")
+        check.number("nsr", self.nsr, 0.0, 100.0)
         if self.power is None:
             object.__setattr__(self, "power", 0.0)
 
@@ -194,11 +183,12 @@ def make_noise(spec: EntropySpec, robot: Robot, jacobian: np.ndarray, reference:
     """
     if spec.method == "joint":
         return JointSpaceNoise.for_mean_squared_norm(spec.norm, robot.n)
+    # (power and norm_scaling are set for a Jacobian method, nsr for TAAS: EntropySpec.__post_init__)
     if spec.method == "jacobian":
-        return TaskSpaceNoise.for_mean_squared_norm(jacobian, spec.power, spec.norm, spec.norm_scaling,
-                                                    reference)
-    std_old = np.sqrt(spec.norm / robot.n)  # taas: E‖u‖² = n σ_old²
-    return TaskSpaceNoise.null_space_reduction(robot.n, robot.m, std_old, spec.nsr)
+        return TaskSpaceNoise.for_mean_squared_norm(jacobian, cast(float, spec.power), spec.norm,
+                                                    cast(str, spec.norm_scaling), reference)
+    std_old = float(np.sqrt(spec.norm / robot.n))  # taas: E‖u‖² = n σ_old²
+    return TaskSpaceNoise.null_space_reduction(robot.n, robot.m, std_old, cast(float, spec.nsr))
 
 
 def _rms(actions: np.ndarray) -> float:
@@ -221,7 +211,7 @@ def measure_local(spec: EntropySpec, robot: Robot) -> EntropyRow:
     positions = robot.fk(robot.step(configs[:, None, :], actions))
     entropy, ci95 = mean_and_ci95(fitted_gaussian_entropy(positions))
     task_covariance = robot.control_dt**2 * jacobian @ noise.covariance(jacobian) @ jacobian.swapaxes(-1, -2)
-    analytic = float(np.mean(gaussian_entropy(task_covariance)))
+    analytic = float(np.mean(gaussian_entropy_of_covariance(task_covariance)))
     return EntropyRow(spec.method, spec.power, spec.nsr, spec.scope, spec.norm, _rms(actions), entropy, ci95, analytic)
 
 
@@ -237,10 +227,11 @@ def measure_global(spec: EntropySpec, robot: Robot) -> EntropyRow:
     starts = robot.sample_configurations(np.random.default_rng(spec.seed), spec.configs)
     noise_rng = np.random.default_rng([spec.seed, 1])
     reference = robot.jacobian(starts)  # fixes σ_v under mean scaling
+    horizon, bins = cast(int, spec.horizon), cast(int, spec.bins)  # (set for the global scope)
     q = np.repeat(starts[:, None, :], spec.samples, axis=1)  # (C, T, n)
-    positions = np.empty((spec.horizon, *q.shape[:2], robot.m))
-    squared_norms = np.empty((spec.horizon, *q.shape[:2]))
-    for t in range(spec.horizon):
+    positions = np.empty((horizon, *q.shape[:2], robot.m))
+    squared_norms = np.empty((horizon, *q.shape[:2]))
+    for t in range(horizon):
         jacobian = robot.jacobian(q)
         actions = make_noise(spec, robot, jacobian, reference).sample(jacobian, noise_rng, 1)[..., 0, :]
         actions = np.clip(actions, -robot.action_limits, robot.action_limits)
@@ -249,7 +240,7 @@ def measure_global(spec: EntropySpec, robot: Robot) -> EntropyRow:
         positions[t] = robot.fk(q)
     per_start = positions.transpose(1, 0, 2, 3).reshape(spec.configs, -1, robot.m)
     low, high = robot.workspace_bounds()
-    entropy, ci95 = mean_and_ci95(histogram_entropy(per_start, low, high, spec.bins))
+    entropy, ci95 = mean_and_ci95(histogram_entropy(per_start, low, high, bins))
     rms = float(np.sqrt(squared_norms.mean()))
     return EntropyRow(spec.method, spec.power, spec.nsr, spec.scope, spec.norm, rms, entropy, ci95, None)
 
