@@ -81,7 +81,7 @@ def run_on_pool(jobs: list[dict], workers: int) -> tuple[float, float, float]:
         queue, running = list(enumerate(batch)), 0
         while queue or running:
             while queue and running < executor.capacity:
-                executor.submit(*queue.pop(0))
+                executor.submit([queue.pop(0)])
                 running += 1
             for outcome in executor.wait(0.5):
                 running -= 1
