@@ -10,7 +10,6 @@ the thesis is silent the choice is marked *ours*.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -18,6 +17,7 @@ from taskexp.agents.hyperparameters import PPOHyperparameters
 from taskexp.envs import get_env_spec
 from taskexp.errors import ConfigError, TaskexpError
 from taskexp.methods import get_method
+from taskexp.validation import whole
 from taskexp.trainers import BATCHED_ENVS
 
 EvalMode = Literal["stochastic", "deterministic"]
@@ -94,7 +94,7 @@ class RunConfig:
         object.__setattr__(self, "std", float(self.std))
         for name, low, high in (("seed", 0, MAX_SEED), ("steps", 1, MAX_STEPS), ("eval_episodes", 1, 10**6),
                                 ("curve_every", 1, 10**6), ("curve_episodes", 1, 10**6)):
-            object.__setattr__(self, name, _count(name, getattr(self, name), low, high))
+            object.__setattr__(self, name, whole(name, getattr(self, name), low, high))
         trainer = default_trainer(self.env, self.method) if self.trainer is None else self.trainer
         if trainer not in TRAINERS:
             raise ConfigError("trainer", f"must be one of {', '.join(TRAINERS)}, got {trainer!r}")
@@ -138,10 +138,3 @@ class RunConfig:
 
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _count(name: str, value: Any, low: int, high: int) -> int:
-    """``value`` as an ``int`` in ``[low, high]``, else a one-line :class:`TaskexpError`."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not low <= value <= high:
-        raise ConfigError(name, f"must be a whole number in [{low:,}, {high:,}], got {value!r}")
-    return int(value)
