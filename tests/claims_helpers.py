@@ -26,10 +26,10 @@ def successes(k: int, n: int) -> list[bool]:
 
 
 def train_config(env: str, method: str, std: float, nsr: float | None, seed: int, steps: int = 1000,
-                 bias_init: str | None = None, power: float | None = None) -> dict:
+                 bias_init: str | None = None, power: float | None = None, trainer: str = "sb3") -> dict:
     return {"kind": "train", "env": env, "method": method, "std": std, "nsr": nsr,
             "power": (0.0 if nsr is not None else None) if power is None else power, "seed": seed, "steps": steps,
-            "bias_init": bias_init, "trainer": "sb3", "eval_episodes": 10, "curve_every": 5, "curve_episodes": 10,
+            "bias_init": bias_init, "trainer": trainer, "eval_episodes": 10, "curve_every": 5, "curve_episodes": 10,
             "hyperparameters": {"batch_size": 300}, "gamma": 0.99, "horizon": 300}
 
 
@@ -37,14 +37,15 @@ def add_runs(db: Database, env: str, method: str, std: float, nsr: float | None,
              performance: Sequence[float] | None = None, success: Sequence[bool] | None = None,
              norm: Sequence[float] | None = None,
              curves: Sequence[tuple[Sequence[float], Sequence[float]]] | None = None,
-             bias_init: str | None = None, steps: int = 1000, power: float | None = None, first_seed: int = 0) -> None:
+             bias_init: str | None = None, steps: int = 1000, power: float | None = None, first_seed: int = 0,
+             trainer: str = "sb3") -> None:
     """Store one finished run per seed; metrics not given get neutral values."""
     n = len(next(v for v in (performance, success, norm, curves) if v is not None))
     scores = np.full(n, 50.0) if performance is None else np.asarray(performance, dtype=float)
     won = [p > 40 for p in scores] if success is None else list(success)
     norms = np.full(n, 1.0) if norm is None else np.asarray(norm, dtype=float)
     for i in range(n):
-        config = train_config(env, method, std, nsr, first_seed + i, steps, bias_init, power)
+        config = train_config(env, method, std, nsr, first_seed + i, steps, bias_init, power, trainer)
         rows: list[tuple[str, dict]] = [
             ("eval", {"mode": mode, "episodes": 10, "mean_return": 150.0 if won[i] else 10.0,
                       "performance": float(scores[i]), "success": bool(won[i]), "rms_action_norm": float(norms[i])})

@@ -7,6 +7,7 @@ same minibatch order), LAPACK's SVD, the NumPy planar kinematics and the SB3 tra
 from __future__ import annotations
 
 import math
+from typing import Any
 from dataclasses import replace
 
 import numpy as np
@@ -224,7 +225,7 @@ def test_one_update_with_one_agent_is_sb3s_ppo_train(method, monkeypatch):
 @pytest.mark.parametrize("method", ["ppo", "taas"])
 def test_an_agent_learns_the_same_alone_as_in_a_group(method):
     def config(seed: int, std: float, nsr: float) -> RunConfig:
-        options = {"nsr": nsr} if method == "taas" else {}
+        options: dict[str, Any] = {"nsr": nsr} if method == "taas" else {}
         return run_config(method, seed=seed, std=std, hyperparameters=SMALL, **options)
 
     together = BatchedPPO([config(0, 0.5, 0.0), config(1, 0.7, 50.0), config(2, 1.0, 90.0)])

@@ -10,6 +10,8 @@ from taskexp.methods import method_help
 DB_HELP = "Results database: a path or an SQLAlchemy URL (default: $TASKEXP_DB, else results/taskexp.sqlite)."
 
 DbOption = typer.Option(None, "--db", help=DB_HELP, show_default=False)
+DbsOption = typer.Option(None, "--db", show_default=False,
+                         help=DB_HELP + " Repeat --db to read several together: --db a.sqlite --db b.sqlite.")
 EnvOption = typer.Option("planar-reach", help=f"Environment: {env_help()}.")
 MethodOption = typer.Option("taas", help=f"Method: {method_help()}.")
 MethodsOption = typer.Option("taas", help=f"Method or comma list of methods: {method_help()}.")
@@ -29,3 +31,11 @@ def stderr_console():
     from rich.console import Console
 
     return Console(stderr=True)
+
+
+def open_databases(locations: list[str] | None) -> list:
+    """The databases named by repeated ``--db`` options (none: the default one), opened read-only."""
+    from taskexp.storage import Database
+
+    names: list[str | None] = list(locations) if locations else [None]
+    return [Database(location, create=False) for location in names]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from taskexp import validation as check
-from taskexp.cli.common import DbOption, EnvOption
+from taskexp.cli.common import DbOption, DbsOption, EnvOption, open_databases
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Draw figures from the results database.")
@@ -208,6 +208,31 @@ def _seeds(text: str) -> list[int]:
     if any(value != int(value) or value < 0 for value in values):
         raise TaskexpError(f"--seeds needs whole non-negative numbers, got {text}")
     return [int(value) for value in values]
+
+
+@app.command("trainers")
+def trainers(
+    out: str = OutOption,
+    env: str = EnvOption,
+    metric: str = typer.Option("performance", help="Curve metric: performance (discounted) or mean_return."),
+    curve: str = typer.Option("train_curve", help="train_curve (training episodes of every update) or curve "
+                                                  "(periodic evaluation)."),
+    steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+    db: list[str] | None = DbsOption,
+) -> None:
+    """Learning curves of the batched trainer overlaid on the SB3 reference's, one panel per cell with runs of both."""
+    from taskexp.reporting.runs import CURVE_KINDS
+    from taskexp.reporting.trainers import plot_trainer_curves
+
+    out = check.output_file("out", out)
+    if metric not in ("performance", "mean_return"):
+        raise TaskexpError(f"--metric must be performance or mean_return, got {metric!r}")
+    if curve not in CURVE_KINDS:
+        raise TaskexpError(f"--curve must be one of {', '.join(CURVE_KINDS)}, got {curve!r}")
+    if steps is not None:
+        check.whole("steps", steps, 1, 10**9)
+    plot_trainer_curves(open_databases(db), env, out, metric, curve, steps)
+    typer.echo(f"wrote {out}")
 
 
 @app.command("bias")

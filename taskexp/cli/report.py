@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import typer
 
-from taskexp.cli.common import DB_HELP
+from taskexp.cli.common import DB_HELP, open_databases
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
-TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims")
+TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims", "trainers")
 DbsOption = typer.Option(None, "--db", show_default=False,
-                         help=DB_HELP + " --table claims reads several: --db a.sqlite --db b.sqlite.")
+                         help=DB_HELP + " --table claims and --table trainers read several: "
+                         "--db a.sqlite --db b.sqlite.")
 
 
 @app.callback(invoke_without_command=True)
@@ -55,8 +56,9 @@ def report(
     from taskexp.reporting.render import render_report
 
     _check(table, fmt, compare, eval_mode, steps, power)
-    locations: list[str | None] = list(db) if db else [None]
-    databases = _open(locations, several=table == "claims")
+    if db and len(db) > 1 and table not in ("claims", "trainers"):
+        raise TaskexpError("only --table claims and --table trainers read several databases; give one --db")
+    databases = open_databases(db)
     filters = {"steps": steps, "power": power, "trainer": trainer}
     if table == "entropy":
         from taskexp.reporting.entropy_table import entropy_report, stored_entropy_records
@@ -96,20 +98,16 @@ def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int
         check.number("power", power)
 
 
-def _open(locations: list[str | None], several: bool):
-    from taskexp.storage import Database
-
-    if len(locations) > 1 and not several:
-        raise TaskexpError("only --table claims reads several databases; give one --db")
-    return [Database(location, create=False) for location in locations]
-
-
 def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, filters):
     """The success/performance/action-norm tables, the improvement table or the claims report."""
     if table == "claims":
         from taskexp.reporting.claims import claims_report
 
         return claims_report(env, databases, mode, **filters)
+    if table == "trainers":
+        from taskexp.reporting.trainers import trainer_report
+
+        return trainer_report(databases, env, mode, filters["steps"])
     from taskexp.reporting.runs import load_selection
 
     selection = load_selection(databases[0], env, mode, **filters)
