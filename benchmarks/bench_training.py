@@ -43,6 +43,7 @@ import os
 import subprocess
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -56,8 +57,8 @@ from taskexp.agents.environments import make_vec_env
 from taskexp.taas.policy import TAASPolicy, UniformInitPolicy
 
 HORIZON, EPISODES, LINKS = 300, 10, 4
-HYPERPARAMETERS = dict(learning_rate=3e-4, batch_size=300, n_epochs=10, gamma=0.99, gae_lambda=0.98, clip_range=0.2,
-                       ent_coef=0.0, device="cpu", verbose=0)
+HYPERPARAMETERS: dict[str, Any] = dict(learning_rate=3e-4, batch_size=300, n_epochs=10, gamma=0.99, gae_lambda=0.98,
+                                       clip_range=0.2, ent_coef=0.0, device="cpu", verbose=0)
 NET = dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)
 
 
@@ -202,7 +203,8 @@ def tiago_section(updates: int, reference_steps: int, group: int | None) -> None
         for method in ("ppo", "taas"):
             model, rollout = tiago_model(env, method)
             rates[env, method, "sb3"] = timed_learn(model, updates * rollout, warmup=rollout)
-            model.env.close()
+            if model.env is not None:
+                model.env.close()
             before = resident_mib()
             batched = batched_group(env, method, group)
             if batched is not None:

@@ -8,6 +8,7 @@ environments of one SB3 run) and the SB3 trainer's rows. Planar reaching and bot
 from __future__ import annotations
 
 import math
+from typing import Any
 from dataclasses import replace
 
 import numpy as np
@@ -337,7 +338,7 @@ def test_an_agent_learns_the_same_alone_as_in_a_group(env, method):
     updates, hp = (2, SMALL) if planar else (1, tiago_hyperparameters(env))
 
     def config(seed: int, std: float, nsr: float) -> RunConfig:
-        options = {"nsr": nsr} if method == "taas" else {}
+        options: dict[str, Any] = {"nsr": nsr} if method == "taas" else {}
         return run_config(method, seed=seed, std=std, env=env, hyperparameters=hp, **options)
 
     together = BatchedPPO([config(0, 0.5, 0.0), config(1, 0.7, 50.0), config(2, 1.0, 90.0)])

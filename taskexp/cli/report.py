@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import typer
 
-from taskexp.cli.common import DB_HELP
+from taskexp.cli.common import DB_HELP, open_databases
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
-TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims")
+TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims", "trainers")
 DbsOption = typer.Option(None, "--db", show_default=False,
-                         help=DB_HELP + " --table claims reads several: --db a.sqlite --db b.sqlite.")
+                         help=DB_HELP + " --table claims and --table trainers read several: "
+                         "--db a.sqlite --db b.sqlite.")
 
 
 @app.callback(invoke_without_command=True)
@@ -55,7 +56,9 @@ def report(
     from taskexp.reporting.render import render_report
 
     _check(table, fmt, compare, eval_mode, steps, power)
-    databases = _open(db or [None], several=table == "claims")
+    if db and len(db) > 1 and table not in ("claims", "trainers"):
+        raise TaskexpError("only --table claims and --table trainers read several databases; give one --db")
+    databases = open_databases(db)
     filters = {"steps": steps, "power": power, "trainer": trainer}
     if table == "entropy":
         from taskexp.reporting.entropy_table import entropy_report, stored_entropy_records
@@ -78,6 +81,7 @@ def report(
 
 
 def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int | None, power: float | None) -> None:
+    from taskexp import validation as check
     from taskexp.reporting.render import FORMATS
 
     if fmt not in FORMATS:
@@ -90,16 +94,8 @@ def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int
         raise TaskexpError(f"--eval must be stochastic or deterministic, got {eval_mode!r}")
     if steps is not None and steps <= 0:
         raise TaskexpError(f"--steps must be positive, got {steps}")
-    if power is not None and power != power:
-        raise TaskexpError("--power must be a number")
-
-
-def _open(locations: list[str | None], several: bool):
-    from taskexp.storage import Database
-
-    if len(locations) > 1 and not several:
-        raise TaskexpError("only --table claims reads several databases; give one --db")
-    return [Database(location, create=False) for location in locations]
+    if power is not None:
+        check.number("power", power)
 
 
 def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, filters):
@@ -108,6 +104,10 @@ def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, f
         from taskexp.reporting.claims import claims_report
 
         return claims_report(env, databases, mode, **filters)
+    if table == "trainers":
+        from taskexp.reporting.trainers import trainer_report
+
+        return trainer_report(databases, env, mode, filters["steps"])
     from taskexp.reporting.runs import load_selection
 
     selection = load_selection(databases[0], env, mode, **filters)

@@ -25,9 +25,11 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
+
+from taskexp.errors import ConfigError
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 ARM_FACTS_PATH = DATA_DIR / "tiago_arm.json"
@@ -149,11 +151,15 @@ class Primitive:
 
 def segment_capsule(start: Sequence[float], end: Sequence[float], radius: float) -> Primitive:
     """Capsule whose axis runs from ``start`` to ``end`` (a sphere if they coincide)."""
-    start, end = np.asarray(start, float), np.asarray(end, float)
-    length = float(np.linalg.norm(end - start))
+    a, b = np.asarray(start, float), np.asarray(end, float)
+    length = float(np.linalg.norm(b - a))
     if length < 1e-9:
-        return Primitive("sphere", tuple(start), (0.0, 0.0, 0.0), (radius,))
-    return Primitive("capsule", tuple((start + end) / 2), _rpy_aligning_z(end - start), (radius, length))
+        return Primitive("sphere", _point(a), (0.0, 0.0, 0.0), (radius,))
+    return Primitive("capsule", _point((a + b) / 2), _rpy_aligning_z(b - a), (radius, length))
+
+
+def _point(xyz: np.ndarray) -> tuple[float, float, float]:
+    return float(xyz[0]), float(xyz[1]), float(xyz[2])
 
 
 def _link(name: str, primitives: Sequence[Primitive], mass: float, colour: str | None) -> str:
@@ -217,7 +223,7 @@ def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LI
     torso = facts["torso"]
     lift = torso["torso_lift_joint"]
     if not lift["range_m"][0] <= torso_lift_height <= lift["range_m"][1]:
-        raise ValueError(f"torso lift height {torso_lift_height} outside {lift['range_m']}")
+        raise ConfigError("torso_lift_height", f"must lie in {lift['range_m']} m, got {torso_lift_height}")
     limits = facts["thesis_limits"]
     joints = facts["joints"]
     base_height = torso["base_link_height_above_floor_m"]
@@ -225,8 +231,8 @@ def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LI
 
     # Mobile-base envelope: the cylinder from just above the floor up (base_link frame).
     cylinder = torso["base_cylinder_m"]
-    base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2 - base_height), (0.0, 0.0, 0.0),
-                           (cylinder["radius"], cylinder["height"]))
+    base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2 - base_height),
+                           (0.0, 0.0, 0.0), (cylinder["radius"], cylinder["height"]))
     # Torso column: the box given in base_link coordinates, moved into torso_fixed_link.
     column = torso["torso_column_box_m"]
     column_centre = np.subtract(column["center_in_base_link"], fixed_joint["xyz"])
@@ -242,7 +248,8 @@ def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LI
     shoulder = joints[0]["xyz"]
     bracket_bottom = shoulder[2] + ARM_LINK_RADII[0] + SHOULDER_BRACKET_GAP
     bracket_x = (x1, shoulder[0] + ARM_LINK_RADII[0])
-    bracket_shape = Primitive("box", ((bracket_x[0] + bracket_x[1]) / 2, shoulder[1], (bracket_bottom + UPPER_TORSO_TOP) / 2),
+    bracket_centre = ((bracket_x[0] + bracket_x[1]) / 2, shoulder[1], (bracket_bottom + UPPER_TORSO_TOP) / 2)
+    bracket_shape = Primitive("box", bracket_centre,
                               (0.0, 0.0, 0.0), (bracket_x[1] - bracket_x[0], SHOULDER_BRACKET_WIDTH,
                                                 UPPER_TORSO_TOP - bracket_bottom))
 

@@ -144,8 +144,9 @@ class UniformInitPolicy(ActorCriticPolicy):
                 module.weight.uniform_(-bound, bound)
                 if module.bias is not None:
                     module.bias.uniform_(-bound, bound)
-        if self.action_net.bias is not None:
-            self.action_net.bias.zero_()
+        last = self.action_net
+        if isinstance(last, nn.Linear) and last.bias is not None:
+            last.bias.zero_()
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -212,7 +213,8 @@ class TAASPolicy(UniformInitPolicy):
             raise TaskexpError(f"unknown observation kind {kind!r}; choose 'sincos' or 'angles'")
         shape = getattr(observation_space, "shape", None)
         if not isinstance(observation_space, spaces.Box) or shape is None or len(shape) != 1 or shape[0] < needed:
-            raise TaskexpError(f"observation {kind!r} needs a flat Box with at least {needed} entries, got {observation_space}")
+            raise TaskexpError(f"observation {kind!r} needs a flat Box with at least {needed} entries, "
+                               f"got {observation_space}")
 
     # ------------------------------------------------------------------ building
     def _build(self, lr_schedule: Schedule) -> None:
@@ -261,7 +263,7 @@ class TAASPolicy(UniformInitPolicy):
         jacobian = self.jacobian_at_mean(obs, mean_actions)
         return TaskSpaceGaussian(mean_actions, jacobian, self.task_std, self.null_std, self.power)
 
-    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):  # type: ignore[override]
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):
         raise NotImplementedError("TAAS needs the observation for the Jacobian: use _distribution(obs, latent_pi)")
 
     def _latents(self, obs: PyTorchObs) -> tuple[torch.Tensor, torch.Tensor]:
@@ -273,7 +275,8 @@ class TAASPolicy(UniformInitPolicy):
         return self.mlp_extractor.forward_actor(pi_features), self.mlp_extractor.forward_critic(vf_features)
 
     # ------------------------------------------------------------- SB3 interface
-    def forward(self, obs: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # type: ignore[override]
+    def forward(self, obs: torch.Tensor,
+                deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Actions, values and log-probabilities for a batch of observations (rollout)."""
         latent_pi, latent_vf = self._latents(obs)
         values = self.value_net(latent_vf)
@@ -282,7 +285,8 @@ class TAASPolicy(UniformInitPolicy):
         log_prob = distribution.log_prob(actions)
         return actions.reshape((-1, *self.action_space.shape)), values, log_prob  # type: ignore[misc]
 
-    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:  # type: ignore[override]
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor  # type: ignore[override]
+                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Values, log-probabilities and entropies (PPO update)."""
         latent_pi, latent_vf = self._latents(obs)
         distribution = self._distribution(obs, latent_pi)
