@@ -23,7 +23,8 @@ training on ``tiago-reach`` and ``tiago-shelf`` exactly as ``taskexp train`` bui
 ``--updates`` updates after one warm-up update, without evaluation, once with the SB3 trainer
 and once with the batched trainer (:class:`~taskexp.trainers.batched.BatchedPPO`, a group of
 ``--group`` agents, default the sweep's cap for the task, ``GROUP_SIZES``: all agents of the
-group count; the resident memory the group's environments and tensors added is printed too).
+group count; the resident memory the group's environments and tensors added is printed too; each
+group runs in a spawned process of its own, so that its memory is measurable).
 The figure of merit is (b)/(a), per wall-clock second and per CPU second of the process (the
 rate other processes disturb least). The SB3 part only uses APIs that the starting commit has
 too, so the same file measures an older checkout (``PYTHONPATH=<old tree> python
@@ -158,6 +159,9 @@ def tiago_model(env: str, method: str) -> tuple[PPO, int]:
 def batched_group(env: str, method: str, size: int | None):
     """A batched-trainer group for ``env`` and ``method`` (seeds 0…S−1, Std 1, NSR 50 %), or ``None``
     where this checkout's batched trainer does not run the task."""
+    # This checkout's only (an editable install elsewhere could supply a missing module).
+    if not (Path(taskexp.__file__).parent / "trainers" / "batched.py").is_file():
+        return None
     try:
         from taskexp.trainers.batched import GROUP_ENVS, BatchedPPO, group_size, tune_malloc
     except ImportError:
@@ -167,7 +171,7 @@ def batched_group(env: str, method: str, size: int | None):
     from taskexp.agents.config import RunConfig
 
     tune_malloc()  # as train_group
-    options = dict(nsr=50.0, power=0.0) if method == "taas" else {}
+    options: dict[str, Any] = dict(nsr=50.0, power=0.0) if method == "taas" else {}
     return BatchedPPO([RunConfig(env=env, method=method, std=1.0, seed=seed, steps=1, trainer="batched", **options)
                        for seed in range(size or group_size(env))])
 
@@ -181,6 +185,31 @@ def timed_group(group, updates: int) -> tuple[float, float]:
         group.train(group.collect_rollout())
     steps = updates * group.agents * group.copies * group.horizon
     return steps / (time.perf_counter() - wall), steps / (time.process_time() - cpu)
+
+
+def measure_batched(env: str, method: str, size: int | None, updates: int):
+    """``(agents, MiB, (steps/s, steps per CPU s))`` of a batched group (:func:`batched_group`,
+    :func:`timed_group`), or ``None`` where this checkout has none. Run in a fresh process
+    (:func:`in_fresh_process`): the memory a group adds is only measurable there, since
+    :func:`~taskexp.trainers.batched.tune_malloc` keeps what earlier groups freed in the heap."""
+    torch.set_num_threads(1)
+    before = resident_mib()
+    batched = batched_group(env, method, size)
+    if batched is None:
+        return None
+    agents, mib = batched.agents, resident_mib() - before
+    rates = timed_group(batched, updates)
+    batched.close()
+    return agents, mib, rates
+
+
+def in_fresh_process(function, *args):
+    """``function(*args)`` in a spawned process of its own (its CPU time is that process's)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(function, *args).result()
 
 
 def resident_mib() -> float:
@@ -199,18 +228,18 @@ def tiago_section(updates: int, reference_steps: int, group: int | None) -> None
     print(f"uptime before: {uptime()}")
     reference = [timed_learn(stock_model(EPISODES), reference_steps, HORIZON * EPISODES)]
     rates, memory = {}, {}
+    has_batched = (Path(taskexp.__file__).parent / "trainers" / "batched.py").is_file()
     for env in ("tiago-reach", "tiago-shelf"):
         for method in ("ppo", "taas"):
             model, rollout = tiago_model(env, method)
             rates[env, method, "sb3"] = timed_learn(model, updates * rollout, warmup=rollout)
             if model.env is not None:
                 model.env.close()
-            before = resident_mib()
-            batched = batched_group(env, method, group)
+            batched = in_fresh_process(measure_batched, env, method, group, updates) if has_batched else None
             if batched is not None:
-                memory[env, method] = (batched.agents, resident_mib() - before)
-                rates[env, method, f"batched S={batched.agents}"] = timed_group(batched, updates)
-                batched.close()
+                agents, mib, rate = batched
+                memory[env, method] = (agents, mib)
+                rates[env, method, f"batched S={agents}"] = rate
     reference.append(timed_learn(stock_model(EPISODES), reference_steps, HORIZON * EPISODES))
     print(f"uptime after:  {uptime()}")
     stock = np.mean(reference, axis=0)  # (wall, cpu)

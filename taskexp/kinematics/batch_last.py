@@ -75,6 +75,7 @@ class ChainJacobian:
             steps.append(product[:, 10])  # R_{i-1} t_i
             rotation = product[:, 0:3] + cos[i] * product[:, 3:6] + sin[i] * product[:, 6:9]
         origins = torch.cumsum(torch.stack(steps), 0)  # p_i = Σ_{k ≤ i} R_{k-1} t_k, (n, 3, B)
+        assert rotation is not None  # a chain has at least one joint
         ee = origins[-1] + (rotation * self.ee_translation[None, :, None]).sum(1)
         z, d = torch.stack(axes), ee - origins  # (n, 3, B)
         return torch.stack([z[:, 1] * d[:, 2] - z[:, 2] * d[:, 1], z[:, 2] * d[:, 0] - z[:, 0] * d[:, 2],
