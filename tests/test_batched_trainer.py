@@ -378,6 +378,45 @@ def test_each_agents_copies_are_those_of_make_vec_env_for_its_seed(env):
             vec.close()
 
 
+@pytest.mark.parametrize(("env", "method"), [(env, method) for env in ("tiago-reach", "tiago-shelf")
+                                              for method in ("ppo", "taas")])
+def test_a_tiago_rollout_is_what_sb3s_policy_and_environments_give(env, method):
+    """A batched rollout of one agent holding an SB3 model's weights, checked against SB3: its stored values
+    and log-probabilities are SB3's ``evaluate_actions`` of the stored observations and actions; the SB3
+    trainer's copies (``make_vec_env``, same seed) replaying the clipped actions give the stored observations
+    and rewards; the truncated last step is bootstrapped with SB3's value of the terminal observation."""
+    hp = tiago_hyperparameters(env)
+    config = run_config(method, seed=7, env=env, hyperparameters=hp)
+    model = sb3_ppo(replace(config, trainer="sb3"), steps=config.horizon)
+    group = BatchedPPO([config])
+    group.policy.load_sb3_state_dict(0, model.policy.state_dict())
+    rollout = group.collect_rollout()
+    T, E = config.horizon, hp.episodes_per_update
+    obs, actions = rollout.obs[:, 0], rollout.actions[:, 0]  # (T, E, ...)
+    with torch.no_grad():
+        values, log_probs, _ = model.policy.evaluate_actions(obs.reshape(T * E, -1), actions.reshape(T * E, -1))
+    assert torch.allclose(values.view(T, E), rollout.values[:, 0], atol=1e-5, rtol=0)
+    assert torch.allclose(log_probs.view(T, E), rollout.log_probs[:, 0], atol=1e-4, rtol=1e-5)
+    assert float(actions.abs().max()) > float(group.high.max())  # some actions were clipped before sending
+    replay = make_vec_env(env, E, seed=config.seed)
+    assert np.array_equal(replay.reset(), obs[0].numpy())
+    low, high = replay.action_space.low, replay.action_space.high
+    for t in range(T):
+        next_obs, reward, dones, infos = replay.step(np.clip(actions[t].numpy(), low, high))
+        assert np.array_equal(reward, rollout.env_rewards[t, 0]), t
+        if t + 1 < T:
+            assert not dones.any() and np.array_equal(next_obs, obs[t + 1].numpy()), t
+    assert dones.all() and all(info.get("TimeLimit.truncated", False) for info in infos)
+    terminal = torch.from_numpy(np.stack([info["terminal_observation"] for info in infos]))
+    with torch.no_grad():
+        bootstrapped = model.policy.predict_values(terminal).flatten()
+    expected = torch.from_numpy(rollout.env_rewards[-1, 0]) + config.gamma * bootstrapped
+    assert torch.allclose(rollout.rewards[-1, 0], expected, atol=1e-5, rtol=0)
+    assert torch.equal(rollout.rewards[:-1, 0], torch.from_numpy(rollout.env_rewards[:-1, 0]))
+    for vec in (group, replay, model.env):
+        vec.close()
+
+
 @pytest.mark.parametrize("env", ["planar-reach", pytest.param("tiago-reach", marks=pytest.mark.slow)])
 def test_an_evaluation_on_the_training_copies_leaves_training_as_it_was(env):
     """Reaching evaluates on the training copies (they face the run's trial); afterwards every copy is back
