@@ -157,3 +157,22 @@ def test_plot_curves_writes_a_png(cli, learning_db):
     code, _, err = cli("plot", "curves", "--env", "planar-reach", "--curve", "curve", "--nsr", "90",
                        "--out", "none.png", "--db", learning_db)
     assert code == 2 and "no learning curves" in err
+
+
+def test_markdown_cells_escape_the_column_separator():
+    import pandas as pd
+
+    from taskexp.reporting.render import render
+
+    frame = pd.DataFrame({"claim": ["|H(90%)−H(0%)| small"], "verdict": ["two\nlines"]})
+    lines = render(frame, "markdown").splitlines()
+    assert lines[2] == "| \\|H(90%)−H(0%)\\| small | two lines |"
+    assert all(line.replace("\\|", "").count("|") == 3 for line in lines)  # two columns: three separators each
+
+
+def test_bias_initialisations_sort_in_the_thesis_order():
+    from taskexp.reporting.methods import Cell
+    from taskexp.reporting.runs import cell_order
+
+    cells = [Cell("tsb", 1.0, None, name) for name in ("wide", "shifted", "well-informed")] + [Cell("ppo", 1.0, None)]
+    assert [c.bias_init for c in sorted(cells, key=cell_order)] == [None, "well-informed", "shifted", "wide"]

@@ -31,7 +31,7 @@ import pandas as pd
 from taskexp.errors import TaskexpError
 from taskexp.reporting.methods import THESIS_METHOD, Cell
 from taskexp.reporting.render import Report
-from taskexp.reporting.runs import Selection
+from taskexp.reporting.runs import Selection, bias_init_rank
 from taskexp.reporting.thesis import THESIS_TRIALS, thesis_cells, thesis_value
 from taskexp.reporting.verdicts import LEGEND, NOT_JUDGED, Verdict, judge_mean, judge_success, summary_line
 from taskexp.stats import iqm_with_ci, mean_and_ci95
@@ -85,7 +85,8 @@ def _thesis(table: str, env: str, cell: Cell, values: np.ndarray) -> tuple[dict 
 
 
 def _column_order(cell: Cell) -> tuple:
-    return (cell.nsr is None, cell.method != THESIS_METHOD, cell.method, cell.nsr or 0.0, cell.bias_init or "")
+    return (cell.nsr is None, cell.method != THESIS_METHOD, cell.method, cell.nsr or 0.0,
+            bias_init_rank(cell.bias_init))
 
 
 def _check_options(table: str, compare: bool, stat: str) -> None:

@@ -25,10 +25,15 @@ FORMATS = ("terminal", "markdown", "latex", "csv", "json")
 TABLE_FORMATS = ("terminal", "markdown", "latex", "csv")
 
 
+def _markdown_cell(value) -> str:
+    """A table cell's text with the characters that would end the cell or the row escaped."""
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
 def _markdown(frame: pd.DataFrame, title: str | None) -> str:
-    header = "| " + " | ".join(map(str, frame.columns)) + " |"
+    header = "| " + " | ".join(map(_markdown_cell, frame.columns)) + " |"
     rule = "|" + "|".join("---" for _ in frame.columns) + "|"
-    body = ["| " + " | ".join(map(str, row)) + " |" for row in frame.itertuples(index=False)]
+    body = ["| " + " | ".join(map(_markdown_cell, row)) + " |" for row in frame.itertuples(index=False)]
     return "\n".join(([f"**{title}**", ""] if title else []) + [header, rule, *body]) + "\n"
 
 

@@ -82,9 +82,16 @@ def _rows_by_cell(runs: pd.DataFrame) -> dict[Cell, np.ndarray]:
     return {cell: np.array(positions) for cell, positions in rows.items()}
 
 
+def bias_init_rank(bias_init: str | None) -> int:
+    """Sort key of TSB's bias initialisations in the thesis' order (well-informed, shifted, wide; none first)."""
+    from taskexp.methods.bias_init import BIAS_INITS
+
+    return -1 if bias_init is None else BIAS_INITS.index(bias_init) if bias_init in BIAS_INITS else len(BIAS_INITS)
+
+
 def cell_order(cell: Cell) -> tuple:
-    """Sort key of cells: by method, then Std descending, NSR ascending, bias initialisation."""
-    return (cell.method, -(cell.std or 0.0), -1.0 if cell.nsr is None else cell.nsr, cell.bias_init or "")
+    """Sort key of cells: by method, then Std descending, NSR ascending, bias initialisation (thesis order)."""
+    return (cell.method, -(cell.std or 0.0), -1.0 if cell.nsr is None else cell.nsr, bias_init_rank(cell.bias_init))
 
 
 @dataclass
