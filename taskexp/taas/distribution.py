@@ -38,11 +38,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import ClassVar
 
 import torch
 from torch.distributions import Distribution, constraints
 
 from taskexp.kinematics.jacobian_methods import DEFAULT_SINGULAR_FLOOR, esvd
+
+SampleShape = torch.Size | list[int] | tuple[int, ...]  # as torch.distributions.Distribution.sample
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -82,7 +85,7 @@ class TaskSpaceGaussian(Distribution):
         :func:`~taskexp.kinematics.two_row_svd.two_row_esvd` for 2-D task spaces).
     """
 
-    arg_constraints: dict = {}
+    arg_constraints: ClassVar[dict[str, constraints.Constraint]] = {}
     support = constraints.real_vector
     has_rsample = True
 
@@ -192,15 +195,16 @@ class TaskSpaceGaussian(Distribution):
         return self._scale_tril
 
     # ------------------------------------------------------------------ sampling
-    def rsample(self, sample_shape: torch.Size = torch.Size()) -> torch.Tensor:
+    def rsample(self, sample_shape: SampleShape = torch.Size()) -> torch.Tensor:
         """Reparametrised TAAS sample ``u = μ + J_p† v + (I − J_p†J_p) u₀`` (Fig. 4.3).
 
         :return: shape ``sample_shape + (B, n)``.
         """
         shape = torch.Size(sample_shape) + self.batch_shape
-        like = dict(dtype=self.loc.dtype, device=self.loc.device)
-        task_noise = torch.randn((*shape, self.m), **like)
-        null_noise = torch.randn((*shape, self.null_dim), **like) if self.uses_null_space else None
+        dtype, device = self.loc.dtype, self.loc.device
+        task_noise = torch.randn((*shape, self.m), dtype=dtype, device=device)
+        null_noise = (torch.randn((*shape, self.null_dim), dtype=dtype, device=device)
+                      if self.uses_null_space else None)
         return self.transform(task_noise, null_noise)
 
     def transform(self, task_noise: torch.Tensor, null_noise: torch.Tensor | None = None) -> torch.Tensor:
@@ -219,7 +223,7 @@ class TaskSpaceGaussian(Distribution):
             return self.loc + _matvec(self.right, torch.cat([coordinates, null_coordinates], -1))
         return self.loc + _matvec(self.right[..., :, : self.k], coordinates)
 
-    def sample(self, sample_shape: torch.Size = torch.Size()) -> torch.Tensor:
+    def sample(self, sample_shape: SampleShape = torch.Size()) -> torch.Tensor:
         """A TAAS action sample (no gradient), shape ``sample_shape + (B, n)``."""
         with torch.no_grad():
             return self.rsample(sample_shape)
@@ -232,18 +236,6 @@ class TaskSpaceGaussian(Distribution):
     def _frame_coordinates(self, actions: torch.Tensor) -> torch.Tensor:
         """``w = Vᵀ (u − μ_u)``, shape ``(..., B, n)``."""
         return _matvec(self.right.mT, actions - self.loc)
-
-    def task_space_noise(self, actions: torch.Tensor) -> torch.Tensor:
-        """``v = J_p (u − μ_u) = U S^{-p} w[:k]`` (§4.5), shape ``(..., B, m)``."""
-        return _matvec(self.left, self._frame_coordinates(actions)[..., : self.k] / self.singular_scale)
-
-    def null_space_coordinates(self, actions: torch.Tensor) -> torch.Tensor:
-        """``Rᵀ Vᵀ û₀`` with ``û₀ = u − μ_u − J_p† v`` (§4.5), shape ``(..., B, n − k)``.
-
-        Equal to ``Rᵀ Vᵀ (u − μ_u) = w[k:]`` because ``Rᵀ Vᵀ J_p† = Rᵀ P S^p Uᵀ = 0``; this
-        avoids the cancellation in ``u − μ − J_p† J_p (u − μ)`` when ``S^{±p}`` is large.
-        """
-        return self._frame_coordinates(actions)[..., self.k:]
 
     def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
         """``log π(u|s) = log N(v; 0, Σ_v) + log N(Rᵀ Vᵀ û₀; 0, σ₀² I) + log |det J_p|`` (§4.5).

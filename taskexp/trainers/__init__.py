@@ -20,7 +20,7 @@ coordinating process):
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 ProgressFn = Callable[[int], None]
 ResultRows = list[tuple[str, dict]]
@@ -50,4 +50,6 @@ def train(config, progress: ProgressFn | None = None) -> ResultRows:
         from taskexp.trainers.batched import train_group
 
         return train_group([config], progress)[0]
-    raise ValueError(f"no trainer {config.trainer!r} for single runs")
+    from taskexp.errors import TaskexpError
+
+    raise TaskexpError(f"no trainer {config.trainer!r} for single runs")
