@@ -37,7 +37,9 @@ def measure(env: str, trials: int, episodes: int) -> list[tuple[float, float, bo
     for seed in range(trials):
         config = RunConfig(env, "rrl", std=1.0, seed=seed, steps=1000)
         vec_env = get_method("rrl").wrap_env(make_vec_env(env, min(episodes, 10), seed=seed), config)
-        evaluation = evaluate_policy(ZeroResidual(vec_env.action_space.shape[0]), vec_env, episodes, spec.horizon,
+        shape = vec_env.action_space.shape
+        assert shape is not None  # a Box
+        evaluation = evaluate_policy(ZeroResidual(shape[0]), vec_env, episodes, spec.horizon,
                                      spec.gamma, deterministic=True, seed=seed)
         vec_env.close()
         results.append((evaluation.mean_return, evaluation.performance, evaluation.success))
