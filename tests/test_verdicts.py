@@ -266,8 +266,8 @@ def test_shelf_tables_have_one_row_per_method(cli, tmp_path):
     assert code == 0, err
     header, _, *rows = cells(out)
     assert header == ["method", "Std", "average performance"]
-    assert [row[0] for row in rows] == ["PPO", "TSB (shifted)", "TSB (well-informed)"]
-    assert rows[2][2] == "150.0 (± 1.2) [5]"
+    assert [row[0] for row in rows] == ["PPO", "TSB (well-informed)", "TSB (shifted)"]  # the thesis' order
+    assert rows[1][2] == "150.0 (± 1.2) [5]"
     assert "no performance table for tiago-shelf" in out
     _, out, _ = cli("report", "--table", "success", "--env", "tiago-shelf", "--format", "json", "--db", db.url)
     assert {r["method"] for r in json.loads(out)} == {"ppo", "tsb:bias_init=well-informed", "tsb:bias_init=shifted"}
