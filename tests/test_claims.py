@@ -212,6 +212,24 @@ def test_tsb_overtakes_rrl_near_750k_steps(make_db):
     assert verdict(check, few, "tiago-shelf")[0] == NOT_ENOUGH
 
 
+@pytest.mark.parametrize(("last_point", "judged"), [(990_000.0, True), (980_000.0, False)])
+def test_tsb_overtakes_rrl_needs_curves_through_one_million_steps(make_db, last_point, judged):
+    """A 1 M-step run's last train_curve point is at 990 k (its rollout covers 990 k–1 M): judged;
+    curves that stop one update earlier cover only 990 k steps: not enough data."""
+    check = claims.tsb_overtakes_rrl
+    db = make_db()
+    steps = np.arange(0.0, last_point + 1.0, 10_000.0)
+    tsb = np.clip(20.0 + steps / 5_000.0, None, 150.0)  # above RRL (100) from 410 k on: refuted when judged
+    for method, bias_init, curve in (("tsb", "well-informed", tsb), ("rrl", None, np.full(steps.size, 100.0))):
+        add_runs(db, "tiago-shelf", method, 1.0, None, performance=spread(100.0, N), bias_init=bias_init,
+                 curves=[(steps, curve + 0.1 * seed) for seed in range(N)])
+    result, detail = verdict(check, db, "tiago-shelf")
+    if judged:
+        assert result == REFUTED and "from step 410,000" in detail
+    else:
+        assert result == NOT_ENOUGH and "cover 990,000 steps" in detail
+
+
 def test_initial_ordering(make_db):
     check = claims.initial_ordering
     good, bad, missing = make_db(), make_db(), make_db()

@@ -497,9 +497,11 @@ def tsb_overtakes_rrl(data: ClaimData) -> Outcome:
         table = points.pivot_table(index="step", columns="seed", values="performance").dropna()
         means[method] = table.mean(axis=1).rolling(SMOOTHING, min_periods=1, center=True).mean()
     joined = pd.concat(means, axis=1, join="inner").dropna()
-    if joined.empty or joined.index.max() < OVERTAKE_WINDOW[1]:
-        last = 0 if joined.empty else joined.index.max()
-        return Outcome(NOT_ENOUGH, f"common curve steps end at {last:,.0f}; need {OVERTAKE_WINDOW[1]:,.0f}")
+    # A train_curve point at step s is the update whose rollout covers steps [s, s + Δ): the curves
+    # reach the step after their last rollout (1 M for a 1 M-step run, whose last point is at 1 M − Δ).
+    covered = 0.0 if joined.empty else joined.index.max() + (np.diff(joined.index).min() if len(joined) > 1 else 0.0)
+    if covered < OVERTAKE_WINDOW[1]:
+        return Outcome(NOT_ENOUGH, f"common curves cover {covered:,.0f} steps; need {OVERTAKE_WINDOW[1]:,.0f}")
     ahead = (joined["tsb"] > joined["rrl"]).to_numpy()
     steps = joined.index.to_numpy()
     start = f"at step 0 TSB {joined['tsb'].iloc[0]:.1f}, RRL {joined['rrl'].iloc[0]:.1f}"
