@@ -153,13 +153,23 @@ def test_nsr999_does_not_learn(make_db, env):
 
 
 def test_no_full_success_on_tiago(make_db):
-    good, bad, few = make_db(), make_db(), make_db()
+    good, bad, within_noise, few = make_db(), make_db(), make_db(), make_db()
     nsr_grid(good, "tiago-reach", "success", {0.0: 3 / 5, 50.0: 4 / 5})
-    nsr_grid(bad, "tiago-reach", "success", {0.0: 3 / 5, 50.0: 1.0})
+    nsr_grid(bad, "tiago-reach", "success", {0.0: 3 / 5})
+    nsr_grid(bad, "tiago-reach", "success", {50.0: 1.0}, n=109)  # 0.973**109 = 0.049 < α
+    nsr_grid(within_noise, "tiago-reach", "success", {0.0: 3 / 5})
+    nsr_grid(within_noise, "tiago-reach", "success", {50.0: 1.0}, n=108)  # 0.973**108 = 0.050: not < α
     nsr_grid(few, "tiago-reach", "success", {0.0: 1.0}, n=3)
     assert verdict(claims.no_full_success, good, "tiago-reach")[0] == CONFIRMED
     assert verdict(claims.no_full_success, bad, "tiago-reach")[0] == REFUTED
+    result, detail = verdict(claims.no_full_success, within_noise, "tiago-reach")
+    assert result == NOT_ENOUGH and "no failed seed, within noise" in detail
     assert verdict(claims.no_full_success, few, "tiago-reach")[0] == NOT_ENOUGH
+
+
+def test_all_success_rate_is_where_25_trials_all_succeed_as_often_as_not():
+    assert abs(claims.ALL_SUCCESS_RATE ** claims.THESIS_TRIALS - 0.5) < 1e-12
+    assert claims.ALL_SUCCESS_RATE ** 109 < 0.05 < claims.ALL_SUCCESS_RATE ** 108
 
 
 # --- chapter 5: the shelf ------------------------------------------------------------------------

@@ -35,7 +35,7 @@ from taskexp.errors import TaskexpError
 from taskexp.reporting.methods import Cell
 from taskexp.reporting.render import Report
 from taskexp.reporting.runs import RUN_COLUMNS, Selection, load_runs, select_runs, selection_curves
-from taskexp.reporting.thesis import thesis_stds
+from taskexp.reporting.thesis import THESIS_TRIALS, thesis_stds
 from taskexp.reporting.verdicts import MIN_SEEDS
 from taskexp.stats import ALPHA, boschloo, sd_from_ci95, welch_from_stats
 from taskexp.storage import Database
@@ -383,17 +383,31 @@ claim("planar-reach", "100 % NSR has raised action norms (above 0, 50 and 90 % N
 # --- TIAGo reaching (thesis §4.6.3) --------------------------------------------------------------
 
 
+#: The success probability at which 25 trials all succeed as often as not (0.5 ** (1/25) = 0.973).
+ALL_SUCCESS_RATE = 0.5 ** (1 / THESIS_TRIALS)
+
+
 @claim("tiago-reach", "no success rate reaches 100 %",
        "§4.6.3, L871: “none of the success rates in Table 4.4 reaches 100 %”",
-       f"success rate of every TAAS cell with at least {MIN_SEEDS} seeds: confirmed if all below 100 %")
+       f"per TAAS cell with at least {MIN_SEEDS} seeds: one failed seed shows a rate below 100 %; a cell without "
+       f"failures refutes only if the exact binomial test rejects a rate ≤ {ALL_SUCCESS_RATE:.3f} (below which "
+       f"{THESIS_TRIALS} trials more likely than not include a failure): p = {ALL_SUCCESS_RATE:.3f}ⁿ")
 def no_full_success(data: ClaimData) -> Outcome:
+    """The thesis observed no cell of 25 trials without a failure. A failed seed of ours proves the
+    cell's success probability below 1; n successes of n are significant evidence against "a failure
+    among 25 trials is likely" only when ``ALL_SUCCESS_RATE ** n < α`` (n ≥ 109 seeds)."""
     cells = [(c, data.values(c, "success")) for c in data.cells(method="taas")]
     judged = [(c, v) for c, v in cells if v.size >= MIN_SEEDS]
     if not judged:
         return Outcome(NOT_ENOUGH, f"no TAAS cell of {data.env} has {MIN_SEEDS} seeds ({len(cells)} cells stored)")
-    full = [c.label for c, v in judged if v.all()]
+    full = [(c, ALL_SUCCESS_RATE ** v.size) for c, v in judged if v.all()]
+    significant = [f"{c.label}: p = {p:.2g}" for c, p in full if p < ALPHA]
+    if significant:
+        return Outcome(REFUTED, f"no failure in {len(significant)} of {len(judged)} cells, significantly: "
+                                f"{'; '.join(significant[:5])}")
     if full:
-        return Outcome(REFUTED, f"100 % success in {len(full)} of {len(judged)} cells: {'; '.join(full[:5])}")
+        return Outcome(NOT_ENOUGH, f"{len(full)} of {len(judged)} cells have no failed seed, within noise: "
+                                   + "; ".join(f"{c.label} p = {p:.2g}" for c, p in full[:5]))
     best = max(judged, key=lambda item: item[1].mean())
     return Outcome(CONFIRMED, f"all {len(judged)} cells below 100 %; highest {best[0].label}: "
                               f"{100 * best[1].mean():.0f} % [{best[1].size}]")
