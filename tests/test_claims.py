@@ -156,9 +156,9 @@ def test_no_full_success_on_tiago(make_db):
     good, bad, within_noise, few = make_db(), make_db(), make_db(), make_db()
     nsr_grid(good, "tiago-reach", "success", {0.0: 3 / 5, 50.0: 4 / 5})
     nsr_grid(bad, "tiago-reach", "success", {0.0: 3 / 5})
-    nsr_grid(bad, "tiago-reach", "success", {50.0: 1.0}, n=109)  # 0.973**109 = 0.049 < α
+    nsr_grid(bad, "tiago-reach", "success", {50.0: 1.0}, n=109, stds=(1.0,))  # 0.973**109 = 0.049 < α
     nsr_grid(within_noise, "tiago-reach", "success", {0.0: 3 / 5})
-    nsr_grid(within_noise, "tiago-reach", "success", {50.0: 1.0}, n=108)  # 0.973**108 = 0.050: not < α
+    nsr_grid(within_noise, "tiago-reach", "success", {50.0: 1.0}, n=108, stds=(1.0,))  # 0.973**108 = 0.050: not < α
     nsr_grid(few, "tiago-reach", "success", {0.0: 1.0}, n=3)
     assert verdict(claims.no_full_success, good, "tiago-reach")[0] == CONFIRMED
     assert verdict(claims.no_full_success, bad, "tiago-reach")[0] == REFUTED
