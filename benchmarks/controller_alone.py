@@ -1,10 +1,19 @@
 """The RRL base controller alone (a zero residual): what RRL starts from (thesis §5.3.1, Fig. 5.4 at step 0).
 
 Not a timing: a measurement of the controller ``b = J_0(q)† d(goal, q)`` (thesis §2.3; spec [T2], [T3])
-executed with ``a = 0`` in each environment, evaluated as every run is (:func:`evaluate_policy`:
-success = mean undiscounted return ≥ 100, performance = mean discounted return), over fresh trials.
+executed with ``a = 0`` for whole episodes (the task's horizon), per environment:
 
-Run: ``PYTHONPATH=$PWD .venv/bin/python benchmarks/controller_alone.py [--episodes 20] [--trials 5]``.
+* **mean return**, **performance** (mean discounted return) and **success** (share of trials whose
+  mean return is at least 100), as :func:`~taskexp.agents.evaluation.evaluate_policy` defines them;
+* **reached**: the share of episodes in which the end-effector comes within the goal radius at all,
+  and the median step of its first arrival among those episodes.
+
+Every episode is its own: trial ``k`` of a task with a new goal every episode (the shelf) runs the
+copies seeded ``k·episodes … (k+1)·episodes − 1``, so trials share no episode. The row
+``tiago-shelf/no-boxes`` is the shelf task with its boxes removed (same goals, same start
+configurations): what the boards and walls cost the controller.
+
+Run: ``PYTHONPATH=$PWD .venv/bin/python benchmarks/controller_alone.py [--episodes 10] [--trials 3]``.
 """
 
 from __future__ import annotations
@@ -14,49 +23,73 @@ import argparse
 import numpy as np
 
 from taskexp.agents.config import RunConfig
-from taskexp.agents.environments import make_vec_env
-from taskexp.agents.evaluation import evaluate_policy
+from taskexp.agents.environments import copy_seeds, make_vec_env
+from taskexp.agents.evaluation import SUCCESS_RETURN
 from taskexp.envs import get_env_spec
+from taskexp.envs.tiago.shelf import TiagoShelfEnv
+from taskexp.envs.tiago.vec import tiago_vec_env
 from taskexp.methods import get_method
 
-
-class ZeroResidual:
-    """A policy whose residual is always zero: ``u = b``."""
-
-    def __init__(self, n: int) -> None:
-        self.n = n
-
-    def predict(self, obs, deterministic: bool = True):
-        return np.zeros((len(obs), self.n), dtype=np.float32), None
+NO_BOXES = "tiago-shelf/no-boxes"
 
 
-def measure(env: str, trials: int, episodes: int) -> list[tuple[float, float, bool]]:
-    """Per trial (seed): mean return, performance, success of the base controller alone."""
-    spec = get_env_spec(env)
-    results = []
+class ShelfWithoutBoxes(TiagoShelfEnv):
+    """The shelf task (goals, start configurations, 100 Hz) with no shelf boxes to collide with."""
+
+    def _obstacles(self):
+        return []
+
+
+def _vec_env(env: str, episodes: int, seed: int):
+    """``episodes`` copies of ``env`` for trial ``seed``, episodes distinct across trials."""
+    task = "tiago-shelf" if env == NO_BOXES else env
+    episode_seed = seed * episodes if get_env_spec(task).new_goal_each_episode else None
+    if env == NO_BOXES:
+        return tiago_vec_env(ShelfWithoutBoxes, copy_seeds(task, episodes, seed, episode_seed),
+                             get_env_spec(task).horizon)
+    return make_vec_env(task, episodes, seed=seed, episode_seed=episode_seed)
+
+
+def measure(env: str, trials: int, episodes: int) -> dict[str, np.ndarray]:
+    """Per episode (``trials × episodes``): return, discounted return, first in-goal step (−1: never)."""
+    task = "tiago-shelf" if env == NO_BOXES else env
+    spec = get_env_spec(task)
+    returns, discounted, first = [], [], []
     for seed in range(trials):
-        config = RunConfig(env, "rrl", std=1.0, seed=seed, steps=1000)
-        vec_env = get_method("rrl").wrap_env(make_vec_env(env, min(episodes, 10), seed=seed), config)
+        config = RunConfig(task, "rrl", std=1.0, seed=seed, steps=1000)
+        vec_env = get_method("rrl").wrap_env(_vec_env(env, episodes, seed), config)
         shape = vec_env.action_space.shape
         assert shape is not None  # a Box
-        evaluation = evaluate_policy(ZeroResidual(shape[0]), vec_env, episodes, spec.horizon,
-                                     spec.gamma, deterministic=True, seed=seed)
+        vec_env.reset()
+        episode_return, episode_discounted = np.zeros(episodes), np.zeros(episodes)
+        first_step = np.full(episodes, -1)
+        for t in range(spec.horizon):
+            _, rewards, _, _ = vec_env.step(np.zeros((episodes, shape[0]), dtype=np.float32))
+            episode_return += rewards
+            episode_discounted += spec.gamma**t * rewards
+            first_step[(first_step < 0) & (rewards > 0)] = t
         vec_env.close()
-        results.append((evaluation.mean_return, evaluation.performance, evaluation.success))
-    return results
+        returns.append(episode_return)
+        discounted.append(episode_discounted)
+        first.append(first_step)
+    return {"return": np.array(returns), "discounted": np.array(discounted), "first": np.array(first)}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes per trial")
-    parser.add_argument("--trials", type=int, default=5, help="trials (seeds) per environment")
-    parser.add_argument("--env", default="planar-reach,tiago-reach,tiago-shelf")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes per trial")
+    parser.add_argument("--trials", type=int, default=3, help="trials (seeds) per environment")
+    parser.add_argument("--env", default=f"planar-reach,tiago-reach,tiago-shelf,{NO_BOXES}")
     args = parser.parse_args()
-    print(f"{'env':<14} {'trials':>6} {'mean return':>12} {'performance':>12} {'success':>8}")
+    print(f"{'env':<21} {'episodes':>8} {'mean return':>12} {'performance':>12} {'success':>8} "
+          f"{'reached':>8} {'first arrival':>14}")
     for env in args.env.split(","):
-        results = np.array(measure(env, args.trials, args.episodes), dtype=float)
-        print(f"{env:<14} {len(results):>6} {results[:, 0].mean():>12.1f} {results[:, 1].mean():>12.2f} "
-              f"{results[:, 2].mean():>8.0%}")
+        result = measure(env, args.trials, args.episodes)
+        reached = result["first"] >= 0
+        arrival = f"{np.median(result['first'][reached]):.0f}" if reached.any() else "-"
+        success = (result["return"].mean(axis=1) >= SUCCESS_RETURN).mean()
+        print(f"{env:<21} {result['return'].size:>8} {result['return'].mean():>12.1f} "
+              f"{result['discounted'].mean():>12.2f} {success:>8.0%} {reached.mean():>8.0%} {arrival:>14}")
 
 
 if __name__ == "__main__":
