@@ -60,8 +60,11 @@ def test_success_verdicts_are_exact_tests_of_proportions():
 def test_summary_line():
     verdicts = [judge_mean(thesis_like(1.0, 0.1), 1.0, 0.1), judge_mean(spread(5.0, 6, 0.1), 1.0, 0.1),
                 judge_mean(spread(1.0, 3, 0.1), 1.0, 0.1)]
-    assert summary_line(verdicts) == ("1 of 2 cells agree at α = 0.05 (1 cells with fewer than 5 seeds of ours "
+    assert summary_line(verdicts) == ("1 of 2 cells agree at α = 0.05 (1 cell with fewer than 5 seeds of ours "
                                       "not judged)")
+    assert summary_line(verdicts[:2], missing_thesis_cells=1).endswith(
+        "(0 cells with fewer than 5 seeds of ours not judged); the thesis has 1 more cell of this table that we "
+        "have no runs for")
 
 
 # --- reports on a small database ------------------------------------------------------------------

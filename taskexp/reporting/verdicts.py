@@ -77,8 +77,14 @@ def summary_line(verdicts: list[Verdict], missing_thesis_cells: int = 0) -> str:
     """``k of n cells agree at α = 0.05 (m cells with fewer than 5 seeds of ours not judged)``."""
     judged = [v for v in verdicts if v.verdict != "not judged"]
     agree = sum(v.verdict == "agree" for v in judged)
-    line = (f"{agree} of {len(judged)} cells agree at α = {ALPHA:g} ({len(verdicts) - len(judged)} cells with "
+    unjudged = len(verdicts) - len(judged)
+    line = (f"{agree} of {len(judged)} cells agree at α = {ALPHA:g} ({unjudged} {_cells(unjudged)} with "
             f"fewer than {MIN_SEEDS} seeds of ours not judged)")
     if missing_thesis_cells:
-        line += f"; the thesis has {missing_thesis_cells} more cells of this table that we have no runs for"
+        line += (f"; the thesis has {missing_thesis_cells} more {_cells(missing_thesis_cells)} of this table "
+                 "that we have no runs for")
     return line
+
+
+def _cells(count: int) -> str:
+    return "cell" if count == 1 else "cells"
