@@ -4,6 +4,8 @@
 * Tests of agreement with a published cell: Welch's t-test from summary statistics, with the
   standard deviation reconstructed from a published mean, 95 % half-width and n, and
   Boschloo's exact unconditional test for two success counts.
+* Differences of two samples with 95 % intervals: Welch's for means, Newcombe's hybrid score
+  interval for success proportions.
 * Robust aggregates of Agarwal et al., "Deep Reinforcement Learning at the Edge of the
   Statistical Precipice" (NeurIPS 2021): the interquartile mean (IQM), the probability of
   improvement and performance profiles, each with percentile intervals from the stratified
@@ -130,6 +132,57 @@ def _boschloo(successes_a: int, n_a: int, successes_b: int, n_b: int, alternativ
         return float("nan"), 1.0
     result = stats.boschloo_exact(table, alternative=alternative)
     return float(result.statistic), float(min(1.0, result.pvalue))
+
+
+# --- differences with 95 % intervals (how large a difference the data exclude) ------------------
+
+
+@dataclass(frozen=True)
+class Difference:
+    """A difference ``b − a`` of two samples' means or proportions and its 95 % confidence interval."""
+
+    estimate: float
+    low: float
+    high: float
+
+
+def welch_difference_ci95(a: np.ndarray, b: np.ndarray) -> Difference:
+    """``x̄_b − x̄_a`` with the 95 % Welch interval ``± t_{0.975,ν} √(s_a²/n_a + s_b²/n_b)``, ν the
+    Welch–Satterthwaite degrees of freedom (:func:`welch_from_stats`); the interval that
+    :func:`scipy.stats.ttest_ind` with ``equal_var=False`` reports. Samples without spread give a
+    zero-width interval."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    difference = float(b.mean() - a.mean())
+    var_a, var_b = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    if var_a + var_b == 0:
+        return Difference(difference, difference, difference)
+    df = (var_a + var_b) ** 2 / (var_a**2 / (a.size - 1) + var_b**2 / (b.size - 1))
+    half_width = float(t_quantile_975(df) * np.sqrt(var_a + var_b))
+    return Difference(difference, difference - half_width, difference + half_width)
+
+
+def wilson_ci95(successes: int, n: int) -> tuple[float, float]:
+    """Wilson's score interval (95 %, no continuity correction) of a binomial proportion:
+    ``(p̂ + z²/2n ± z √(p̂(1 − p̂)/n + z²/4n²)) / (1 + z²/n)``."""
+    from scipy.special import ndtri
+
+    z = float(ndtri(0.975))
+    p = successes / n
+    centre, spread = p + z**2 / (2 * n), z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2))
+    return float((centre - spread) / (1 + z**2 / n)), float((centre + spread) / (1 + z**2 / n))
+
+
+def newcombe_difference_ci95(successes_a: int, n_a: int, successes_b: int, n_b: int) -> Difference:
+    """``p̂_b − p̂_a`` with Newcombe's hybrid score interval (Newcombe 1998, method 10): with the
+    Wilson intervals ``(l_a, u_a)`` and ``(l_b, u_b)``,
+    ``[d − √((p̂_b − l_b)² + (u_a − p̂_a)²),  d + √((u_b − p̂_b)² + (p̂_a − l_a)²)]``. Unlike the Wald
+    interval it stays inside [−1, 1] and keeps its width at rates of 0 or 100 %, which five seeds
+    often give."""
+    p_a, p_b = successes_a / n_a, successes_b / n_b
+    (l_a, u_a), (l_b, u_b) = wilson_ci95(successes_a, n_a), wilson_ci95(successes_b, n_b)
+    difference = p_b - p_a
+    return Difference(float(difference), float(difference - np.hypot(p_b - l_b, u_a - p_a)),
+                      float(difference + np.hypot(u_b - p_b, p_a - l_a)))
 
 
 # --- robust aggregates (Agarwal et al. 2021) ---------------------------------------------------

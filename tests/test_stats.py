@@ -133,3 +133,42 @@ def test_performance_profile_by_hand_and_bands():
     assert low.shape == high.shape == (3,)
     assert np.all(low <= profile + 1e-12) and np.all(profile <= high + 1e-12)
     assert low[0] == high[0] == 1.0  # every resample is above τ = 0
+
+
+# --- differences with 95 % intervals ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("sizes", [(4, 5), (5, 25), (25, 25)])
+def test_welch_difference_ci95_is_scipys_welch_interval(sizes):
+    rng = np.random.default_rng(sum(sizes))
+    a, b = rng.normal(1.0, 0.5, sizes[0]), rng.normal(1.4, 2.0, sizes[1])
+    difference = stats.welch_difference_ci95(a, b)
+    reference = scipy.stats.ttest_ind(b, a, equal_var=False).confidence_interval(0.95)
+    assert difference.estimate == pytest.approx(b.mean() - a.mean())
+    assert (difference.low, difference.high) == pytest.approx((reference.low, reference.high), rel=1e-12)
+
+
+def test_welch_difference_ci95_without_spread_has_zero_width():
+    difference = stats.welch_difference_ci95(np.full(5, 2.0), np.full(6, 3.0))
+    assert (difference.estimate, difference.low, difference.high) == (1.0, 1.0, 1.0)
+
+
+@pytest.mark.parametrize(("successes", "n"), [(0, 5), (3, 5), (5, 5), (81, 263)])
+def test_wilson_ci95_is_scipys_wilson_interval(successes, n):
+    reference = scipy.stats.binomtest(successes, n).proportion_ci(0.95, method="wilson")
+    assert stats.wilson_ci95(successes, n) == pytest.approx((reference.low, reference.high), rel=1e-12)
+
+
+def test_newcombe_difference_ci95_reproduces_newcombe_1998():
+    """Newcombe (1998), Statistics in Medicine 17:873–890, Table II, example (a): 56/70 − 48/80,
+    method 10 (hybrid score, no continuity correction): 0.0524 to 0.3339."""
+    difference = stats.newcombe_difference_ci95(48, 80, 56, 70)
+    assert difference.estimate == pytest.approx(0.2)
+    assert (round(difference.low, 4), round(difference.high, 4)) == (0.0524, 0.3339)
+
+
+@pytest.mark.parametrize(("a", "b"), [((5, 5), (5, 5)), ((0, 5), (5, 5)), ((3, 5), (21, 25)), ((0, 25), (0, 5))])
+def test_newcombe_difference_ci95_stays_in_range_and_covers_the_estimate(a, b):
+    difference = stats.newcombe_difference_ci95(*a, *b)
+    assert -1 <= difference.low <= difference.estimate <= difference.high <= 1
+    assert difference.high - difference.low > 0  # even at 0 % or 100 % on both sides

@@ -50,10 +50,18 @@ def test_verdicts_per_cell_and_metric_with_the_right_tests(two_trainer_dbs):
     assert success["statistic"] == "boschloo"
     assert success["p_value"] == pytest.approx(scipy.stats.boschloo_exact([[7, 8], [1, 0]]).pvalue, rel=1e-6)
     assert records[("ppo", 1.0, "trainers:performance")]["verdict"] == "differs"
+    interval = scipy.stats.ttest_ind(spread(60.0, 6, 1.0), spread(90.0, 6, 1.0), equal_var=False).confidence_interval()
+    assert records[("ppo", 1.0, "trainers:performance")]["difference"] == pytest.approx(
+        {"estimate": -30.0, "low": interval.low, "high": interval.high})
+    assert success["difference"]["estimate"] == pytest.approx(1 / 8)  # 8/8 batched − 7/8 sb3
+    assert success["difference"]["low"] < 0 < success["difference"]["high"]
+    assert records[("taas", 0.3, "trainers:performance")]["difference"] is not None  # 3 runs: an interval, no verdict
     assert records[("taas", 0.3, "trainers:performance")]["verdict"] == "not judged"
     assert report.notes[0].startswith("5 of 6 comparisons show no difference")  # PPO performance differs
     assert "(3 not judged" in report.notes[0]  # TAAS Std 0.3: three seeds
     json.dumps(report.records)  # JSON-ready
+    row = report.frame[(report.frame["cell"] == "PPO, Std 1") & (report.frame["metric"] == "performance")].iloc[0]
+    assert row["batched − sb3 (95 % CI)"].startswith("-30.0 (")
 
 
 def test_cli_reads_several_databases_and_draws_the_curves(cli, two_trainer_dbs, tmp_path):

@@ -8,6 +8,11 @@ of both trainers, each metric is compared with a two-sample test on the runs the
 * **performance, action norm**: Welch's t-test of equal means (:func:`taskexp.stats.welch`);
 * **success**: Boschloo's exact test of equal success proportions (:func:`taskexp.stats.boschloo`).
 
+Each comparison also gives the difference batched − SB3 with its 95 % interval
+(:func:`taskexp.stats.welch_difference_ci95` for means, :func:`taskexp.stats.newcombe_difference_ci95`
+for success, in percentage points): how large a difference the runs exclude, which a test that
+does not reject cannot say.
+
 A metric is *equivalent* when the test does not reject equality at α = 0.05 and *differs* when it
 does; cells with fewer than :data:`~taskexp.reporting.verdicts.MIN_SEEDS` runs of either trainer
 are *not judged*. As with the thesis verdicts, "equivalent" means "no detectable difference at
@@ -27,7 +32,8 @@ from taskexp.errors import TaskexpError
 from taskexp.reporting.render import Report
 from taskexp.reporting.runs import Selection, load_runs, select_runs, selection_curves
 from taskexp.reporting.verdicts import MIN_SEEDS
-from taskexp.stats import ALPHA, boschloo, mean_and_ci95, welch
+from taskexp.stats import ALPHA, Difference, boschloo, mean_and_ci95, newcombe_difference_ci95, welch, \
+    welch_difference_ci95
 from taskexp.storage import Database
 
 #: The reference trainer and the trainer under test.
@@ -61,6 +67,23 @@ def _judge(table: str, a: np.ndarray, b: np.ndarray) -> tuple[str | None, float 
     return test.name, test.p_value, "equivalent" if test.p_value >= ALPHA else "differs"
 
 
+def _difference(table: str, a: np.ndarray, b: np.ndarray) -> Difference | None:
+    """``b − a`` with its 95 % interval; ``None`` with fewer than two runs of a trainer."""
+    if min(a.size, b.size) < 2:
+        return None
+    if table == "success":
+        return newcombe_difference_ci95(int(a.sum()), a.size, int(b.sum()), b.size)
+    return welch_difference_ci95(a, b)
+
+
+def _difference_text(difference: Difference | None, table: str) -> str:
+    if difference is None:
+        return "–"
+    scale, digits, unit = (100, 0, " pp") if table == "success" else (1, DIGITS[table], "")
+    estimate, low, high = (scale * value for value in (difference.estimate, difference.low, difference.high))
+    return f"{estimate:+.{digits}f}{unit} ({low:.{digits}f} … {high:.{digits}f})"
+
+
 def _summary(values: np.ndarray, table: str) -> dict:
     if values.size == 0:
         return {"mean": None, "ci95": None, "n": 0}
@@ -91,21 +114,29 @@ def trainer_report(databases: list[Database], env: str, mode: str = "stochastic"
             a, b = reference.values(cell, column), tested.values(cell, column)
             statistic, p_value, verdict = _judge(table, a, b)
             ours, ref = _summary(b, table), _summary(a, table)
+            difference = _difference(table, a, b)
+            difference_record = None if difference is None else vars(difference).copy()
             mark = {"equivalent": "✓", "differs": "✗"}.get(verdict, "·")
             p_text = "–" if p_value is None else f"{p_value:.3f}"
             rows.append({"cell": cell.label, "metric": table, TRAINERS[0]: _cell_text(ref, table),
-                         TRAINERS[1]: _cell_text(ours, table), "p": p_text, "": mark})
+                         TRAINERS[1]: _cell_text(ours, table),
+                         f"{TRAINERS[1]} − {TRAINERS[0]} (95 % CI)": _difference_text(difference, table),
+                         "p": p_text, "": mark})
             csv_rows.append({"cell": cell.label, "metric": table, **{f"{TRAINERS[0]}_{k}": v for k, v in ref.items()},
-                             **{f"{TRAINERS[1]}_{k}": v for k, v in ours.items()}, "statistic": statistic,
+                             **{f"{TRAINERS[1]}_{k}": v for k, v in ours.items()},
+                             **{f"difference_{k}": v for k, v in (difference_record or {}).items()}, "statistic": statistic,
                              "p_value": p_value, "verdict": verdict})
             records.append({"table": f"trainers:{table}", "env": env, "method": cell.method, "std": cell.std,
                             "nsr": cell.nsr, "ours": ours, "reference": {"trainer": TRAINERS[0], **ref},
-                            "thesis": None, "statistic": statistic, "p_value": p_value, "verdict": verdict})
+                            "thesis": None, "difference": difference_record, "statistic": statistic,
+                            "p_value": p_value, "verdict": verdict})
     judged = [r for r in records if r["verdict"] != "not judged"]
     equivalent = sum(r["verdict"] == "equivalent" for r in judged)
     summary = (f"{equivalent} of {len(judged)} comparisons show no difference between the trainers at α = {ALPHA:g} "
                f"({len(records) - len(judged)} not judged: fewer than {MIN_SEEDS} runs of a trainer); "
-               f"✓ equivalent, ✗ differs (Welch's t-test for means, Boschloo's exact test for success rates)")
+               "✓ no difference detected, ✗ differs (Welch's t-test for means, Boschloo's exact test for success "
+               "rates); differences batched − sb3 with 95 % intervals (Welch; Newcombe's hybrid score interval for "
+               "success, in percentage points)")
     title = (f"{env}: {TRAINERS[1]} trainer against the {TRAINERS[0]} reference ({mode} evaluation; "
              "mean (± 95 % t-interval) [runs])")
     return Report(pd.DataFrame(rows), records, title, [summary, *notes], csv_frame=pd.DataFrame(csv_rows))
