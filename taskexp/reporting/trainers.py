@@ -124,8 +124,8 @@ def trainer_report(databases: list[Database], env: str, mode: str = "stochastic"
                          "p": p_text, "": mark})
             csv_rows.append({"cell": cell.label, "metric": table, **{f"{TRAINERS[0]}_{k}": v for k, v in ref.items()},
                              **{f"{TRAINERS[1]}_{k}": v for k, v in ours.items()},
-                             **{f"difference_{k}": v for k, v in (difference_record or {}).items()}, "statistic": statistic,
-                             "p_value": p_value, "verdict": verdict})
+                             **{f"difference_{k}": v for k, v in (difference_record or {}).items()},
+                             "statistic": statistic, "p_value": p_value, "verdict": verdict})
             records.append({"table": f"trainers:{table}", "env": env, "method": cell.method, "std": cell.std,
                             "nsr": cell.nsr, "ours": ours, "reference": {"trainer": TRAINERS[0], **ref},
                             "thesis": None, "difference": difference_record, "statistic": statistic,
