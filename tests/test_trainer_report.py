@@ -74,3 +74,16 @@ def test_cli_reads_several_databases_and_draws_the_curves(cli, two_trainer_dbs, 
     assert code == 0 and out_file.stat().st_size > 0, err
     code, _, err = cli("report", "--table", "success", "--env", ENV, *dbs)
     assert code == 2 and "read several databases" in err
+
+
+def test_curves_come_only_from_each_runs_own_database(two_trainer_dbs):
+    """Job ids are per database: the sb3 runs' curves must not be looked up in the batched database."""
+    from taskexp.reporting.runs import selection_curves
+    from taskexp.reporting.trainers import trainer_selections
+
+    reference_db, tested_db = two_trainer_dbs
+    reference, tested, _ = trainer_selections(two_trainer_dbs, ENV)
+    assert selection_curves(tested_db, reference, "train_curve").empty  # the same job ids exist there
+    assert selection_curves(reference_db, tested, "train_curve").empty
+    own = selection_curves(reference_db, reference, "train_curve")
+    assert len(own) > 0 and set(own["job_id"]) <= set(reference.runs["job_id"])

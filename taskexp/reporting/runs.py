@@ -198,6 +198,13 @@ def curve_points(db: Database, kind: str = "curve") -> pd.DataFrame:
 
 
 def selection_curves(db: Database, selection: Selection, kind: str = "curve") -> pd.DataFrame:
-    """The curve points of the selected runs, with their ``cell`` and ``seed``."""
+    """The curve points of the selected runs, with their ``cell`` and ``seed``.
+
+    Job ids are per database: where the selection's runs come from several databases (a
+    ``database`` column, the :attr:`Database.url` of each run), only the runs of ``db`` are matched.
+    """
     points = curve_points(db, kind)
-    return points.merge(selection.runs[["job_id", "cell", "seed", "steps"]], on="job_id", how="inner")
+    runs = selection.runs
+    if "database" in runs.columns:
+        runs = runs[runs["database"] == db.url]
+    return points.merge(runs[["job_id", "cell", "seed", "steps"]], on="job_id", how="inner")

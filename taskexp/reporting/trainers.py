@@ -46,7 +46,7 @@ DIGITS = {"success": 2, "performance": 1, "action-norm": 2}
 def trainer_selections(databases: list[Database], env: str, mode: str = "stochastic", steps: int | None = None,
                        trainers: tuple[str, str] = TRAINERS) -> tuple[Selection, Selection, list[str]]:
     """The run groups of each trainer, from the runs of all ``databases`` together; notes on the choices."""
-    frames = [load_runs(db, env, mode) for db in databases]
+    frames = [load_runs(db, env, mode).assign(database=db.url) for db in databases]  # job ids are per database
     runs = pd.concat([frame for frame in frames if not frame.empty] or frames, ignore_index=True)
     if runs.empty:
         raise TaskexpError(f"no finished training runs for {env} in {', '.join(db.url for db in databases)}")
