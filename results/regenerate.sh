@@ -42,7 +42,7 @@ tables tiago-reach "TIAGo reaching: reduced reproduction of thesis Tables A.4–
 
 # Planar, the full Tables A.1-A.3 (the part stored so far)
 tables planar-reach "Planar reaching: the full thesis Tables A.1–A.3 (batched trainer), the part stored so far" \
-  "Runs: \`taskexp sweep --env planar-reach --method taas,ppo --nsr 0,50,90,99.9,100 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 5 --steps 500000 --trainer batched\` (resumable; then \`--seeds 25\`), database \`$R/planar_full.sqlite\`. Discussion: \`docs/reproduction.md\`." \
+  "Runs: \`taskexp sweep --env planar-reach --method taas,ppo --nsr 0,50,90,99.9,100 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 5 --steps 500000 --trainer batched\` (complete; \`--seeds 25\` resumes it towards the thesis' 25 seeds), database \`$R/planar_full.sqlite\`. Discussion: \`docs/reproduction.md\`." \
   "$R/planar_full.sqlite" > results/reproduction_planar_full.md
 "$T" report --table claims --env planar-reach --format markdown --db "$R/planar_full.sqlite" --db "$R/entropy.sqlite" \
   > results/claims_planar_full.md
@@ -52,4 +52,7 @@ tables planar-reach "Planar reaching: the full thesis Tables A.1–A.3 (batched 
   --db "$R/planar_equivalence.sqlite" --db "$R/planar_full.sqlite" > results/trainers_planar.md
 "$T" plot trainers --env planar-reach --db "$R/planar_equivalence.sqlite" --db "$R/planar_full.sqlite" \
   --out results/trainers_planar_curves.png
+# ... and against the SB3 runs of the reduced reproduction (first-round code, evaluation every 5 updates)
+"$T" report --table trainers --env planar-reach --format markdown \
+  --db "$R/planar.sqlite" --db "$R/planar_full.sqlite" > results/trainers_planar_round1.md
 echo "results/ regenerated"
