@@ -40,23 +40,26 @@ class ShelfWithoutBoxes(TiagoShelfEnv):
         return []
 
 
+def _task(env: str) -> str:
+    """The registered task behind a row name (the no-boxes row is the shelf task)."""
+    return "tiago-shelf" if env == NO_BOXES else env
+
+
 def _vec_env(env: str, episodes: int, seed: int):
     """``episodes`` copies of ``env`` for trial ``seed``, episodes distinct across trials."""
-    task = "tiago-shelf" if env == NO_BOXES else env
-    episode_seed = seed * episodes if get_env_spec(task).new_goal_each_episode else None
+    spec = get_env_spec(_task(env))
+    episode_seed = seed * episodes if spec.new_goal_each_episode else None
     if env == NO_BOXES:
-        return tiago_vec_env(ShelfWithoutBoxes, copy_seeds(task, episodes, seed, episode_seed),
-                             get_env_spec(task).horizon)
-    return make_vec_env(task, episodes, seed=seed, episode_seed=episode_seed)
+        return tiago_vec_env(ShelfWithoutBoxes, copy_seeds(spec.name, episodes, seed, episode_seed), spec.horizon)
+    return make_vec_env(spec.name, episodes, seed=seed, episode_seed=episode_seed)
 
 
 def measure(env: str, trials: int, episodes: int) -> dict[str, np.ndarray]:
     """Per episode (``trials × episodes``): return, discounted return, first in-goal step (−1: never)."""
-    task = "tiago-shelf" if env == NO_BOXES else env
-    spec = get_env_spec(task)
+    spec = get_env_spec(_task(env))
     returns, discounted, first = [], [], []
     for seed in range(trials):
-        config = RunConfig(task, "rrl", std=1.0, seed=seed, steps=1000)
+        config = RunConfig(spec.name, "rrl", std=1.0, seed=seed, steps=1000)
         vec_env = get_method("rrl").wrap_env(_vec_env(env, episodes, seed), config)
         shape = vec_env.action_space.shape
         assert shape is not None  # a Box

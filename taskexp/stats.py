@@ -93,11 +93,17 @@ def welch_from_stats(mean_a: float, sd_a: float, n_a: int, mean_b: float, sd_b: 
         holds = {"two-sided": difference != 0, "less": difference < 0, "greater": difference > 0}[alternative]
         return TestResult("welch_t", float(np.sign(difference) * np.inf) if difference else 0.0,
                           0.0 if holds else 1.0)
-    var_a, var_b = sd_a**2 / n_a, sd_b**2 / n_b
-    t = difference / np.sqrt(var_a + var_b)
-    df = (var_a + var_b) ** 2 / (var_a**2 / (n_a - 1) + var_b**2 / (n_b - 1))
+    standard_error, df = _welch_error_and_df(sd_a**2 / n_a, n_a, sd_b**2 / n_b, n_b)
+    t = difference / standard_error
     p_value = {"two-sided": 2 * stdtr(df, -abs(t)), "less": stdtr(df, t), "greater": stdtr(df, -t)}[alternative]
     return TestResult("welch_t", float(t), float(p_value))
+
+
+def _welch_error_and_df(var_a: float, n_a: int, var_b: float, n_b: int) -> tuple[float, float]:
+    """Standard error ``√(v_a + v_b)`` of a difference of means and its Welch–Satterthwaite degrees
+    of freedom ``(v_a + v_b)² / (v_a²/(n_a − 1) + v_b²/(n_b − 1))``, from the variances of the
+    means ``v = s²/n``."""
+    return float(np.sqrt(var_a + var_b)), float((var_a + var_b) ** 2 / (var_a**2 / (n_a - 1) + var_b**2 / (n_b - 1)))
 
 
 def welch(a: np.ndarray, b: np.ndarray, alternative: Alternative = "two-sided") -> TestResult:
@@ -148,7 +154,7 @@ class Difference:
 
 def welch_difference_ci95(a: np.ndarray, b: np.ndarray) -> Difference:
     """``x̄_b − x̄_a`` with the 95 % Welch interval ``± t_{0.975,ν} √(s_a²/n_a + s_b²/n_b)``, ν the
-    Welch–Satterthwaite degrees of freedom (:func:`welch_from_stats`); the interval that
+    Welch–Satterthwaite degrees of freedom (:func:`_welch_error_and_df`); the interval that
     :func:`scipy.stats.ttest_ind` with ``equal_var=False`` reports. Samples without spread give a
     zero-width interval."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -156,8 +162,8 @@ def welch_difference_ci95(a: np.ndarray, b: np.ndarray) -> Difference:
     var_a, var_b = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
     if var_a + var_b == 0:
         return Difference(difference, difference, difference)
-    df = (var_a + var_b) ** 2 / (var_a**2 / (a.size - 1) + var_b**2 / (b.size - 1))
-    half_width = float(t_quantile_975(df) * np.sqrt(var_a + var_b))
+    standard_error, df = _welch_error_and_df(var_a, a.size, var_b, b.size)
+    half_width = float(t_quantile_975(df) * standard_error)
     return Difference(difference, difference - half_width, difference + half_width)
 
 

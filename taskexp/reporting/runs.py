@@ -29,8 +29,8 @@ SCHEMA1_DEFAULTS = {"trainer": "sb3", "bias_init": None}
 """Meaning of run-configuration keys that schema-1 databases lack (as ``RunConfig.from_config`` reads them)."""
 
 METRICS = ("mean_return", "performance", "success", "rms_action_norm")
-RUN_COLUMNS = ["job_id", "cell", "group", "config", "method", "std", "nsr", "power", "bias_init", "trainer", "steps",
-               "seed", *METRICS]
+RUN_COLUMNS = ["job_id", "database", "cell", "group", "config", "method", "std", "nsr", "power", "bias_init",
+               "trainer", "steps", "seed", *METRICS]
 CURVE_KINDS = ("curve", "train_curve")
 
 
@@ -56,7 +56,8 @@ def _optional(value) -> float | None:
 def load_runs(db: Database, env: str, mode: str = "stochastic") -> pd.DataFrame:
     """One row per finished training run of ``env`` (the newest job per configuration key).
 
-    Columns: ``job_id``, ``cell`` (:class:`Cell`), ``group`` (the configuration without the
+    Columns: ``job_id`` and ``database`` (the :attr:`Database.url`; job ids are numbered per
+    database), ``cell`` (:class:`Cell`), ``group`` (the configuration without the
     seed, as canonical JSON), ``method``, ``std``, ``nsr``, ``power``, ``bias_init``, ``trainer``,
     ``steps``, ``seed`` and the ``mode`` evaluation's metrics (:data:`METRICS`).
     """
@@ -67,7 +68,7 @@ def load_runs(db: Database, env: str, mode: str = "stochastic") -> pd.DataFrame:
         config = normalised_config(job.config)
         cell = Cell(config["method"], _optional(config.get("std")), _optional(config.get("nsr")), config["bias_init"])
         group = json.dumps({k: v for k, v in config.items() if k != "seed"}, sort_keys=True, default=str)
-        records.append({"job_id": job.id, "cell": cell, "group": group, "config": config,
+        records.append({"job_id": job.id, "database": db.url, "cell": cell, "group": group, "config": config,
                         **{k: config.get(k) for k in ("method", "std", "nsr", "power", "bias_init", "trainer",
                                                       "steps", "seed")},
                         **{k: result.data.get(k) for k in METRICS}})
@@ -198,13 +199,12 @@ def curve_points(db: Database, kind: str = "curve") -> pd.DataFrame:
 
 
 def selection_curves(db: Database, selection: Selection, kind: str = "curve") -> pd.DataFrame:
-    """The curve points of the selected runs, with their ``cell`` and ``seed``.
+    """The curve points of the selected runs stored in ``db``, with their ``cell`` and ``seed``.
 
-    Job ids are per database: where the selection's runs come from several databases (a
-    ``database`` column, the :attr:`Database.url` of each run), only the runs of ``db`` are matched.
+    Job ids are numbered per database, so only the selected runs that come from ``db`` (their
+    ``database`` column) are matched; a selection pooled from several databases takes one call per
+    database.
     """
     points = curve_points(db, kind)
-    runs = selection.runs
-    if "database" in runs.columns:
-        runs = runs[runs["database"] == db.url]
+    runs = selection.runs[selection.runs["database"] == db.url]
     return points.merge(runs[["job_id", "cell", "seed", "steps"]], on="job_id", how="inner")

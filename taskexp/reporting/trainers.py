@@ -23,6 +23,7 @@ with its ``trainer`` filter), so only runs of identical settings are pooled.
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -41,12 +42,13 @@ TRAINERS = ("sb3", "batched")
 
 METRICS = {"success": "success", "performance": "performance", "action-norm": "rms_action_norm"}
 DIGITS = {"success": 2, "performance": 1, "action-norm": 2}
+DIFFERENCE_FIELDS = ("estimate", "low", "high")  # of :class:`taskexp.stats.Difference`; CSV columns difference_*
 
 
 def trainer_selections(databases: list[Database], env: str, mode: str = "stochastic", steps: int | None = None,
                        trainers: tuple[str, str] = TRAINERS) -> tuple[Selection, Selection, list[str]]:
     """The run groups of each trainer, from the runs of all ``databases`` together; notes on the choices."""
-    frames = [load_runs(db, env, mode).assign(database=db.url) for db in databases]  # job ids are per database
+    frames = [load_runs(db, env, mode) for db in databases]
     runs = pd.concat([frame for frame in frames if not frame.empty] or frames, ignore_index=True)
     if runs.empty:
         raise TaskexpError(f"no finished training runs for {env} in {', '.join(db.url for db in databases)}")
@@ -115,7 +117,7 @@ def trainer_report(databases: list[Database], env: str, mode: str = "stochastic"
             statistic, p_value, verdict = _judge(table, a, b)
             ours, ref = _summary(b, table), _summary(a, table)
             difference = _difference(table, a, b)
-            difference_record = None if difference is None else vars(difference).copy()
+            difference_record = None if difference is None else asdict(difference)
             mark = {"equivalent": "✓", "differs": "✗"}.get(verdict, "·")
             p_text = "–" if p_value is None else f"{p_value:.3f}"
             rows.append({"cell": cell.label, "metric": table, TRAINERS[0]: _cell_text(ref, table),
@@ -124,7 +126,7 @@ def trainer_report(databases: list[Database], env: str, mode: str = "stochastic"
                          "p": p_text, "": mark})
             csv_rows.append({"cell": cell.label, "metric": table, **{f"{TRAINERS[0]}_{k}": v for k, v in ref.items()},
                              **{f"{TRAINERS[1]}_{k}": v for k, v in ours.items()},
-                             **{f"difference_{k}": v for k, v in (difference_record or {}).items()},
+                             **{f"difference_{k}": (difference_record or {}).get(k) for k in DIFFERENCE_FIELDS},
                              "statistic": statistic, "p_value": p_value, "verdict": verdict})
             records.append({"table": f"trainers:{table}", "env": env, "method": cell.method, "std": cell.std,
                             "nsr": cell.nsr, "ours": ours, "reference": {"trainer": TRAINERS[0], **ref},
