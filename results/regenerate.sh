@@ -40,9 +40,9 @@ tables tiago-reach "TIAGo reaching: reduced reproduction of thesis Tables A.4–
 "$T" report --table claims --env tiago-reach --trainer batched --format markdown --db "$R/tiago_reach.sqlite" \
   > results/claims_tiago_reach.md
 
-# Planar, the full Tables A.1-A.3 (the part stored so far)
-tables planar-reach "Planar reaching: the full thesis Tables A.1–A.3 (batched trainer), the part stored so far" \
-  "Runs: \`taskexp sweep --env planar-reach --method taas,ppo --nsr 0,50,90,99.9,100 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 5 --steps 500000 --trainer batched\` (complete; \`--seeds 25\` resumes it towards the thesis' 25 seeds), database \`$R/planar_full.sqlite\`. Discussion: \`docs/reproduction.md\`." \
+# Planar, the full Tables A.1-A.3
+tables planar-reach "Planar reaching: the full thesis Tables A.1–A.3 (batched trainer, 25 seeds per cell)" \
+  "Runs: \`taskexp sweep --env planar-reach --method taas,ppo --nsr 0,50,90,99.9,100 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched\` (complete: 1,050 runs), database \`$R/planar_full.sqlite\`. Discussion: \`docs/reproduction.md\`." \
   "$R/planar_full.sqlite" > results/reproduction_planar_full.md
 "$T" report --table claims --env planar-reach --format markdown --db "$R/planar_full.sqlite" --db "$R/entropy.sqlite" \
   > results/claims_planar_full.md
