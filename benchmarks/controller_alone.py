@@ -6,7 +6,10 @@ executed with ``a = 0`` for whole episodes (the task's horizon), per environment
 * **mean return**, **performance** (mean discounted return) and **success** (share of trials whose
   mean return is at least 100), as :func:`~taskexp.agents.evaluation.evaluate_policy` defines them;
 * **reached**: the share of episodes in which the end-effector comes within the goal radius at all,
-  and the median step of its first arrival among those episodes.
+  and the median step of its first arrival among those episodes;
+* **final distance**: the median end-effector distance to the goal at the last step, and **closing**:
+  the share of never-reached episodes whose distance still fell by more than 2 cm over the second
+  half of the episode (the controller was still on its way when the horizon ended, not stuck).
 
 Every episode is its own: trial ``k`` of a task with a new goal every episode (the shelf) runs the
 copies seeded ``k·episodes … (k+1)·episodes − 1``, so trials share no episode. The row
@@ -55,9 +58,10 @@ def _vec_env(env: str, episodes: int, seed: int):
 
 
 def measure(env: str, trials: int, episodes: int) -> dict[str, np.ndarray]:
-    """Per episode (``trials × episodes``): return, discounted return, first in-goal step (−1: never)."""
+    """Per episode (``trials × episodes``): return, discounted return, first in-goal step (−1: never),
+    goal distance at half the horizon and at its last step."""
     spec = get_env_spec(_task(env))
-    returns, discounted, first = [], [], []
+    returns, discounted, first, halfway, final = [], [], [], [], []
     for seed in range(trials):
         config = RunConfig(spec.name, "rrl", std=1.0, seed=seed, steps=1000)
         vec_env = get_method("rrl").wrap_env(_vec_env(env, episodes, seed), config)
@@ -67,15 +71,19 @@ def measure(env: str, trials: int, episodes: int) -> dict[str, np.ndarray]:
         episode_return, episode_discounted = np.zeros(episodes), np.zeros(episodes)
         first_step = np.full(episodes, -1)
         for t in range(spec.horizon):
-            _, rewards, _, _ = vec_env.step(np.zeros((episodes, shape[0]), dtype=np.float32))
+            _, rewards, _, infos = vec_env.step(np.zeros((episodes, shape[0]), dtype=np.float32))
             episode_return += rewards
             episode_discounted += spec.gamma**t * rewards
             first_step[(first_step < 0) & (rewards > 0)] = t
+            if t == spec.horizon // 2:
+                halfway.append([info["distance"] for info in infos])
+        final.append([info["distance"] for info in infos])
         vec_env.close()
         returns.append(episode_return)
         discounted.append(episode_discounted)
         first.append(first_step)
-    return {"return": np.array(returns), "discounted": np.array(discounted), "first": np.array(first)}
+    return {"return": np.array(returns), "discounted": np.array(discounted), "first": np.array(first),
+            "halfway": np.array(halfway), "final": np.array(final)}
 
 
 def main() -> None:
@@ -85,14 +93,17 @@ def main() -> None:
     parser.add_argument("--env", default=f"planar-reach,tiago-reach,tiago-shelf,{NO_BOXES}")
     args = parser.parse_args()
     print(f"{'env':<21} {'episodes':>8} {'mean return':>12} {'performance':>12} {'success':>8} "
-          f"{'reached':>8} {'first arrival':>14}")
+          f"{'reached':>8} {'first arrival':>14} {'final distance':>15} {'closing':>8}")
     for env in args.env.split(","):
         result = measure(env, args.trials, args.episodes)
         reached = result["first"] >= 0
         arrival = f"{np.median(result['first'][reached]):.0f}" if reached.any() else "-"
         success = (result["return"].mean(axis=1) >= SUCCESS_RETURN).mean()
+        progress = (result["halfway"] - result["final"])[~reached]
+        closing = f"{(progress > 0.02).mean():.0%}" if progress.size else "-"
         print(f"{env:<21} {result['return'].size:>8} {result['return'].mean():>12.1f} "
-              f"{result['discounted'].mean():>12.2f} {success:>8.0%} {reached.mean():>8.0%} {arrival:>14}")
+              f"{result['discounted'].mean():>12.2f} {success:>8.0%} {reached.mean():>8.0%} {arrival:>14} "
+              f"{np.median(result['final']):>13.2f} m {closing:>8}")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from taskexp.envs.tiago import (
     TiagoReachEnv,
     TiagoShelfEnv,
 )
+from taskexp.envs.tiago.geometry import Box
 from taskexp.robots.urdf import UrdfRobot
 
 IDS = {"reach": "taskexp/TiagoReach-v0", "shelf": "taskexp/TiagoShelf-v0"}
@@ -350,6 +351,29 @@ def test_shelf_goals_lie_inside_the_shelf_and_clear_of_its_boxes(shelf):
         for _, centre, half in geometry.boxes():
             gap = np.max(np.abs(corners - centre) - half, axis=1)  # > 0: outside that box
             assert np.all(gap >= geometry.goal_margin - 1e-9)
+
+
+def test_box_crossed_by_agrees_with_points_sampled_along_each_segment():
+    """``Box.crossed_by`` (slab method) against a dense sampling of every segment's points."""
+    box = Box((-0.3, -0.2, -0.1), (0.3, 0.2, 0.1))
+    rng = np.random.default_rng(0)
+    start, end = rng.uniform(-1, 1, (4000, 3)), rng.uniform(-1, 1, (4000, 3))
+    end[:400, 0] = start[:400, 0]  # parallel to the y-z plane: the slab test's special case
+    end[400:800, :2] = start[400:800, :2]  # parallel to the z axis
+    start[800:900] = rng.uniform(-0.1, 0.1, (100, 3))  # starting inside the box
+    t = np.linspace(0.0, 1.0, 4001)[None, :, None]
+    points = start[:, None, :] + t * (end - start)[:, None, :]
+    sampled = box.contains(points, tolerance=0.0).any(axis=1)
+    crossed = box.crossed_by(start, end)
+    assert np.all(crossed[sampled])  # a sampled point inside: the segment meets the box
+    # the rest may only graze it, between two samples: no sample further than one step away
+    outside = np.maximum(np.maximum(np.asarray(box.low) - points, points - np.asarray(box.high)), 0.0)
+    gap = np.linalg.norm(outside, axis=-1).min(axis=1)
+    step = np.linalg.norm(end - start, axis=1) / 4000
+    grazing = crossed & ~sampled
+    assert np.all(gap[grazing] <= step[grazing]) and grazing.sum() <= 5
+    assert np.all(gap[~crossed] > 0.0)
+    assert 0.05 < crossed.mean() < 0.95 and crossed[800:900].all()
 
 
 @pytest.mark.parametrize("kind", sorted(IDS))

@@ -61,6 +61,22 @@ class Box:
         points = np.asarray(points)
         return np.all((points >= np.asarray(self.low) - tolerance) & (points <= np.asarray(self.high) + tolerance), -1)
 
+    def crossed_by(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Whether each straight segment ``start → end`` (shapes ``(..., 3)``) meets the closed box.
+
+        The slab method: the segment's parameter interval inside each axis' slab, intersected.
+        """
+        start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+        low, high = np.asarray(self.low), np.asarray(self.high)
+        direction = end - start
+        parallel = direction == 0.0
+        safe = np.where(parallel, 1.0, direction)
+        t_low, t_high = (low - start) / safe, (high - start) / safe
+        inside = (start >= low) & (start <= high)
+        t_enter = np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(t_low, t_high))
+        t_exit = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t_low, t_high))
+        return np.maximum(t_enter.max(axis=-1), 0.0) <= np.minimum(t_exit.min(axis=-1), 1.0)
+
 
 @dataclass(frozen=True)
 class BoxUnion:
