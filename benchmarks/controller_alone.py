@@ -1,7 +1,7 @@
 """The RRL base controller alone (a zero residual): what RRL starts from (thesis §5.3.1, Fig. 5.4 at step 0).
 
 Not a timing: a measurement of the controller ``b = J_0(q)† d(goal, q)`` (thesis §2.3; spec [T2], [T3])
-executed with ``a = 0`` for whole episodes (the task's horizon), per environment:
+executed with ``a = 0`` (but see ``--gain``) for whole episodes (the task's horizon), per environment:
 
 * **mean return**, **performance** (mean discounted return) and **success** (share of trials whose
   mean return is at least 100), as :func:`~taskexp.agents.evaluation.evaluate_policy` defines them;
@@ -14,9 +14,11 @@ executed with ``a = 0`` for whole episodes (the task's horizon), per environment
 Every episode is its own: trial ``k`` of a task with a new goal every episode (the shelf) runs the
 copies seeded ``k·episodes … (k+1)·episodes − 1``, so trials share no episode. The row
 ``tiago-shelf/no-boxes`` is the shelf task with its boxes removed (same goals, same start
-configurations): what the boards and walls cost the controller.
+configurations): what the boards and walls cost the controller. ``--gain G`` runs ``u = G·b`` instead
+(the residual ``a = (G − 1)·b``, with ``b`` read from the observation ``[obs, b]``): how much of the
+failure is the controller's speed. The thesis states no gain (``G = 1``).
 
-Run: ``PYTHONPATH=$PWD .venv/bin/python benchmarks/controller_alone.py [--episodes 10] [--trials 3]``.
+Run: ``PYTHONPATH=$PWD .venv/bin/python benchmarks/controller_alone.py [--episodes 10] [--trials 3] [--gain 1]``.
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ def _vec_env(env: str, episodes: int, seed: int):
     return make_vec_env(spec.name, episodes, seed=seed, episode_seed=episode_seed)
 
 
-def measure(env: str, trials: int, episodes: int) -> dict[str, np.ndarray]:
+def measure(env: str, trials: int, episodes: int, gain: float = 1.0) -> dict[str, np.ndarray]:
     """Per episode (``trials × episodes``): return, discounted return, first in-goal step (−1: never),
     goal distance at half the horizon and at its last step."""
     spec = get_env_spec(_task(env))
@@ -67,11 +69,12 @@ def measure(env: str, trials: int, episodes: int) -> dict[str, np.ndarray]:
         vec_env = get_method("rrl").wrap_env(_vec_env(env, episodes, seed), config)
         shape = vec_env.action_space.shape
         assert shape is not None  # a Box
-        vec_env.reset()
+        observation = vec_env.reset()
         episode_return, episode_discounted = np.zeros(episodes), np.zeros(episodes)
         first_step = np.full(episodes, -1)
         for t in range(spec.horizon):
-            _, rewards, _, infos = vec_env.step(np.zeros((episodes, shape[0]), dtype=np.float32))
+            bias = np.asarray(observation)[:, -shape[0]:]  # b, the last n entries of [obs, b]
+            observation, rewards, _, infos = vec_env.step(((gain - 1.0) * bias).astype(np.float32))
             episode_return += rewards
             episode_discounted += spec.gamma**t * rewards
             first_step[(first_step < 0) & (rewards > 0)] = t
@@ -91,11 +94,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10, help="episodes per trial")
     parser.add_argument("--trials", type=int, default=3, help="trials (seeds) per environment")
     parser.add_argument("--env", default=f"planar-reach,tiago-reach,tiago-shelf,{NO_BOXES}")
+    parser.add_argument("--gain", type=float, default=1.0, help="run u = gain · b (the thesis: 1)")
     args = parser.parse_args()
     print(f"{'env':<21} {'episodes':>8} {'mean return':>12} {'performance':>12} {'success':>8} "
           f"{'reached':>8} {'first arrival':>14} {'final distance':>15} {'closing':>8}")
     for env in args.env.split(","):
-        result = measure(env, args.trials, args.episodes)
+        result = measure(env, args.trials, args.episodes, args.gain)
         reached = result["first"] >= 0
         arrival = f"{np.median(result['first'][reached]):.0f}" if reached.any() else "-"
         success = (result["return"].mean(axis=1) >= SUCCESS_RETURN).mean()
