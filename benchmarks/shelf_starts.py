@@ -24,9 +24,9 @@ from taskexp.envs.tiago.geometry import Box, ShelfGeometry
 from taskexp.envs.tiago.shelf import TiagoShelfEnv
 
 
-def measure(episodes: int) -> dict[str, np.ndarray]:
+def measure(episodes: int, geometry: ShelfGeometry) -> dict[str, np.ndarray]:
     """End-effector start positions, goals and the blocked flag of ``episodes`` shelf episodes."""
-    env = TiagoShelfEnv(ShelfGeometry())
+    env = TiagoShelfEnv(geometry)
     starts, goals = [], []
     for seed in range(episodes):
         _, info = env.reset(seed=seed)
@@ -35,7 +35,7 @@ def measure(episodes: int) -> dict[str, np.ndarray]:
     env.close()
     start, goal = np.array(starts), np.array(goals)
     blocked = np.zeros(episodes, dtype=bool)
-    for _, centre, half in env.shelf.boxes():
+    for _, centre, half in geometry.boxes():
         blocked |= Box(tuple(centre - half), tuple(centre + half)).crossed_by(start, goal)
     return {"start": start, "goal": goal, "blocked": blocked}
 
@@ -44,9 +44,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=400, help="episodes (seeds 0 … episodes − 1)")
     args = parser.parse_args()
-    result = measure(args.episodes)
+    geometry = ShelfGeometry()  # the task's default shelf
+    result = measure(args.episodes, geometry)
     start, goal = result["start"], result["goal"]
-    geometry = ShelfGeometry()  # the task's default shelf, the one measure() builds
     boards = np.array(geometry.board_tops)
     print(f"{args.episodes} episodes; shelf front x = {geometry.front_x} m, boards at z = {boards.tolist()} m")
     quantiles = [0.05, 0.25, 0.5, 0.75, 0.95]
@@ -57,8 +57,10 @@ def main() -> None:
     print(f"  behind the front plane: {(start[:, 0] >= geometry.front_x).mean():.0%}; "
           f"above the shelf top: {(start[:, 2] > boards[-1]).mean():.0%}; "
           f"below the lowest board: {(start[:, 2] < boards[0]).mean():.0%}")
-    compartment = np.searchsorted(boards, goal[:, 2])  # 1: between boards 0 and 1, 2: between 1 and 2
-    at_height = (start[:, 2] > boards[compartment - 1]) & (start[:, 2] < boards[compartment] - geometry.board_thickness)
+    compartments = geometry.compartments()  # bottom first; the goal's is the one whose heights hold it
+    floor, ceiling = (np.array([box.low[2] for box in compartments]), np.array([box.high[2] for box in compartments]))
+    index = np.searchsorted(floor, goal[:, 2]) - 1
+    at_height = (start[:, 2] > floor[index]) & (start[:, 2] < ceiling[index])
     print(f"  at goal height: {at_height.mean():.0%}; blocked: {result['blocked'].mean():.0%}")
 
 
