@@ -134,6 +134,7 @@ def main() -> None:
     print(f"{'method':>10} {'power':>6} {'batched':>10} {'loop':>10} {'|diff|':>9} {'ci95':>7}")
     worst = 0.0
     for spec, row, (entropy, ci95, rms) in zip(all_specs, batched, looped, strict=True):
+        assert row.entropy is not None and row.ci95 is not None and row.rms_action_norm is not None  # (finite)
         diff = abs(row.entropy - entropy)
         worst = max(worst, diff, abs(row.ci95 - ci95), abs(row.rms_action_norm - rms))
         power = "-" if spec.power is None else f"{spec.power:g}"

@@ -22,7 +22,7 @@ training on ``tiago-reach`` and ``tiago-shelf`` exactly as ``taskexp train`` bui
 (``make_vec_env``, ``policy_and_kwargs``, the task's hyperparameters, Tables A.10 and A.12), for
 ``--updates`` updates after one warm-up update, without evaluation, once with the SB3 trainer
 and once with the batched trainer (:class:`~taskexp.trainers.batched.BatchedPPO`, a group of
-``--group`` agents, default the sweep's cap for the task, ``GROUP_SIZES``: all agents of the
+``--group`` agents, default the sweep's cap for the task, ``EnvSpec.group_size``: all agents of the
 group count; the resident memory the group's environments and tensors added is printed too; each
 group runs in a spawned process of its own, so that its memory is measurable).
 The figure of merit is (b)/(a), per wall-clock second and per CPU second of the process (the
@@ -163,10 +163,10 @@ def batched_group(env: str, method: str, size: int | None):
     if not (Path(taskexp.__file__).parent / "trainers" / "batched.py").is_file():
         return None
     try:
-        from taskexp.trainers.batched import GROUP_ENVS, BatchedPPO, group_size, tune_malloc
+        from taskexp.trainers.batched import BatchedPPO, get_group_env, group_size, tune_malloc
     except ImportError:
         return None
-    if env not in GROUP_ENVS:
+    if get_group_env(env) is None:
         return None
     from taskexp.agents.config import RunConfig
 

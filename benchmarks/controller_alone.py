@@ -18,7 +18,14 @@ configurations): what the boards and walls cost the controller. ``--gain G`` run
 (the residual ``a = (G − 1)·b``, with ``b`` read from the observation ``[obs, b]``): how much of the
 failure is the controller's speed. The thesis states no gain (``G = 1``).
 
-Run: ``PYTHONPATH=$PWD .venv/bin/python benchmarks/controller_alone.py [--episodes 10] [--trials 3] [--gain 1]``.
+``--residual-std S`` adds zero-mean Gaussian residual noise ``a ~ N(0, S² I)`` to every command (RRL at
+step 0 with Table A.12's Std 1.0: ``--residual-std 1``); ``--policy noise`` drops the controller and
+executes the noise alone (PPO's pure exploration at step 0). The noise of trial ``k`` is seeded ``k``.
+Rows ``<shelf env>/no-boxes`` exist for every shelf version (``tiago-shelf/no-boxes``,
+``tiago-shelf-v1/no-boxes``).
+
+Run: ``PYTHONPATH=$PWD .venv/bin/python benchmarks/controller_alone.py [--episodes 10] [--trials 3] [--gain 1]
+[--residual-std 0] [--policy controller|noise] [--env tiago-shelf-v1,tiago-shelf-v1/no-boxes]``.
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ from taskexp.envs.tiago.shelf import TiagoShelfEnv
 from taskexp.envs.tiago.vec import tiago_vec_env
 from taskexp.methods import get_method
 
-NO_BOXES = "tiago-shelf/no-boxes"
+NO_BOXES = "/no-boxes"
 
 
 class ShelfWithoutBoxes(TiagoShelfEnv):
@@ -46,35 +53,41 @@ class ShelfWithoutBoxes(TiagoShelfEnv):
 
 
 def _task(env: str) -> str:
-    """The registered task behind a row name (the no-boxes row is the shelf task)."""
-    return "tiago-shelf" if env == NO_BOXES else env
+    """The registered task behind a row name (``<shelf>/no-boxes`` is the shelf task ``<shelf>``)."""
+    return env.removesuffix(NO_BOXES)
 
 
 def _vec_env(env: str, episodes: int, seed: int):
     """``episodes`` copies of ``env`` for trial ``seed``, episodes distinct across trials."""
     spec = get_env_spec(_task(env))
     episode_seed = seed * episodes if spec.new_goal_each_episode else None
-    if env == NO_BOXES:
-        return tiago_vec_env(ShelfWithoutBoxes, copy_seeds(spec.name, episodes, seed, episode_seed), spec.horizon)
+    if env.endswith(NO_BOXES):
+        return tiago_vec_env(ShelfWithoutBoxes, copy_seeds(spec.name, episodes, seed, episode_seed), spec.horizon,
+                             **spec.kwargs)
     return make_vec_env(spec.name, episodes, seed=seed, episode_seed=episode_seed)
 
 
-def measure(env: str, trials: int, episodes: int, gain: float = 1.0) -> dict[str, np.ndarray]:
+def measure(env: str, trials: int, episodes: int, gain: float = 1.0, residual_std: float = 0.0,
+            controller: bool = True) -> dict[str, np.ndarray]:
     """Per episode (``trials × episodes``): return, discounted return, first in-goal step (−1: never),
     goal distance at half the horizon and at its last step."""
     spec = get_env_spec(_task(env))
     returns, discounted, first, halfway, final = [], [], [], [], []
     for seed in range(trials):
         config = RunConfig(spec.name, "rrl", std=1.0, seed=seed, steps=1000)
-        vec_env = get_method("rrl").wrap_env(_vec_env(env, episodes, seed), config)
+        vec_env = _vec_env(env, episodes, seed)
+        if controller:
+            vec_env = get_method("rrl").wrap_env(vec_env, config)
         shape = vec_env.action_space.shape
         assert shape is not None  # a Box
+        noise = np.random.default_rng(seed)
         observation = vec_env.reset()
         episode_return, episode_discounted = np.zeros(episodes), np.zeros(episodes)
         first_step = np.full(episodes, -1)
         for t in range(spec.horizon):
-            bias = np.asarray(observation)[:, -shape[0]:]  # b, the last n entries of [obs, b]
-            observation, rewards, _, infos = vec_env.step(((gain - 1.0) * bias).astype(np.float32))
+            bias = np.asarray(observation)[:, -shape[0]:] if controller else 0.0  # b: the last n entries of [obs, b]
+            residual = (gain - 1.0) * bias + residual_std * noise.standard_normal((episodes, shape[0]))
+            observation, rewards, _, infos = vec_env.step(residual.astype(np.float32))
             episode_return += rewards
             episode_discounted += spec.gamma**t * rewards
             first_step[(first_step < 0) & (rewards > 0)] = t
@@ -93,19 +106,24 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=10, help="episodes per trial")
     parser.add_argument("--trials", type=int, default=3, help="trials (seeds) per environment")
-    parser.add_argument("--env", default=f"planar-reach,tiago-reach,tiago-shelf,{NO_BOXES}")
+    parser.add_argument("--env", default=f"planar-reach,tiago-reach,tiago-shelf,tiago-shelf{NO_BOXES},"
+                                         f"tiago-reach-v1,tiago-shelf-v1,tiago-shelf-v1{NO_BOXES}")
     parser.add_argument("--gain", type=float, default=1.0, help="run u = gain · b (the thesis: 1)")
+    parser.add_argument("--residual-std", type=float, default=0.0, help="residual noise a ~ N(0, S² I)")
+    parser.add_argument("--policy", choices=("controller", "noise"), default="controller",
+                        help="controller: u = G·b + a; noise: u = a (PPO's pure noise, no controller)")
     args = parser.parse_args()
-    print(f"{'env':<21} {'episodes':>8} {'mean return':>12} {'performance':>12} {'success':>8} "
+    print(f"# policy {args.policy}, gain {args.gain:g}, residual std {args.residual_std:g}")
+    print(f"{'env':<24} {'episodes':>8} {'mean return':>12} {'performance':>12} {'success':>8} "
           f"{'reached':>8} {'first arrival':>14} {'final distance':>15} {'closing':>8}")
     for env in args.env.split(","):
-        result = measure(env, args.trials, args.episodes, args.gain)
+        result = measure(env, args.trials, args.episodes, args.gain, args.residual_std, args.policy == "controller")
         reached = result["first"] >= 0
         arrival = f"{np.median(result['first'][reached]):.0f}" if reached.any() else "-"
         success = (result["return"].mean(axis=1) >= SUCCESS_RETURN).mean()
         progress = (result["halfway"] - result["final"])[~reached]
         closing = f"{(progress > 0.02).mean():.0%}" if progress.size else "-"
-        print(f"{env:<21} {result['return'].size:>8} {result['return'].mean():>12.1f} "
+        print(f"{env:<24} {result['return'].size:>8} {result['return'].mean():>12.1f} "
               f"{result['discounted'].mean():>12.2f} {success:>8.0%} {reached.mean():>8.0%} {arrival:>14} "
               f"{np.median(result['final']):>13.2f} m {closing:>8}")
 

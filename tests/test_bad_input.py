@@ -42,6 +42,9 @@ CASES = [
     (["entropy", "--power", "0", "--configs", "5000000", "--samples", "3"], "--samples"),  # C·S beyond 10⁷
     (["entropy", "--power", "0", "--nsr", "0"], "either --power or --nsr"),
     (["entropy", "--db", LONG], "too long"),  # D9
+    (["entropy", "--nsr", "0", "--std", "1e-300"], "--std"),  # round 3: n·σ² underflows; names --std, not --norm
+    (["entropy", "--power", "0", "--samples", "2"], "--samples"),  # round 3: a singular fitted covariance
+    (["entropy", "--db", ""], "--db"),  # round 3: empty is an error, not the default
     # --- train ---------------------------------------------------------------------------------------
     (["train", "--std", "inf"], "--std"),  # D6
     (["train", "--std", "nan"], "--std"),  # D6
@@ -53,6 +56,7 @@ CASES = [
     (["train", "--steps", "0"], "--steps"),
     (["train", "--method", "nope"], "nope"),
     (["train", "--db", LONG], "too long"),  # D9
+    (["train", "--std", "1e308"], "--std"),  # round 3: beyond RunConfig's MAX_STD
     # --- sweep ---------------------------------------------------------------------------------------
     (["sweep", "--power", "nan"], "--power"),  # D6
     (["sweep", "--std", "inf"], "--std"),  # D6
@@ -64,6 +68,7 @@ CASES = [
     (["sweep", "--seeds", HUGE], "--seeds"),
     (["sweep", "--seeds", "2000", "--nsr", "0..90:10"], "--yes"),  # a grid beyond the cap of 5,000 runs
     (["sweep", "--db", LONG], "too long"),  # D9
+    (["sweep", "--std", "1e200", "--nsr", "0", "--seeds", "1"], "--std"),  # round 3
     # --- report --------------------------------------------------------------------------------------
     (["report", "--table", "nope"], "table"),
     (["report", "--format", "xml"], "format"),
@@ -120,6 +125,7 @@ CASES = [
     (["jobs", "--db", LONG], "too long"),  # D9
     (["jobs", "--db", "missing.sqlite"], "no database"),
     (["jobs", "--no-such-option"], "no-such-option"),
+    (["jobs", "--kind", "nope"], "--kind"),  # round 3
 ]
 
 

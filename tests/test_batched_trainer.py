@@ -21,7 +21,7 @@ from stable_baselines3.common.logger import Logger
 from taskexp.agents.config import RunConfig
 from taskexp.agents.environments import make_vec_env
 from taskexp.agents.hyperparameters import PPOHyperparameters
-from taskexp.envs import get_env_spec
+from taskexp.envs import ENVIRONMENTS, get_env_spec
 from taskexp.errors import TaskexpError
 from taskexp.kinematics.batch_last import ChainJacobian, jacobi_esvd
 from taskexp.kinematics.jacobian_methods import esvd
@@ -32,11 +32,10 @@ from taskexp.robots.urdf import franka_panda, kuka_iiwa, tiago
 from taskexp.taas.distribution import TaskSpaceGaussian
 from taskexp.trainers import BATCHED_ENVS, EVAL_SEED_OFFSET, train
 from taskexp.trainers.batched import (
-    GROUP_ENVS,
     GROUP_SIZE,
-    GROUP_SIZES,
     Batch,
     BatchedPPO,
+    get_group_env,
     group_key,
     group_size,
     make_optimizer,
@@ -359,7 +358,7 @@ def test_each_agents_copies_are_those_of_make_vec_env_for_its_seed(env):
     SB3 trainer builds them: the same goals, starts and trajectories, through the next episode's reset."""
     seeds, copies = (3, 11), 2
     for episode_seeds in (None, [seed + EVAL_SEED_OFFSET for seed in seeds]):
-        group = GROUP_ENVS[env](seeds, copies, episode_seeds)
+        group = get_group_env(env)(seeds, copies, episode_seeds)
         alone = [make_vec_env(env, copies, seed, None if episode_seeds is None else episode_seeds[s])
                  for s, seed in enumerate(seeds)]
         actions = np.random.default_rng(4).uniform(-1, 1, (3, len(seeds) * copies, 7))
@@ -574,9 +573,12 @@ def test_a_group_must_share_everything_but_seed_std_and_nsr():
 
 
 def test_plan_groups_caps_tiago_groups_by_their_memory():
-    assert group_size("planar-reach") == GROUP_SIZE and group_size("tiago-reach") == GROUP_SIZES["tiago-reach"]
+    assert group_size("planar-reach") == GROUP_SIZE and group_size("tiago-reach") == 10
     # A TIAGo copy is a PyBullet world (~29 MiB): caps keep a group's worlds within ~3.5 GiB.
-    assert GROUP_SIZES["tiago-reach"] * 10 * 29 <= 3_500 and GROUP_SIZES["tiago-shelf"] * 30 * 29 <= 3_500
+    for env in ENVIRONMENTS.values():
+        if env.task != "planar-reach" and env.group_size is not None:
+            copies = env.hyperparameters.episodes_per_update + (10 if env.new_goal_each_episode else 0)
+            assert env.group_size * copies * 29 <= 3_500, env.name
     reach = [(seed, run_config("taas", seed=seed, env="tiago-reach").to_config()) for seed in range(30)]
     shelf = [(100 + seed, run_config("ppo", seed=seed, env="tiago-shelf").to_config()) for seed in range(9)]
     groups = plan_groups(reach + shelf, workers=2)
@@ -587,7 +589,9 @@ def test_plan_groups_caps_tiago_groups_by_their_memory():
 
 
 def test_the_batched_trainer_is_the_default_exactly_where_it_runs():
-    assert set(GROUP_ENVS) == set(BATCHED_ENVS) == {"planar-reach", "tiago-reach", "tiago-shelf"}
+    with_group_env = {name for name in ENVIRONMENTS if get_group_env(name) is not None}
+    assert with_group_env == set(BATCHED_ENVS) == {"planar-reach", "tiago-reach", "tiago-shelf", "tiago-reach-v1",
+                                                   "tiago-shelf-v1"}
     for env in BATCHED_ENVS:
         for method in ("ppo", "taas"):
             assert RunConfig(env, method, std=1.0, seed=0, steps=3_000).trainer == "batched"

@@ -304,7 +304,7 @@ def test_tsb_options_hyperparameters_and_environments():
     with pytest.raises(TaskexpError, match="bias_init must be one of"):
         RunConfig("planar-reach", "tsb", std=1.0, seed=0, steps=1000, bias_init="far")
     with pytest.raises(TaskexpError, match="needs the goal region of env moon"):
-        get_method("tsb").check_env(replace(get_env_spec("planar-reach"), name="moon"))
+        get_method("tsb").check_env(replace(get_env_spec("planar-reach"), name="moon", task="moon"))
 
 
 # ----------------------------------------------------------------------------- bias initialisation

@@ -17,6 +17,7 @@ from taskexp.agents.hyperparameters import PPOHyperparameters
 from taskexp.envs import get_env_spec
 from taskexp.errors import ConfigError, TaskexpError
 from taskexp.methods import get_method
+from taskexp.methods.base import KEYED_ALWAYS, OPTION_FIELDS
 from taskexp.validation import whole
 from taskexp.trainers import BATCHED_ENVS
 
@@ -31,6 +32,14 @@ MAX_SEED = 2**31 - 1
 
 #: Longest run accepted (environment steps); the thesis' longest is 3 M.
 MAX_STEPS = 10**9
+
+#: Largest initial Std accepted (the thesis' largest is 1.0). Every action is clipped to the
+#: environment's action box, so a far larger Std only samples the box's corners; and the policies
+#: work with the Std's log and square in float32 (the log-std parameter, the Gaussian's variance
+#: σ² in log-probabilities, TAAS' task-space std √(n/m·σ² − …)): σ² overflows float32 beyond
+#: ≈ 1.8·10¹⁹ and float64 beyond ≈ 1.3·10¹⁵⁴ (``--std 1e308`` ended in an OverflowError in a
+#: stored failed job). 10³ keeps σ² ≤ 10⁶, far inside both ranges.
+MAX_STD = 1e3
 
 
 def default_trainer(env: str, method: str) -> str:
@@ -57,6 +66,8 @@ class RunConfig:
     :param nsr: Null Space Reduction in percent (``taas`` only).
     :param power: Jacobian power p (``taas`` only; thesis: 0).
     :param bias_init: initial bias distribution (``tsb`` only).
+    :param controller_gain: ``rrl`` and ``tsb``: gain G of the base action, ``u = a + G·b``; ``None`` is
+        the thesis' controller (G = 1, no gain). A labelled deviation for the shelf ablations.
     :param trainer: ``sb3`` (Stable-Baselines3, the reference) or ``batched`` (all seeds of a
         group in one network); default :func:`default_trainer`.
     :param eval_episodes: *ours*: episodes of each final evaluation (10).
@@ -76,6 +87,7 @@ class RunConfig:
     nsr: float | None = None
     power: float | None = None
     bias_init: str | None = None
+    controller_gain: float | None = None
     trainer: str | None = None
     eval_episodes: int = 10
     curve_every: int = 20
@@ -86,11 +98,13 @@ class RunConfig:
         spec = get_env_spec(self.env)
         method = get_method(self.method)
         method.check_env(spec)
-        for name, value in method.resolve_options({"nsr": self.nsr, "power": self.power,
-                                                   "bias_init": self.bias_init}).items():
+        for name, value in method.resolve_options({name: getattr(self, name) for name in OPTION_FIELDS}).items():
             object.__setattr__(self, name, value)
         if not _is_number(self.std) or self.std <= 0:
             raise ConfigError("std", f"must be a positive finite number, got {self.std!r}")
+        if self.std > MAX_STD:
+            raise ConfigError("std", f"must be at most {MAX_STD:g} (actions are clipped to their box; a larger "
+                                     f"Std overflows the policy's variance), got {self.std:g}")
         object.__setattr__(self, "std", float(self.std))
         for name, low, high in (("seed", 0, MAX_SEED), ("steps", 1, MAX_STEPS), ("eval_episodes", 1, 10**6),
                                 ("curve_every", 1, 10**6), ("curve_episodes", 1, 10**6)):
@@ -123,8 +137,11 @@ class RunConfig:
         return {name: getattr(self, name) for name in get_method(self.method).options}
 
     def to_config(self) -> dict:
-        """Full configuration as stored (and hashed) in the database."""
-        return {"kind": "train", **asdict(self), "gamma": self.gamma, "horizon": self.horizon}
+        """Full configuration as stored (and hashed) in the database: every field, except the method
+        options added after :data:`~taskexp.methods.base.KEYED_ALWAYS` where they are ``None``."""
+        fields = {name: value for name, value in asdict(self).items()
+                  if value is not None or name not in OPTION_FIELDS or name in KEYED_ALWAYS}
+        return {"kind": "train", **fields, "gamma": self.gamma, "horizon": self.horizon}
 
     @classmethod
     def from_config(cls, config: dict) -> RunConfig:

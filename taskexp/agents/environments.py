@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from taskexp.envs import get_env_spec
+from taskexp.envs import TIAGO_VEC_ENV, get_env_spec
 from taskexp.errors import TaskexpError
 
 
@@ -36,7 +36,7 @@ def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = 
     spec = get_env_spec(env)
     if spec.vec_env is not None:
         module, _, function = spec.vec_env.partition(":")
-        return getattr(importlib.import_module(module), function)(num_envs, seed, episode_seed)
+        return getattr(importlib.import_module(module), function)(env, num_envs, seed, episode_seed)
     return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed)
                         for copy_seed in copy_seeds(env, num_envs, seed, episode_seed)])
 
@@ -73,12 +73,12 @@ def make_group_vec_env(env: str, seeds: Sequence[int], num_envs: int,
     spec = get_env_spec(env)
     if spec.vec_env is None:
         return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed) for copy_seed in per_copy])
-    if env not in TIAGO_TASKS:
+    if spec.vec_env != TIAGO_VEC_ENV:
         raise TaskexpError(f"{env} has no vector environment of independently seeded copies")
     return tiago_copies(env, per_copy)
 
 
-def planar_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
+def planar_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
     """Planar reaching copies that all face the trial of ``seed`` (:class:`PlanarReachVecEnv`)."""
     from taskexp.envs.planar import PlanarReachEnv
     from taskexp.envs.planar_vec import PlanarReachVecEnv
@@ -87,18 +87,10 @@ def planar_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) ->
     return PlanarReachVecEnv(num_envs, fixed_goal=info["goal"], fixed_q0=info["q"], seed=seed)
 
 
-def tiago_reach_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
-    """TIAGo reaching copies that all face the trial of ``seed`` (``episode_seed`` is unused)."""
-    return tiago_copies("tiago-reach", copy_seeds("tiago-reach", num_envs, seed, episode_seed))
-
-
-def tiago_shelf_vec_env(num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
-    """TIAGo shelf copies, copy ``i`` seeded ``episode_seed + i`` (default ``seed + i``)."""
-    return tiago_copies("tiago-shelf", copy_seeds("tiago-shelf", num_envs, seed, episode_seed))
-
-
-#: The TIAGo tasks (:class:`~taskexp.envs.tiago.vec.TiagoVecEnv` copies of their :attr:`EnvSpec.entry_point`).
-TIAGO_TASKS = ("tiago-reach", "tiago-shelf")
+def tiago_task_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
+    """Copies of a TIAGo task (:func:`copy_seeds`): reaching copies all face the trial of ``seed``
+    (``episode_seed`` is unused); shelf copy ``i`` is seeded ``episode_seed + i`` (default ``seed + i``)."""
+    return tiago_copies(env, copy_seeds(env, num_envs, seed, episode_seed))
 
 
 def tiago_copies(env: str, seeds: Sequence[int]) -> VecEnv:
@@ -109,7 +101,7 @@ def tiago_copies(env: str, seeds: Sequence[int]) -> VecEnv:
 
     spec = get_env_spec(env)
     module, _, name = spec.entry_point.partition(":")
-    return tiago_vec_env(getattr(importlib.import_module(module), name), seeds, spec.horizon)
+    return tiago_vec_env(getattr(importlib.import_module(module), name), seeds, spec.horizon, **spec.kwargs)
 
 
 def _seeded_factory(gym_id: str, seed: int):

@@ -3,9 +3,28 @@
 from __future__ import annotations
 
 import typer
+import typer.core
 
 from taskexp.envs import env_help
 from taskexp.methods import method_help
+
+
+def _show_no_type_for_switches() -> None:
+    """Typer's help shows every option's type (``--failed <bool>``), also for switches, which take no
+    value; show none for them (``--help`` included), as click does."""
+    option = typer.core.TyperOption
+    shown = getattr(option, "display_type_rich", None)
+    if shown is None or getattr(shown, "taskexp_switches", False):
+        return
+
+    def display_type_rich(self, ctx):
+        return None if getattr(self, "is_flag", False) and not getattr(self, "count", False) else shown(self, ctx)
+
+    display_type_rich.taskexp_switches = True  # type: ignore[attr-defined]
+    option.display_type_rich = display_type_rich  # type: ignore[method-assign]
+
+
+_show_no_type_for_switches()
 
 DB_HELP = "Results database: a path or an SQLAlchemy URL (default: $TASKEXP_DB, else results/taskexp.sqlite)."
 
@@ -20,6 +39,9 @@ StepsOption = typer.Option(None, help="Environment steps of training per run (de
                            show_default=False)
 BiasInitOption = typer.Option(None, "--bias-init", help="TSB: initial bias distribution (well-informed, shifted, "
                                                         "wide; default well-informed).", show_default=False)
+ControllerGainOption = typer.Option(
+    None, "--controller-gain", show_default=False,
+    help="RRL, TSB: gain G of the base action, u = a + G·b (a deviation: the thesis has none, G = 1; default 1).")
 TrainerOption = typer.Option(None, help="sb3 (one Stable-Baselines3 PPO per run, the reference) or batched (all "
                                         "seeds of a group in one network); default: batched where it runs the "
                                         "environment (planar-reach, tiago-reach, tiago-shelf) and the method (ppo, "

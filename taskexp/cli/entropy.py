@@ -10,7 +10,10 @@ import typer
 
 from taskexp.cli.common import DbOption, stderr_console
 from taskexp.cli.ranges import parse_values
-from taskexp.errors import TaskexpError
+from taskexp.errors import ConfigError, TaskexpError
+
+#: Smallest ``--std`` of ``--nsr`` without ``--norm``: below it E‖u‖² = n·σ_old² underflows to 0.
+MIN_STD = 1e-150
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
@@ -85,6 +88,9 @@ def entropy(
     rollout = {"horizon": env_spec.horizon if horizon is None else horizon, "bins": bins} if scope == "global" else {}
     # (an option given as "" is an empty list, an error, never the default)
     if nsr is not None:
+        if norm is None and robot.n * std**2 == 0:  # (the norm is derived from --std: name --std, not --norm)
+            raise ConfigError("std", f"must be at least {MIN_STD:g}: E‖u‖² = n·σ_old² = {robot.n}·({std:g})² "
+                                     f"underflows to 0, got {std:g}")
         norms = [robot.n * std**2] if norm is None else parse_values(norm, step, "norm")
         specs = nsr_specs(env, parse_values(nsr, step, "nsr"), norms, scope, configs, samples, seed, **rollout)
     else:
@@ -100,8 +106,9 @@ def entropy(
         results = run_entropy(database, specs, force=force, on_row=lambda *_: progress.advance(task))
     reused = sum(r for _, _, r in results)
     if json_output:
+        # strict JSON: values that are not finite are null (EntropyRow), never NaN or Infinity
         typer.echo(json.dumps([{**row.to_dict(), "norm_scaling": spec.norm_scaling} for spec, row, _ in results],
-                              indent=2))
+                              indent=2, allow_nan=False))
     else:
         records = [{**row.to_dict(), **{k: asdict(spec)[k] for k in ("env", "configs", "samples", "seed",
                                                                      "norm_scaling")}}

@@ -5,27 +5,35 @@ from __future__ import annotations
 import typer
 
 from taskexp.cli.common import DbOption
+from taskexp.errors import ConfigError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 SUMMARY_FIELDS = ("env", "method", "std", "nsr", "power", "seed", "steps")
 
 
+#: Job kinds a user can list (``call`` jobs run a named function: tests and extensions).
+JOB_KINDS = ("entropy", "train", "call")
+
+
 @app.callback(invoke_without_command=True)
 def jobs(
     failed: bool = typer.Option(False, "--failed", help="Show failed jobs with their errors."),
-    kind: str | None = typer.Option(None, help="Only jobs of this kind (entropy, train).", show_default=False),
+    kind: str | None = typer.Option(None, help="Only jobs of this kind: entropy or train (call: jobs that run a "
+                                               "named function).", show_default=False),
     db: str | None = DbOption,
 ) -> None:
-    """Count jobs by kind and status; ``--failed`` lists the failures.
+    """Count jobs by kind and status; --failed lists the failures with their errors.
 
-    ``stale`` counts ``running`` jobs whose process is gone (or whose lease expired): the next
-    sweep, ``train`` or ``entropy`` of the same configuration reclaims and runs them.
+    "stale" counts running jobs whose process is gone (or whose lease expired):
+    the next sweep, train or entropy of the same configuration reclaims and runs them.
     """
     from collections import Counter
 
     from taskexp.storage import Database
 
+    if kind is not None and kind not in JOB_KINDS:
+        raise ConfigError("kind", f"must be one of {', '.join(JOB_KINDS)}, got {kind!r}")
     database = Database(db, create=False)
     if failed:
         rows = database.jobs(kind=kind, status="failed")

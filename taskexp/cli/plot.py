@@ -251,7 +251,7 @@ def bias(
     steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
     db: str | None = DbOption,
 ) -> None:
-    """The learned bias of one TSB run (thesis Figs. 5.5 and 5.6), from its stored ``bias`` row."""
+    """The learned bias of one TSB run (thesis Figs. 5.5 and 5.6), from its stored bias row."""
     from taskexp.envs import get_env_spec
     from taskexp.reporting.ch5_figures import BIAS_PANELS, plot_bias, stored_bias_row
     from taskexp.storage import Database

@@ -34,6 +34,9 @@ def sweep(
     power: str | None = typer.Option(None, help="TAAS: Jacobian powers p (list or range; default 0).",
                                      show_default=False),
     bias_init: str | None = BiasInitOption,
+    controller_gain: str | None = typer.Option(
+        None, "--controller-gain", show_default=False,
+        help="RRL, TSB: gains G of the base action, u = a + G·b (list; a deviation: the thesis has none, G = 1)."),
     steps: int | None = StepsOption,
     trainer: str | None = TrainerOption,
     workers: int | None = typer.Option(
@@ -74,7 +77,9 @@ def sweep(
         nsr = THESIS_NSRS
     options = {"nsr": None if nsr is None else parse_values(nsr, field="nsr"),
                "power": None if power is None else parse_values(power, field="power"),
-               "bias_init": None if bias_init is None else [part.strip() for part in bias_init.split(",")]}
+               "bias_init": None if bias_init is None else [part.strip() for part in bias_init.split(",")],
+               "controller_gain": None if controller_gain is None else parse_values(controller_gain,
+                                                                                    field="controller_gain")}
     steps = get_env_spec(env).steps if steps is None else steps
     if std is None:
         from taskexp.reporting.thesis import thesis_stds
@@ -90,9 +95,9 @@ def sweep(
             plan = Plan(total=len(configs), done=0, todo=[(-1, config) for config in job_configs])
         typer.echo(f"{len(plan.todo)} jobs to run ({plan.done} of {plan.total} stored)")
         return
-    database = Database(db)
-    runner = executor_spec.build()  # before recording the jobs: an unreachable scheduler changes nothing
+    runner = executor_spec.build()  # before opening the database: an unreachable scheduler creates nothing
     try:
+        database = Database(db)
         plan = plan_sweep(database, job_configs)
         if not plan.todo:
             typer.echo(f"0 jobs to run: all {plan.total} are stored in {database.url}")

@@ -6,6 +6,7 @@ import typer
 
 from taskexp.cli.common import (
     BiasInitOption,
+    ControllerGainOption,
     DbOption,
     EnvOption,
     MethodOption,
@@ -27,6 +28,7 @@ def train(
     power: float | None = typer.Option(None, help="TAAS: Jacobian power p (default 0, as in the thesis).",
                                        show_default=False),
     bias_init: str | None = BiasInitOption,
+    controller_gain: float | None = ControllerGainOption,
     seed: int = typer.Option(0, help="Seed of the trial (goal, initial configuration), network and noise."),
     steps: int | None = StepsOption,
     trainer: str | None = TrainerOption,
@@ -43,7 +45,8 @@ def train(
     from taskexp.storage import Database
 
     steps = get_env_spec(env).steps if steps is None else steps
-    config = RunConfig(env, method, std, seed, steps, nsr=nsr, power=power, bias_init=bias_init, trainer=trainer)
+    config = RunConfig(env, method, std, seed, steps, nsr=nsr, power=power, bias_init=bias_init,
+                       controller_gain=controller_gain, trainer=trainer)
     database = Database(db)
     with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
                   TimeRemainingColumn(), console=stderr_console(), transient=True) as progress:

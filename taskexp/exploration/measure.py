@@ -16,7 +16,9 @@ makes it exact at every configuration (and, globally, at every step).
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
+from functools import cache
 from typing import cast
 
 import numpy as np
@@ -56,7 +58,8 @@ class EntropySpec:
     :param norm: requested mean squared action norm ``E‖u‖²`` before clipping, in (0, 10⁶]
         (:data:`MAX_NORM`).
     :param configs: number of random joint configurations C (C·S, or C·S·horizon, at most :data:`MAX_DRAWS`).
-    :param samples: actions per configuration S (local, at least 2) or trajectories per start (global).
+    :param samples: actions per configuration S (local: at least m + 1 for an m-dimensional task space,
+        :func:`min_local_samples`) or trajectories per start (global, at least 1).
     :param seed: seed of configurations and noise, in [0, 2³² − 1] (:data:`taskexp.validation.MAX_SEED`).
     :param horizon: steps per trajectory (global only, else ``None``).
     :param bins: histogram cells over the workspace (global only, else ``None``).
@@ -90,7 +93,12 @@ class EntropySpec:
             raise ConfigError("scope", f"must be local or global, got {self.scope!r}")
         check.number("norm", self.norm, high=MAX_NORM, positive=True)
         check.whole("configs", self.configs, 1, MAX_DRAWS)
-        check.whole("samples", self.samples, 2 if self.scope == "local" else 1, MAX_DRAWS)
+        check.whole("samples", self.samples, 1, MAX_DRAWS)
+        if self.scope == "local" and self.samples < min_local_samples(self.env):
+            low = min_local_samples(self.env)
+            raise ConfigError("samples", f"must be at least {low} for the local scope: a Gaussian fitted to S "
+                                         f"end-effector positions in {low - 1} dimensions has a singular covariance "
+                                         f"(entropy -inf) unless S > {low - 1}; got {self.samples}")
         check.seed(self.seed)
         draws = self.configs * self.samples
         if self.scope == "global":
@@ -147,19 +155,47 @@ def stored_norm_scaling(config: dict) -> str | None:
     return config.get("norm_scaling") or "per-config"
 
 
+def min_local_samples(env: str) -> int:
+    """Fewest actions per configuration of a local measurement on ``env``: m + 1 for its m-dimensional
+    task space (S ≤ m fitted positions span at most an (S − 1)-dimensional plane: a singular covariance)."""
+    return _task_dimension(env) + 1
+
+
+@cache
+def _task_dimension(env: str) -> int:
+    return robot_for_env(env).m
+
+
+def finite_or_none(value: float | None) -> float | None:
+    """``value`` as a float, or ``None`` where it is missing or not finite (stored and printed as JSON ``null``)."""
+    if value is None or not math.isfinite(value):
+        return None
+    return float(value)
+
+
 @dataclass(frozen=True)
 class EntropyRow:
-    """Result of one measurement (the keys of ``taskexp entropy --json``)."""
+    """Result of one measurement (the keys of ``taskexp entropy --json``).
+
+    A value that is not finite is ``None`` (JSON ``null``, ``–`` in tables): an entropy of ``-inf``
+    where every end-effector position coincides (an E‖u‖² so small that the steps vanish in float64),
+    a ``ci95`` of one configuration, a closed form of a singular covariance. So the stored rows and
+    ``--json`` are strict JSON (no ``NaN``/``Infinity``).
+    """
 
     method: str
     power: float | None
     nsr: float | None
     scope: str
     norm: float
-    rms_action_norm: float
-    entropy: float
-    ci95: float
+    rms_action_norm: float | None
+    entropy: float | None
+    ci95: float | None
     analytic: float | None
+
+    def __post_init__(self) -> None:
+        for name in ("rms_action_norm", "entropy", "ci95", "analytic"):
+            object.__setattr__(self, name, finite_or_none(getattr(self, name)))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -246,5 +282,10 @@ def measure_global(spec: EntropySpec, robot: Robot) -> EntropyRow:
 
 
 def measure(spec: EntropySpec, robot: Robot) -> EntropyRow:
-    """Run the measurement ``spec`` describes on ``robot``."""
-    return measure_local(spec, robot) if spec.scope == "local" else measure_global(spec, robot)
+    """Run the measurement ``spec`` describes on ``robot``.
+
+    Degenerate samples give values that are not finite; they become ``None`` (:class:`EntropyRow`),
+    so NumPy's warnings about them (``invalid value``, ``divide by zero``) are silenced here.
+    """
+    with np.errstate(all="ignore"):
+        return measure_local(spec, robot) if spec.scope == "local" else measure_global(spec, robot)

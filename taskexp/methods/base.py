@@ -22,7 +22,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from taskexp.robots import Robot
 
 #: The method-specific fields of a run configuration (``None`` where a method does not use them).
-OPTION_FIELDS = ("nsr", "power", "bias_init")
+OPTION_FIELDS = ("nsr", "power", "bias_init", "controller_gain")
+
+#: Option fields that every stored configuration holds, ``None`` included: the job keys of the runs
+#: stored before any later option existed hash them (job keys are a contract). Every later option is
+#: stored only where a run sets it (not ``None``), so it changes the key of no run that does not use it.
+KEYED_ALWAYS = ("nsr", "power", "bias_init")
 
 
 class Method:
@@ -66,7 +71,8 @@ class Method:
         return resolved
 
     def check_options(self, options: dict[str, Any]) -> None:
-        """Validate the values of this method's options (raise :class:`TaskexpError`)."""
+        """Validate the values of this method's options (raise :class:`TaskexpError`); a check may
+        replace a value by its canonical form in ``options`` (e.g. the thesis' value by ``None``)."""
 
     def hyperparameters(self, defaults: PPOHyperparameters) -> PPOHyperparameters:
         """This method's PPO hyperparameters, given the environment's defaults (unchanged by default)."""

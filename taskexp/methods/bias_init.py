@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taskexp.envs import get_env_spec
 from taskexp.errors import ConfigError, TaskexpError
 
 #: ``--bias-init`` values (thesis §5.3.2: well-informed, shifted, large variance).
@@ -86,24 +87,26 @@ def _planar_region() -> GoalRegion:
     return _ball(f"planar-reach: disc of radius {reach:g} (the arm's reach) around the base", (0.0, 0.0), reach)
 
 
-def _reach_region() -> GoalRegion:
-    from taskexp.envs.tiago import REACH_GOAL_REGION
+def _reach_region(version: int) -> GoalRegion:
+    from taskexp.envs.tiago.geometry import reach_goal_region
 
-    ball = REACH_GOAL_REGION
-    return _ball("tiago-reach: REACH_GOAL_REGION ball", ball.centre, ball.radius)
+    ball = reach_goal_region(version)
+    return _ball(f"tiago-reach v{version}: reach_goal_region({version}) ball", ball.centre, ball.radius)
 
 
-def _shelf_region() -> GoalRegion:
-    from taskexp.envs.tiago import ShelfGeometry
+def _shelf_region(version: int) -> GoalRegion:
+    from taskexp.envs.tiago.geometry import shelf_geometry
 
-    union = ShelfGeometry().goal_region()
+    union = shelf_geometry(version).goal_region()
     boxes = [(np.asarray(box.low, dtype=float), np.asarray(box.high, dtype=float)) for box in union.boxes]
-    return _box_union("tiago-shelf: ShelfGeometry().goal_region(), the two compartments less 5 cm margins", boxes)
+    return _box_union(f"tiago-shelf v{version}: shelf_geometry({version}).goal_region(), the compartments "
+                      "less their goal margins", boxes)
 
 
-#: Environments whose goal region is known, with the function that derives it from the environment's geometry.
-GOAL_REGIONS: dict[str, Callable[[], GoalRegion]] = {
-    "planar-reach": _planar_region,
+#: Tasks (:attr:`EnvSpec.task`) whose goal region is known, with the function that derives it from the
+#: geometry of the environment's version.
+GOAL_REGIONS: dict[str, Callable[[int], GoalRegion]] = {
+    "planar-reach": lambda version: _planar_region(),
     "tiago-reach": _reach_region,
     "tiago-shelf": _shelf_region,
 }
@@ -111,9 +114,10 @@ GOAL_REGIONS: dict[str, Callable[[], GoalRegion]] = {
 
 def goal_region(env: str) -> GoalRegion:
     """The goal region of environment ``env`` (one-line error for environments without one)."""
-    if env not in GOAL_REGIONS:
-        raise TaskexpError(f"no goal region known for env {env!r} (TSB runs on: {', '.join(GOAL_REGIONS)})")
-    return GOAL_REGIONS[env]()
+    spec = get_env_spec(env)
+    if spec.task not in GOAL_REGIONS:
+        raise TaskexpError(f"no goal region known for env {env!r} (TSB runs on the tasks: {', '.join(GOAL_REGIONS)})")
+    return GOAL_REGIONS[spec.task](spec.version)
 
 
 def check_bias_init(value) -> str:

@@ -10,8 +10,8 @@
   initialisation (:class:`~taskexp.taas.policy.UniformInitPolicy`), the actor reading
   ``[observation, b]`` and the critic only the environment's observation ``[q, c]`` (spec A1).
 
-Action bounds: the residual's box is the environment's widened by 1 on every joint (``|b_i| ≤
-‖b‖ ≤ 1``), so SB3's clipping of ``a`` to that box never changes ``clip(a + b)``: the executed
+Action bounds: the residual's box is the environment's widened by G (the gain, 1 in the thesis) on
+every joint (``|b_i| ≤ ‖G·b‖ ≤ G``), so SB3's clipping of ``a`` to that box never changes ``clip(a + b)``: the executed
 action is exactly ``a + b`` clipped to the action limits (spec A9), and log-probabilities are
 those of the unclipped residual.
 """
@@ -53,20 +53,23 @@ class ResidualVecEnv(VecEnvWrapper):
     :param robot: the robot model of the environment (``fk``, ``jacobian``, ``action_limits``).
     :param observation_kind: ``"sincos"`` or ``"angles"`` (:attr:`EnvSpec.observation`).
     :param targets: the target rule for new episodes, or ``None`` (see above).
+    :param gain: G of ``u = a + G·b`` and of the observed ``G·b`` (the thesis: 1; ``--controller-gain``).
     """
 
-    def __init__(self, venv: VecEnv, robot, observation_kind: str, targets: TargetFn | None = None):
+    def __init__(self, venv: VecEnv, robot, observation_kind: str, targets: TargetFn | None = None,
+                 gain: float = 1.0):
         inner = venv.observation_space
         if not isinstance(inner, spaces.Box) or len(inner.shape) != 1:
             raise TaskexpError(f"residual methods need a flat Box observation, got {inner}")
         n = robot.n
-        limit = np.ones(n, dtype=np.float32) * MAX_DIRECTION_NORM  # |b_i| <= ‖b‖ = ‖d‖ <= 1
+        limit = np.ones(n, dtype=np.float32) * MAX_DIRECTION_NORM * gain  # |b_i| <= ‖b‖ = G‖d‖ <= G
         observation_space = spaces.Box(np.concatenate([inner.low, -limit]), np.concatenate([inner.high, limit]),
                                        dtype=np.float32)
         action_limits = np.asarray(robot.action_limits, dtype=np.float32)
         action_space = spaces.Box(-(action_limits + limit), action_limits + limit, dtype=np.float32)
         super().__init__(venv, observation_space=observation_space, action_space=action_space)
         self.robot = robot
+        self.gain = float(gain)
         self.observation_kind = observation_kind
         self.target_fn = targets
         self.action_limits = np.asarray(robot.action_limits, dtype=float)
@@ -85,7 +88,8 @@ class ResidualVecEnv(VecEnvWrapper):
         """The wrapper for a run's environment (robot from the copies, observation kind from the :class:`EnvSpec`)."""
         from taskexp.envs import get_env_spec
 
-        return cls(venv, venv.get_attr("robot")[0], get_env_spec(config.env).observation, targets)
+        gain = 1.0 if config.controller_gain is None else config.controller_gain
+        return cls(venv, venv.get_attr("robot")[0], get_env_spec(config.env).observation, targets, gain)
 
     @staticmethod
     def goal_targets(contexts: np.ndarray) -> np.ndarray:
@@ -126,7 +130,7 @@ class ResidualVecEnv(VecEnvWrapper):
         """``[obs, b]`` for the copies' current observation, remembering ``q`` and ``b`` for the next step."""
         self._observation = observation
         self._q = self._joint_angles(observation)
-        self._bias = base_action(self.robot, self._q, self.targets)
+        self._bias = self.gain * base_action(self.robot, self._q, self.targets)
         return np.concatenate([observation, self._bias], axis=-1).astype(np.float32)
 
     # ------------------------------------------------------------------ VecEnv API
@@ -152,7 +156,7 @@ class ResidualVecEnv(VecEnvWrapper):
             finished = [i for i in done if infos[i].get("terminal_observation") is not None]
             if finished:  # the last observation of an episode, with the bias of that episode's target
                 last = np.stack([infos[i]["terminal_observation"] for i in finished])
-                bias = base_action(self.robot, self._joint_angles(last), self.targets[finished])
+                bias = self.gain * base_action(self.robot, self._joint_angles(last), self.targets[finished])
                 for i, row in zip(finished, np.concatenate([last, bias], axis=-1).astype(np.float32), strict=True):
                     infos[i]["terminal_observation"] = row
             self._start_episodes(done)

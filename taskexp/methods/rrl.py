@@ -15,15 +15,38 @@ with the bias target fixed to the goal and plain PPO's single clipped ratio (ε 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from taskexp.errors import ConfigError
 from taskexp.kinematics.jacobian_methods import JacobianMethod
 from taskexp.methods.base import Method
 
 #: Largest length of the task-space direction d (thesis §5.2.1: "a maximum norm of 1").
 MAX_DIRECTION_NORM = 1.0
+
+#: Largest base-action gain accepted (``--controller-gain``; ours: beyond 10 every joint command saturates).
+MAX_CONTROLLER_GAIN = 10.0
+
+
+def check_controller_gain(value: Any) -> float | None:
+    """The canonical ``controller_gain``: ``None`` for the thesis' controller (G = 1 or not given), else G.
+
+    The gain is *not* in the thesis (``u = a + b``, §2.3, §5.2.1); ``u = a + G·b`` is a labelled deviation
+    for the shelf ablations (docs/tsb.md). Refused: anything but a finite number in (0, 10].
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= MAX_CONTROLLER_GAIN:
+        raise ConfigError("controller_gain", f"must be a number in (0, {MAX_CONTROLLER_GAIN:g}], got {value!r}")
+    return None if float(value) == 1.0 else float(value)
+
+
+def gain_label(options: dict[str, Any]) -> str:
+    """``", gain 3"`` where a run deviates from the thesis' controller, else ``""``."""
+    gain = options.get("controller_gain")
+    return "" if gain is None else f", gain {gain:g}"
 
 
 def task_direction(position: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -62,6 +85,13 @@ class RRLMethod(Method):
 
     name = "rrl"
     help = "Residual RL: a PPO residual on top of the goal-reaching Jacobian controller b = J0(q)† d(goal, q)"
+    defaults: ClassVar[dict[str, Any]] = {"controller_gain": None}
+
+    def check_options(self, options: dict[str, Any]) -> None:
+        options["controller_gain"] = check_controller_gain(options["controller_gain"])
+
+    def describe(self, options: dict[str, Any]) -> str:
+        return "RRL" + gain_label(options)
 
     def wrap_env(self, vec_env, config):
         from taskexp.methods.residual import ResidualVecEnv

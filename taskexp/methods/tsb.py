@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 
 from taskexp.errors import TaskexpError
 from taskexp.methods.base import Method
+from taskexp.methods.rrl import check_controller_gain, gain_label
 
 #: Clipping threshold of each of the two ratios (thesis §5.2.2: "ε = 0.1"; Table A.12: "0.1 · 0.1").
 TSB_CLIP = 0.1
@@ -53,19 +54,20 @@ class TSBMethod(Method):
     name = "tsb"
     help = ("Task Space Biasing: a learned per-episode task-space target x ~ N(x_prior + g(c), σ²I) "
             "drives b = J0(q)† d(x, q), plus a PPO residual (--bias-init)")
-    defaults: ClassVar[dict[str, Any]] = {"bias_init": "well-informed"}
+    defaults: ClassVar[dict[str, Any]] = {"bias_init": "well-informed", "controller_gain": None}
 
     def check_options(self, options: dict[str, Any]) -> None:
         from taskexp.methods.bias_init import check_bias_init
 
         check_bias_init(options["bias_init"])
+        options["controller_gain"] = check_controller_gain(options["controller_gain"])
 
     def check_env(self, spec) -> None:
         from taskexp.methods.bias_init import GOAL_REGIONS
 
-        if spec.name not in GOAL_REGIONS:
+        if spec.task not in GOAL_REGIONS:
             raise TaskexpError(f"method tsb needs the goal region of env {spec.name} for its bias initialisation "
-                               f"(known for: {', '.join(GOAL_REGIONS)})")
+                               f"(known for the tasks: {', '.join(GOAL_REGIONS)})")
 
     def hyperparameters(self, defaults):
         """The environment's defaults with each ratio clipped at ε = 0.1 (Table A.12)."""
@@ -97,4 +99,4 @@ class TSBMethod(Method):
         return [("bias", model.bias_row())]
 
     def describe(self, options: dict[str, Any]) -> str:
-        return f"TSB, {options['bias_init']}"
+        return f"TSB, {options['bias_init']}" + gain_label(options)

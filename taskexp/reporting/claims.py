@@ -35,7 +35,7 @@ from taskexp.errors import TaskexpError
 from taskexp.reporting.methods import Cell
 from taskexp.reporting.render import Report
 from taskexp.reporting.runs import RUN_COLUMNS, Selection, load_runs, select_runs, selection_curves
-from taskexp.reporting.thesis import THESIS_TRIALS, thesis_stds
+from taskexp.reporting.thesis import THESIS_TRIALS, thesis_stds, thesis_task
 from taskexp.reporting.verdicts import MIN_SEEDS
 from taskexp.stats import ALPHA, boschloo, sd_from_ci95, welch_from_stats
 from taskexp.storage import Database
@@ -609,7 +609,7 @@ def bias_offset_along_x(data: ClaimData) -> Outcome:
 def check_claims(data: ClaimData) -> list[dict]:
     """Every registered claim about ``data.env``, checked: ``{claim, source, statistic, verdict, detail}``."""
     out = []
-    for item in (c for c in CLAIMS if c.env == data.env):
+    for item in (c for c in CLAIMS if c.env == thesis_task(data.env)):
         outcome = item.check(data)
         out.append({"claim": item.text, "source": item.source, "statistic": item.statistic,
                     "verdict": outcome.verdict, "detail": outcome.detail})
@@ -618,7 +618,7 @@ def check_claims(data: ClaimData) -> list[dict]:
 
 def claims_report(env: str, databases: list[Database], mode: str = "stochastic", **filters) -> Report:
     """The claims of ``env`` as a report (one row per claim), read from ``databases``."""
-    if not any(c.env == env for c in CLAIMS):
+    if not any(c.env == thesis_task(env) for c in CLAIMS):
         raise TaskexpError(f"no claims of the thesis are registered for {env}; choose one of: "
                            f"{', '.join(sorted({c.env for c in CLAIMS}))}")
     data = ClaimData(env, databases, mode, {k: v for k, v in filters.items() if v is not None})

@@ -14,6 +14,8 @@ from importlib import resources
 
 import pandas as pd
 
+from taskexp.envs import ENVIRONMENTS
+
 THESIS_TRIALS = 25
 """Trials per cell of the thesis' tables: "we accumulate the data of 25 randomly initialized trials" (§4.6.3, L833)."""
 
@@ -24,10 +26,15 @@ def thesis_tables() -> pd.DataFrame:
         return pd.read_csv(handle)
 
 
+def thesis_task(env: str) -> str:
+    """The thesis' name of the task ``env`` is a version of (:attr:`EnvSpec.task`; ``env`` itself if unknown)."""
+    return ENVIRONMENTS[env].task if env in ENVIRONMENTS else env
+
+
 def thesis_cells(env: str, metric: str) -> set[tuple[float, float]]:
     """The ``(std, nsr)`` cells the thesis reports for ``env`` and ``metric`` (empty: no such table)."""
     frame = thesis_tables()
-    rows = frame[(frame.env == env) & (frame.metric == metric)]
+    rows = frame[(frame.env == thesis_task(env)) & (frame.metric == metric)]
     return {(float(std), float(nsr)) for std, nsr in zip(rows["std"], rows["nsr"], strict=True)}
 
 
@@ -41,7 +48,7 @@ def thesis_value(env: str, metric: str, std: float | None, nsr: float | None) ->
     if std is None or nsr is None:
         return None
     frame = thesis_tables()
-    rows = frame[(frame.env == env) & (frame.metric == metric) & (frame["std"].sub(std).abs() < 1e-9)
+    rows = frame[(frame.env == thesis_task(env)) & (frame.metric == metric) & (frame["std"].sub(std).abs() < 1e-9)
                  & (frame.nsr.sub(nsr).abs() < 1e-9)]
     if rows.empty:
         return None

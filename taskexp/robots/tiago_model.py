@@ -1,8 +1,22 @@
-"""The project's own TIAGo-like URDF, generated from ``taskexp/data/tiago_arm.json``.
+"""The project's own TIAGo URDFs, one generator for two versioned models (:class:`TiagoModel`).
 
-No TIAGo model ships with PyBullet and none may be downloaded, so this module writes one
-(``taskexp/data/tiago.urdf``; regenerate with ``python -m taskexp.robots.tiago_model``).
-Sources of every number (details in ``docs/tiago.md``):
+* **v0** (:data:`TIAGO_V0`, robot ``tiago``): the single-arm TIAGo frames of
+  ``taskexp/data/tiago_arm.json`` → ``taskexp/data/tiago.urdf``. Stored runs depend on it: its
+  text must never change.
+* **v1** (:data:`TIAGO_DUAL_RIGHT`, robot ``tiago-dual-right``): the right arm of TIAGo++ on the
+  dual-arm torso, from ``taskexp/data/tiago_dual_right_arm.json`` (numbers transcribed from
+  the public tiago_dual_description / tiago_description, each with its file and macro) →
+  ``taskexp/data/tiago_dual_right.urdf``. Its link and joint names are v0's (``arm_1_link`` …
+  ``arm_7_link``, ``arm_tool_link``, ``torso_lift_link``, ...), so every consumer works
+  unchanged; PAL's names are ``arm_right_1_link`` … ``arm_right_7_link``,
+  ``arm_right_tool_link`` (``pal_names`` in the facts file). Its torso primitives come from the
+  facts file (the dual column box, base-plate boxes, and boxes and a shoulder-housing cylinder
+  fitted to PAL's torso collision meshes).
+
+No TIAGo model ships with PyBullet and none may be downloaded, so this module writes them
+(regenerate both with ``python -m taskexp.robots.tiago_model``). The module-level constants
+(:data:`FIXED_LINKS`, :data:`SELF_COLLISION_EXCLUDED_PAIRS`, :data:`ARM_JOINT_EFFORT`,
+:data:`URDF_PATH`, ...) describe v0. Sources of every v0 number (details in ``docs/tiago.md``):
 
 * **tiago_arm.json** (public TIAGo description): the torso joint frames, the seven arm
   joint frames and axes, the tool frame, the torso column box, the mobile-base cylinder
@@ -82,6 +96,68 @@ COLOURS = {
     "grey": "0.6 0.6 0.62 1",
 }
 ARM_LINK_COLOURS = ("white", "black", "white", "black", "white", "black", "grey")
+
+DUAL_RIGHT_FACTS_PATH = DATA_DIR / "tiago_dual_right_arm.json"
+DUAL_RIGHT_URDF_PATH = DATA_DIR / "tiago_dual_right.urdf"
+
+#: Torso lift extension of robot v1 in m (own choice inside [0, 0.35]): PAL's own fixed-torso
+#: height (``fixed_torso`` in torso_dual.urdf.xacro: "half its range"); puts the shoulder at
+#: 0.89 m, the middle of the shelf heights 0.5–1.3 m (docs/tiago.md, robot v1).
+DUAL_RIGHT_TORSO_LIFT_HEIGHT = 0.175
+
+
+@dataclass(frozen=True)
+class TiagoModel:
+    """One versioned TIAGo model: where its facts and URDF live and what a simulation needs.
+
+    :param name: robot registry name (``taskexp.robots.load(name)``).
+    :param version: model version (0: single-arm TIAGo frames; 1: TIAGo++ right arm).
+    :param facts_path: the JSON facts file the URDF is generated from.
+    :param urdf_path: the committed generated URDF.
+    :param fixed_links: links that never move relative to each other (no collisions among them,
+        with the floor or with static obstacles).
+    :param self_collision_excluded_pairs: non-adjacent link pairs whose primitives overlap in
+        every configuration (collisions between them disabled).
+    :param joint_effort: ``<limit effort>`` of every arm joint and the velocity motors' force, N·m.
+    :param ee_link: the end-effector link.
+    :param torso_lift_height: the fixed torso lift extension, m.
+    :param robot_name: the URDF's ``<robot name>``.
+    :param link_radii: capsule radius of each arm link 1–7, m.
+    :param link_masses: mass of each arm link 1–7, kg (``None``: the facts' ``mass_kg``).
+    """
+
+    name: str
+    version: int
+    facts_path: Path
+    urdf_path: Path
+    fixed_links: tuple[str, ...]
+    self_collision_excluded_pairs: tuple[tuple[str, str], ...]
+    joint_effort: float
+    ee_link: str
+    torso_lift_height: float
+    robot_name: str
+    link_radii: tuple[float, ...] = ARM_LINK_RADII
+    link_masses: tuple[float, ...] | None = None
+
+
+#: Robot v0: the single-arm TIAGo frames of tiago_arm.json (``taskexp/data/tiago.urdf``; stored runs use it).
+TIAGO_V0 = TiagoModel(name="tiago", version=0, facts_path=ARM_FACTS_PATH, urdf_path=URDF_PATH,
+                      fixed_links=FIXED_LINKS, self_collision_excluded_pairs=SELF_COLLISION_EXCLUDED_PAIRS,
+                      joint_effort=ARM_JOINT_EFFORT, ee_link="arm_tool_link", torso_lift_height=TORSO_LIFT_HEIGHT,
+                      robot_name="tiago_like", link_masses=ARM_LINK_MASSES)
+
+#: Robot v1: the right arm of TIAGo++ on the dual-arm torso (``taskexp/data/tiago_dual_right.urdf``).
+#: Excluded pairs: overlapping in every one of 20,000 random configurations (PyBullet getClosestPoints;
+#: docs/tiago.md): the same two short-link pairs as v0.
+TIAGO_DUAL_RIGHT = TiagoModel(name="tiago-dual-right", version=1, facts_path=DUAL_RIGHT_FACTS_PATH,
+                              urdf_path=DUAL_RIGHT_URDF_PATH, fixed_links=FIXED_LINKS,
+                              self_collision_excluded_pairs=(("arm_1_link", "arm_3_link"),
+                                                             ("arm_5_link", "arm_7_link")),
+                              joint_effort=ARM_JOINT_EFFORT, ee_link="arm_tool_link",
+                              torso_lift_height=DUAL_RIGHT_TORSO_LIFT_HEIGHT, robot_name="tiago_dual_right_arm")
+
+#: The models by registry name.
+MODELS: dict[str, TiagoModel] = {model.name: model for model in (TIAGO_V0, TIAGO_DUAL_RIGHT)}
 
 
 def load_arm_facts(path: Path = ARM_FACTS_PATH) -> dict:
@@ -217,18 +293,34 @@ def _joint(name: str, kind: str, parent: str, child: str, xyz: Sequence[float], 
     return "\n".join(lines)
 
 
-def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LIFT_HEIGHT) -> str:
-    """The URDF text of the TIAGo-like robot (deterministic: same facts → same text)."""
-    facts = facts if facts is not None else load_arm_facts()
+def _header(model: TiagoModel, torso_lift_height: float) -> list[str]:
+    if model.version == 0:
+        return ['<?xml version="1.0"?>',
+                "<!-- Generated by `python -m taskexp.robots.tiago_model` from taskexp/data/tiago_arm.json;",
+                "     do not edit by hand. Joint frames: public TIAGo description; joint and velocity limits:",
+                f"     thesis Tables A.9/A.11; torso lift held at {_number(torso_lift_height)} m; collision",
+                "     primitives, masses and efforts: this project's choices (docs/tiago.md). -->",
+                f'<robot name="{model.robot_name}">']
+    return ['<?xml version="1.0"?>',
+            "<!-- Generated by `python -m taskexp.robots.tiago_model` from taskexp/data/tiago_dual_right_arm.json;",
+            f"     do not edit by hand. Robot v{model.version} ({model.name}): the right arm of TIAGo++ on the",
+            "     dual-arm torso, joint frames and masses from the public description (pal-robotics/tiago_dual_robot,",
+            "     tiago_robot; reflect=1, tiago_dual=1, wrist-2010); joint and velocity limits: thesis Tables",
+            f"     A.9/A.11; torso lift held at {_number(torso_lift_height)} m; collision primitives and efforts: this",
+            "     project's choices (docs/tiago.md). Link names as robot v0; PAL's are arm_right_N_link. -->",
+            f'<robot name="{model.robot_name}">']
+
+
+#: Primitives of base_link, torso_fixed_link and torso_lift_link.
+TorsoShapes = tuple[list[Primitive], list[Primitive], list[Primitive]]
+
+
+def _torso_v0(facts: dict, lift_z: float, model: TiagoModel) -> TorsoShapes:
+    """Base, column and upper-torso primitives of robot v0 (single-arm TIAGo)."""
     torso = facts["torso"]
-    lift = torso["torso_lift_joint"]
-    if not lift["range_m"][0] <= torso_lift_height <= lift["range_m"][1]:
-        raise ConfigError("torso_lift_height", f"must lie in {lift['range_m']} m, got {torso_lift_height}")
-    limits = facts["thesis_limits"]
-    joints = facts["joints"]
     base_height = torso["base_link_height_above_floor_m"]
     fixed_joint = torso["torso_fixed_joint"]
-
+    joints = facts["joints"]
     # Mobile-base envelope: the cylinder from just above the floor up (base_link frame).
     cylinder = torso["base_cylinder_m"]
     base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2 - base_height),
@@ -238,7 +330,6 @@ def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LI
     column_centre = np.subtract(column["center_in_base_link"], fixed_joint["xyz"])
     column_shape = Primitive("box", tuple(column_centre), (0.0, 0.0, 0.0), tuple(column["size"]))
     # Upper torso on torso_lift_link: from the column top up to UPPER_TORSO_TOP, behind the shoulder.
-    lift_z = lift["xyz"][2] + torso_lift_height
     column_top = column_centre[2] + column["size"][2] / 2 - lift_z  # in torso_lift_link
     bottom = column_top + 0.005
     x0, x1 = UPPER_TORSO_X_RANGE
@@ -246,52 +337,109 @@ def generate_urdf(facts: dict | None = None, torso_lift_height: float = TORSO_LI
                             (x1 - x0, column["size"][1], UPPER_TORSO_TOP - bottom))
     # Shoulder bracket: from the upper torso's front over the arm_1 housing, whose top it clears.
     shoulder = joints[0]["xyz"]
-    bracket_bottom = shoulder[2] + ARM_LINK_RADII[0] + SHOULDER_BRACKET_GAP
-    bracket_x = (x1, shoulder[0] + ARM_LINK_RADII[0])
+    bracket_bottom = shoulder[2] + model.link_radii[0] + SHOULDER_BRACKET_GAP
+    bracket_x = (x1, shoulder[0] + model.link_radii[0])
     bracket_centre = ((bracket_x[0] + bracket_x[1]) / 2, shoulder[1], (bracket_bottom + UPPER_TORSO_TOP) / 2)
     bracket_shape = Primitive("box", bracket_centre,
                               (0.0, 0.0, 0.0), (bracket_x[1] - bracket_x[0], SHOULDER_BRACKET_WIDTH,
                                                 UPPER_TORSO_TOP - bracket_bottom))
+    return [base_shape], [column_shape], [upper_shape, bracket_shape]
 
-    parts = ['<?xml version="1.0"?>',
-             "<!-- Generated by `python -m taskexp.robots.tiago_model` from taskexp/data/tiago_arm.json;",
-             "     do not edit by hand. Joint frames: public TIAGo description; joint and velocity limits:",
-             f"     thesis Tables A.9/A.11; torso lift held at {_number(torso_lift_height)} m; collision",
-             "     primitives, masses and efforts: this project's choices (docs/tiago.md). -->",
-             '<robot name="tiago_like">']
+
+def _box_from_ranges(box: dict) -> Primitive:
+    (x0, x1), (y0, y1), (z0, z1) = box["x"], box["y"], box["z"]
+    return Primitive("box", ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2), (0.0, 0.0, 0.0), (x1 - x0, y1 - y0, z1 - z0))
+
+
+def _torso_v1(facts: dict, lift_z: float, model: TiagoModel) -> TorsoShapes:
+    """Base, column and lifting-torso primitives of robot v1 (TIAGo++ dual torso), all from the facts file:
+    the base cylinder as v0; on ``torso_fixed_link`` the dual column box (first: it carries the mass) and
+    the two base-plate boxes; on ``torso_lift_link`` the fitted core, top plate, neck and right shoulder housing."""
+    del lift_z  # the dual torso's primitives are given in the lift link's own frame
+    torso = facts["torso"]
+    base_height = torso["base_link_height_above_floor_m"]
+    fixed_joint = torso["torso_fixed_joint"]
+    cylinder = torso["base_cylinder_m"]
+    base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2 - base_height),
+                           (0.0, 0.0, 0.0), (cylinder["radius"], cylinder["height"]))
+    column = torso["torso_column_box_m"]
+    column_centre = np.subtract(column["center_in_base_link"], fixed_joint["xyz"])
+    fixed_shapes = [Primitive("box", _point(column_centre), (0.0, 0.0, 0.0), tuple(column["size"]))]
+    fixed_shapes += [Primitive("box", tuple(plate["center_in_torso_fixed_link"]), (0.0, 0.0, 0.0), tuple(plate["size"]))
+                     for plate in torso["torso_base_plate_boxes_m"]]
+    lift_shapes = [_box_from_ranges(box) for box in torso["torso_lift_boxes_m"]]
+    housing = torso["right_shoulder_housing_cylinder_m"]
+    lift_shapes.append(Primitive("cylinder", tuple(housing["center_in_torso_lift_link"]), (0.0, 0.0, 0.0),
+                                 (housing["radius"], housing["length"])))
+    return [base_shape], fixed_shapes, lift_shapes
+
+
+def generate_urdf(facts: dict | None = None, torso_lift_height: float | None = None,
+                  model: TiagoModel | None = None) -> str:
+    """The URDF text of a TIAGo model (default robot v0; deterministic: same facts → same text).
+
+    :param facts: kinematic facts (default: the model's facts file).
+    :param torso_lift_height: the fixed lift extension, m (default: the model's).
+    :param model: :data:`TIAGO_V0` (default) or :data:`TIAGO_DUAL_RIGHT`.
+    """
+    model = model if model is not None else TIAGO_V0
+    facts = facts if facts is not None else load_arm_facts(model.facts_path)
+    torso_lift_height = model.torso_lift_height if torso_lift_height is None else torso_lift_height
+    torso = facts["torso"]
+    lift = torso["torso_lift_joint"]
+    if not lift["range_m"][0] <= torso_lift_height <= lift["range_m"][1]:
+        raise ConfigError("torso_lift_height", f"must lie in {lift['range_m']} m, got {torso_lift_height}")
+    limits = facts["thesis_limits"]
+    joints = facts["joints"]
+    base_height = torso["base_link_height_above_floor_m"]
+    fixed_joint = torso["torso_fixed_joint"]
+    lift_z = lift["xyz"][2] + torso_lift_height
+    build_torso = _torso_v0 if model.version == 0 else _torso_v1
+    base_shapes, fixed_shapes, lift_shapes = build_torso(facts, lift_z, model)
+    masses = model.link_masses if model.link_masses is not None else tuple(j["mass_kg"] for j in joints)
+
+    parts = _header(model, torso_lift_height)
     parts += [f'  <material name="{name}"><color rgba="{rgba}"/></material>' for name, rgba in COLOURS.items()]
     parts.append(_link("base_footprint", (), 0.001, None))
     parts.append(_joint("base_footprint_joint", "fixed", "base_footprint", "base_link", (0, 0, base_height), (0, 0, 0)))
-    parts.append(_link("base_link", (base_shape,), 30.0, "dark"))
+    parts.append(_link("base_link", base_shapes, 30.0, "dark"))
     parts.append(_joint("torso_fixed_joint", "fixed", "base_link", "torso_fixed_link", fixed_joint["xyz"],
                         _radians(fixed_joint["rpy"])))
-    parts.append(_link("torso_fixed_link", (column_shape,), 10.0, "white"))
+    parts.append(_link("torso_fixed_link", fixed_shapes, 10.0, "white"))
     parts.append(_joint("torso_lift_joint", "fixed", "torso_fixed_link", "torso_lift_link",
                         (lift["xyz"][0], lift["xyz"][1], lift_z), _radians(lift["rpy"])))
-    parts.append(_link("torso_lift_link", (upper_shape, bracket_shape), 5.0, "white"))
+    parts.append(_link("torso_lift_link", lift_shapes, 5.0, "white"))
 
     parent = facts["chain_parent"]
     lower, upper, velocity = limits["lower_rad"], limits["upper_rad"], limits["action_limits_rad_per_s"]
     for i, joint in enumerate(joints):
         child = joint["name"].replace("_joint", "_link")
         parts.append(_joint(joint["name"], "revolute", parent, child, joint["xyz"], _radians(joint["rpy"]),
-                            joint["axis"], (lower[i], upper[i], velocity[i], ARM_JOINT_EFFORT)))
+                            joint["axis"], (lower[i], upper[i], velocity[i], model.joint_effort)))
         segment_end = joints[i + 1]["xyz"] if i + 1 < len(joints) else facts["tool_joint"]["xyz"]
-        shape = segment_capsule((0.0, 0.0, 0.0), segment_end, ARM_LINK_RADII[i])
-        parts.append(_link(child, (shape,), ARM_LINK_MASSES[i], ARM_LINK_COLOURS[i]))
+        shape = segment_capsule((0.0, 0.0, 0.0), segment_end, model.link_radii[i])
+        parts.append(_link(child, (shape,), masses[i], ARM_LINK_COLOURS[i]))
         parent = child
     tool = facts["tool_joint"]
-    parts.append(_joint(tool["name"], "fixed", tool["parent"], "arm_tool_link", tool["xyz"], _radians(tool["rpy"])))
-    parts.append(_link("arm_tool_link", (), 0.001, None))
+    parts.append(_joint(tool["name"], "fixed", tool["parent"], model.ee_link, tool["xyz"], _radians(tool["rpy"])))
+    parts.append(_link(model.ee_link, (), 0.001, None))
     parts.append("</robot>")
     return "\n".join(parts) + "\n"
 
 
-def write_urdf(path: Path = URDF_PATH) -> Path:
-    """Regenerate the committed URDF file."""
-    Path(path).write_text(generate_urdf(), encoding="utf-8")
-    return Path(path)
+def write_urdf(path: Path | None = None, model: TiagoModel | None = None) -> Path:
+    """Regenerate a committed URDF file (default: robot v0's ``taskexp/data/tiago.urdf``)."""
+    model = model if model is not None else TIAGO_V0
+    target = Path(path) if path is not None else model.urdf_path
+    target.write_text(generate_urdf(model=model), encoding="utf-8")
+    return target
+
+
+def write_urdfs() -> list[Path]:
+    """Regenerate the URDF files of every model in :data:`MODELS`."""
+    return [write_urdf(model=model) for model in MODELS.values()]
 
 
 if __name__ == "__main__":  # pragma: no cover
-    print(f"wrote {write_urdf()}")
+    for written in write_urdfs():
+        print(f"wrote {written}")

@@ -10,7 +10,11 @@ untouched. A database of a newer schema is refused; one of schema 1 is migrated 
 after a byte copy to ``<name>.schema1-backup.sqlite`` beside it, when it is opened for
 writing, and read from a migrated temporary copy when it is opened read-only. Every open
 runs ``PRAGMA quick_check`` and refuses a damaged file. Read-only opens (``create=False``)
-never create or change a file.
+never create, change, checkpoint or delete a file, the ``-wal``/``-shm`` beside it included: they
+connect through :func:`~taskexp.storage.migrations.read_only_uri` (``immutable=1`` for a closed
+WAL database, ``mode=ro&readonly_shm=1`` beside a live or hot WAL, a temporary recovered copy for
+a ``-wal`` without its ``-shm``), also in read-only folders. ``--db ''`` is an error, and a path
+that exists but is not a regular file (a directory, ``/dev/null``, a fifo) is refused.
 
 **Concurrency.** New SQLite files use WAL (readers never wait for the writer); every write
 transaction starts with ``BEGIN IMMEDIATE``; a write that finds the database locked is retried
@@ -51,7 +55,8 @@ from taskexp.errors import TaskexpError
 from taskexp.storage.errors import (DamagedDatabaseError, DatabaseLockedError, DatabaseRefusedError, JobStateError,
                                     MissingDatabaseError)
 from taskexp.storage.lease import LEASE_SECONDS, Owner, owner_gone
-from taskexp.storage.migrations import Inspection, inspect_file, merge_curve_rows, migrated_copy, upgrade_in_place
+from taskexp.storage.migrations import (Inspection, connect_read_only, inspect_file, merge_curve_rows, migrated_copy,
+                                        read_only_uri, recovered_copy, upgrade_in_place)
 from taskexp.storage.models import APPLICATION_ID, SCHEMA_VERSION, Base, Job, Meta, Result
 from taskexp.storage.provenance import config_key, git_commit, package_versions
 
@@ -73,7 +78,12 @@ def default_database_url() -> str:
 
 
 def resolve_database_url(location: str | None = None) -> str:
-    """Turn ``--db`` / ``$TASKEXP_DB`` / the default into an SQLAlchemy URL."""
+    """Turn ``--db`` / ``$TASKEXP_DB`` / the default into an SQLAlchemy URL.
+
+    :raises TaskexpError: for an empty or blank ``location`` (given, but naming nothing: never the default).
+    """
+    if location is not None and not location.strip():
+        raise TaskexpError(f"--db must name a database (a path or an SQLAlchemy URL), got {location!r}")
     location = location or os.environ.get(ENV_VAR) or str(DEFAULT_PATH)
     if "://" in location:
         return location
@@ -156,6 +166,8 @@ class Database:
             if target != self.path:
                 temporary = target.parent
             url = url.set(database=str(target))
+            if self.readonly:  # never mode=rw: see taskexp.storage.migrations.read_only_uri
+                engine_options = {"creator": partial(connect_read_only, target)}
         elif self._sqlite:
             new, engine_options = True, {"poolclass": StaticPool}
         try:
@@ -177,8 +189,19 @@ class Database:
     # --- opening ------------------------------------------------------------------------
 
     def _open_sqlite_file(self, path: Path, create: bool) -> tuple[Path, bool]:
-        """The file to connect to (the database, or a migrated temporary copy) and whether it is new."""
+        """The file to connect to (the database, or a temporary copy: migrated, or with its ``-wal`` applied
+        where a read-only open cannot read it in place) and whether it is new."""
         found = _inspect(path)
+        if found.state == "taskexp" and self.readonly and read_only_uri(path) is None:
+            try:
+                copy = recovered_copy(path)
+            except (OSError, sqlite3.Error) as exc:
+                raise TaskexpError(f"cannot read database {path} with its write-ahead log: {exc}") from None
+            try:
+                return self._open_existing(copy, found.version or 0, shown=path), False
+            finally:
+                if found.version != SCHEMA_VERSION:  # (a migrated copy was made from the copy)
+                    shutil.rmtree(copy.parent, ignore_errors=True)
         if found.state != "taskexp":
             if self.readonly or not create:
                 raise MissingDatabaseError(f"no database at {path}" if found.state == "missing"
@@ -188,17 +211,23 @@ class Database:
                     path.parent.mkdir(parents=True, exist_ok=True)
                 except OSError as exc:
                     raise TaskexpError(f"cannot create database folder {path.parent}: {exc.strerror}") from None
+            _check_folder_writable(path)
             return path, True
         return self._open_existing(path, found.version or 0), False
 
-    def _open_existing(self, path: Path, version: int) -> Path:
-        """Refuse a newer schema, migrate an older one (in place, or a temporary copy when read-only)."""
+    def _open_existing(self, path: Path, version: int, shown: Path | None = None) -> Path:
+        """Refuse a newer schema, migrate an older one (in place, or a temporary copy when read-only).
+
+        :param shown: the database's own path where ``path`` is a temporary copy of it (for messages).
+        """
         if version > SCHEMA_VERSION:
             raise DatabaseRefusedError(
-                f"database {path} has schema version {version}, newer than this taskexp supports "
+                f"database {shown or path} has schema version {version}, newer than this taskexp supports "
                 f"({SCHEMA_VERSION}); upgrade taskexp to read it")
-        if not self.readonly and not os.access(path, os.W_OK):
-            raise TaskexpError(f"database {path} is not writable")
+        if not self.readonly:
+            if not os.access(path, os.W_OK):
+                raise TaskexpError(f"database {path} is not writable")
+            _check_folder_writable(path)
         if version < SCHEMA_VERSION:
             if self.readonly:
                 return migrated_copy(path, version)
@@ -547,11 +576,25 @@ class Database:
         self._run(work, write=True)
 
 
+def _check_folder_writable(path: Path) -> None:
+    """Writers need the folder: SQLite creates the ``-wal``/``-shm`` (and ``-journal``) files beside the database."""
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+        raise TaskexpError(f"cannot write database {path}: its folder {path.parent} is not writable (SQLite creates "
+                           f"its -wal and -shm files beside the database); read-only commands can still read it")
+
+
 def _inspect(path: Path) -> Inspection:
-    """:func:`inspect_file`, with file-system errors as one-line :class:`TaskexpError`."""
+    """:func:`inspect_file`, with file-system errors as one-line :class:`TaskexpError`.
+
+    A path that exists but is not a regular file (a directory, a device such as ``/dev/null``, a fifo)
+    is refused before anything opens it.
+    """
     try:
         if path.is_dir():
             raise TaskexpError(f"database path {path} is a directory")
+        if path.exists() and not path.is_file():
+            raise TaskexpError(f"database path {path} is not a regular file (a device, fifo or socket); "
+                               "choose another --db")
         if path.exists() and not os.access(path, os.R_OK):
             raise TaskexpError(f"database {path} is not readable")
         return inspect_file(path)

@@ -10,8 +10,10 @@ inside the caller's exclusive transaction and writes the complete schema of the 
 (frozen here, so later changes to the ORM models do not change what an old migration does).
 
 * :func:`inspect_file` tells a new/empty file from a taskexp database (of which version) and
-  refuses anything else (not SQLite, another application's tables) without touching it; it
-  also runs ``PRAGMA quick_check``.
+  refuses anything else (not SQLite, another application's tables or ``application_id``, a
+  "schema 1" whose tables lack schema 1's columns) without touching it; it also runs
+  ``PRAGMA quick_check``. It reads through :func:`read_connection` (:func:`read_only_uri`),
+  which creates, changes and deletes no file.
 * :func:`upgrade_in_place` migrates a file, after copying it to a backup beside it.
 
 The migrations run on SQLite's own connections; the database file is never opened otherwise
@@ -37,6 +39,7 @@ from taskexp.storage.models import APPLICATION_ID, SCHEMA_VERSION
 V1_TABLES = {"meta", "jobs", "results"}
 V1_JOB_COLUMNS = {"id", "kind", "key", "config", "status", "seed", "created_at", "started_at", "finished_at",
                   "versions", "git_commit", "error"}
+V1_RESULT_COLUMNS = {"id", "job_id", "kind", "data"}
 SCALAR_CURVE_FIELDS = ("episodes", "mode")  # the same for every point of a curve: stored once
 
 # --- learning-curve rows -------------------------------------------------------------------
@@ -98,25 +101,83 @@ class Inspection:
     wal: bool = False
 
 
+def side_file(path: Path, suffix: str) -> Path:
+    """SQLite's file ``<name><suffix>`` beside the database (``-wal``, ``-shm``, ``-journal``)."""
+    return path.with_name(path.name + suffix)
+
+
+def read_only_uri(path: Path) -> str | None:
+    """An SQLite URI that reads ``path`` and writes, creates, checkpoints and deletes nothing.
+
+    * a ``-wal`` with its ``-shm`` (a live writer, or one that was killed: a *hot* WAL):
+      ``mode=ro&readonly_shm=1``: committed transactions in the WAL are read through the
+      ``-shm`` index, which is only read (where no live process maintains it, SQLite builds a
+      private index from the WAL in memory), so neither file is changed and nothing is
+      checkpointed;
+    * no ``-wal`` (or an empty one without ``-shm``): the file itself holds every committed
+      transaction: ``immutable=1`` (a WAL database opened ``mode=ro`` would create the
+      ``-wal``/``-shm`` files, and cannot be read at all where the folder is read-only);
+      a ``-journal`` (a rollback-journal writer): ``mode=ro``, which takes SQLite's locks;
+    * a non-empty ``-wal`` without ``-shm`` (left by a crash, or garbage): ``None``, SQLite
+      cannot read it without creating the ``-shm``; read a :func:`recovered_copy` instead.
+    """
+    wal, shm = side_file(path, "-wal"), side_file(path, "-shm")
+    base = f"file:{_uri_path(path)}"
+    if wal.exists():
+        if shm.exists():
+            return f"{base}?mode=ro&readonly_shm=1"
+        if wal.stat().st_size > 0:
+            return None
+    if side_file(path, "-journal").exists():
+        return f"{base}?mode=ro"
+    return f"{base}?immutable=1"
+
+
+def connect_read_only(path: Path) -> sqlite3.Connection:
+    """A connection by :func:`read_only_uri` (``immutable=1`` where that is ``None``), with ``PRAGMA query_only``."""
+    uri = read_only_uri(path) or f"file:{_uri_path(path)}?immutable=1"
+    connection = sqlite3.connect(uri, uri=True, isolation_level=None, check_same_thread=False)
+    connection.execute("PRAGMA query_only=ON")
+    return connection
+
+
+def recovered_copy(path: Path) -> Path:
+    """A temporary copy of the database at ``path`` with its ``-wal`` applied (or ignored where it is
+    not a valid WAL, as SQLite does); the caller removes its folder. ``path`` and its side files are
+    only read: the main file through SQLite's backup API (so that no other descriptor of it is
+    closed), the ``-wal`` as bytes."""
+    folder = Path(tempfile.mkdtemp(prefix="taskexp-recovered-"))
+    target = folder / path.name
+    try:
+        with closing(sqlite3.connect(f"file:{_uri_path(path)}?immutable=1", uri=True)) as source, \
+                closing(sqlite3.connect(target)) as copy:
+            source.backup(copy)
+        shutil.copyfile(side_file(path, "-wal"), side_file(target, "-wal"))
+        with closing(sqlite3.connect(target, isolation_level=None)) as copy:  # recovers (or drops) the WAL
+            copy.execute("SELECT count(*) FROM sqlite_master").fetchone()
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    return target
+
+
 @contextmanager
 def read_connection(path: Path) -> Iterator[sqlite3.Connection]:
-    """A connection that cannot write, creates no file and leaves none behind.
+    """A connection that cannot write and creates, changes and deletes no file (:func:`read_only_uri`).
 
-    It is opened ``mode=rw`` (which never creates the file) with ``PRAGMA query_only``: a
-    ``mode=ro`` connection to a WAL file would leave its ``-wal``/``-shm`` files behind, a
-    read-write one removes them when it closes. Only a file we may not write is opened ``mode=ro``.
-    The file is never opened other than through SQLite: closing any other descriptor of it
-    would drop the POSIX locks this process' SQLite connections hold on it.
+    Where SQLite cannot read the file so (a ``-wal`` without ``-shm``), it reads a
+    :func:`recovered_copy`, removed afterwards. The file is never opened other than through SQLite
+    (closing any other descriptor of it would drop the POSIX locks this process' SQLite
+    connections hold on it).
     """
+    copy = recovered_copy(path) if read_only_uri(path) is None else None
+    connection = connect_read_only(copy or path)
     try:
-        connection = sqlite3.connect(f"file:{_uri_path(path)}?mode=rw", uri=True, isolation_level=None)
-    except sqlite3.OperationalError:
-        connection = sqlite3.connect(f"file:{_uri_path(path)}?mode=ro", uri=True, isolation_level=None)
-    try:
-        connection.execute("PRAGMA query_only=ON")
         yield connection
     finally:
         connection.close()
+        if copy is not None:
+            shutil.rmtree(copy.parent, ignore_errors=True)
 
 
 def _uri_path(path: Path) -> str:
@@ -169,8 +230,9 @@ def inspect_file(path: Path, check: bool = True) -> Inspection:
     """
     if not path.exists():
         return Inspection("missing")
-    wal_file = path.with_name(path.name + "-wal")
-    if path.stat().st_size == 0 and not (wal_file.exists() and wal_file.stat().st_size > 0):
+    wal_file = side_file(path, "-wal")
+    wal = wal_file.exists()
+    if path.stat().st_size == 0 and not (wal and wal_file.stat().st_size > 0):
         return Inspection("empty")  # (a 0-byte file with a -wal file is a new WAL database before its checkpoint)
     try:
         with read_connection(path) as connection:
@@ -181,14 +243,12 @@ def inspect_file(path: Path, check: bool = True) -> Inspection:
                     raise DatabaseRefusedError(f"{path} is not an SQLite database; choose another --db") from None
                 raise
             application_id = connection.execute("PRAGMA application_id").fetchone()[0]
-            wal = connection.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
             if objects == 0:
+                _refuse_foreign_empty(connection, path, application_id)
                 return Inspection("empty", wal=wal)
             version = stored_version(connection)
             tables = _tables(connection)
-            ours = version is not None and (application_id == APPLICATION_ID
-                                            or (application_id == 0 and tables >= V1_TABLES))
-            if not ours:
+            if not _is_ours(connection, version, application_id, tables):
                 listed = ", ".join(sorted(tables)) or "no tables"
                 raise DatabaseRefusedError(f"{path} is not a taskexp database (it holds: {listed}); "
                                            "it was left unchanged; choose another --db")
@@ -199,6 +259,35 @@ def inspect_file(path: Path, check: bool = True) -> Inspection:
             return Inspection("taskexp", version, wal)
     except sqlite3.DatabaseError as exc:
         raise DamagedDatabaseError(f"database {path} is damaged ({exc}); restore it from a backup") from None
+
+
+def _refuse_foreign_empty(connection: sqlite3.Connection, path: Path, application_id: int) -> None:
+    """An SQLite file without tables is adopted only if no other application marked it as its own
+    (``PRAGMA application_id`` or ``user_version`` set)."""
+    user_version = connection.execute("PRAGMA user_version").fetchone()[0]
+    if application_id not in (0, APPLICATION_ID) or user_version != 0:
+        raise DatabaseRefusedError(f"{path} belongs to another application (PRAGMA application_id "
+                                   f"{application_id:#x}, user_version {user_version}); it was left unchanged; "
+                                   "choose another --db")
+
+
+def _is_ours(connection: sqlite3.Connection, version: int | None, application_id: int, tables: set[str]) -> bool:
+    """A taskexp database: ``meta.schema_version`` and taskexp's ``application_id`` (schema 2), or no
+    ``application_id`` beside ``jobs`` and ``results`` tables with schema 1's columns (which the migration reads)."""
+    if version is None or not (application_id == APPLICATION_ID or (application_id == 0 and tables >= V1_TABLES)):
+        return False
+    return version != 1 or _has_v1_columns(connection, tables)
+
+
+def _has_v1_columns(connection: sqlite3.Connection, tables: set[str]) -> bool:
+    """Whether the ``jobs`` and ``results`` tables have the columns of taskexp's schema 1."""
+    if not tables >= V1_TABLES:
+        return False
+
+    def columns(table: str) -> set[str]:
+        return {row[1] for row in connection.execute(f"PRAGMA table_info({table})")}
+
+    return columns("jobs") >= V1_JOB_COLUMNS and columns("results") >= V1_RESULT_COLUMNS
 
 
 # --- migrations ------------------------------------------------------------------------------

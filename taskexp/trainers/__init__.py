@@ -22,15 +22,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from taskexp.envs import batched_env_names
+
 ProgressFn = Callable[[int], None]
 ResultRows = list[tuple[str, dict]]
 
 #: Evaluation sampling seed = run seed + offset (a stream of its own).
 EVAL_SEED_OFFSET = 1_000_003
 
-#: Environments the batched trainer runs: those with a multi-trial vector environment
-#: (:data:`taskexp.trainers.batched.GROUP_ENVS`; kept here so configuration needs no torch).
-BATCHED_ENVS = ("planar-reach", "tiago-reach", "tiago-shelf")
+#: Environments the batched trainer runs: those whose :class:`~taskexp.envs.EnvSpec` has a group size
+#: (a multi-trial vector environment, :func:`taskexp.trainers.batched.get_group_env`; no torch needed here).
+BATCHED_ENVS = batched_env_names()
 
 
 def curve_row(points: list[dict], **extra) -> dict:

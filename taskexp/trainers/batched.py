@@ -47,7 +47,7 @@ LAPACK in rollouts and a Jacobi eSVD in updates; all the same distribution as LA
 **Groups** (:func:`plan_groups`): runs share a group when everything but seed, Std and NSR is
 equal and their parameters have the same shapes: TAAS runs at 100 % NSR (no null-space
 standard deviation) form groups of their own. Std and NSR only set each agent's initial log
-standard deviations. Group size: at most :data:`GROUP_SIZES` agents (planar 25: one core
+standard deviations. Group size: at most :attr:`EnvSpec.group_size` agents (planar 25: one core
 saturates at about that size; TIAGo: capped by the PyBullet worlds' memory, ``docs/batched.md``).
 """
 
@@ -69,22 +69,22 @@ import torch
 from taskexp.agents.config import RunConfig
 from taskexp.agents.evaluation import SUCCESS_RETURN, Evaluation
 from taskexp.agents.hyperparameters import PPOHyperparameters
+from taskexp.envs import PLANAR_VEC_ENV, TIAGO_VEC_ENV, get_env_spec
 from taskexp.errors import TaskexpError
 from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 
 if TYPE_CHECKING:  # pragma: no cover
     from taskexp.taas.policy import ObservationKind
 
-#: Most agents per group unless :data:`GROUP_SIZES` says otherwise: planar throughput saturates one
+#: Most agents per group unless :attr:`EnvSpec.group_size` says otherwise: planar throughput saturates one
 #: core at about S = 25 (docs/batched.md).
 GROUP_SIZE = 25
 
-#: Most agents per group by environment (docs/batched.md). A TIAGo copy is a PyBullet world of
-#: ~29 MiB (:data:`PYBULLET_WORLD_MIB`); an agent holds its E training copies (reach 10, shelf 20)
-#: and, for the shelf, 10 evaluation copies: about 0.29 / 0.86 GiB per agent, so a group stays
-#: within ~3.5 GiB (reach 10 agents: 2.8 GiB; shelf 4: 3.4 GiB). Throughput hardly grows beyond
-#: that (the PyBullet steps dominate).
-GROUP_SIZES = {"planar-reach": GROUP_SIZE, "tiago-reach": 10, "tiago-shelf": 4}
+# Most agents per group by environment: :attr:`EnvSpec.group_size` (docs/batched.md). A TIAGo copy is a
+# PyBullet world of ~29 MiB (:data:`PYBULLET_WORLD_MIB`); an agent holds its E training copies (reach 10,
+# shelf 20) and, for the shelf, 10 evaluation copies: about 0.29 / 0.86 GiB per agent, so a group stays
+# within ~3.5 GiB (reach 10 agents: 2.8 GiB; shelf 4: 3.4 GiB). Throughput hardly grows beyond
+# that (the PyBullet steps dominate).
 
 #: Resident memory of one PyBullet world (a DIRECT client alone takes 28 MiB; measured, docs/batched.md).
 PYBULLET_WORLD_MIB = 29
@@ -126,7 +126,7 @@ def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
     """Split pending jobs ``(job id, stored config)`` into groups the batched trainer runs together.
 
     Jobs of one :func:`group_key` are cut, in their order, into as few groups of at most
-    ``max_size`` (default: the environment's :data:`GROUP_SIZES`) as possible, of nearly equal
+    ``max_size`` (default: the environment's :attr:`EnvSpec.group_size`) as possible, of nearly equal
     size; when that makes fewer groups than a multiple of ``workers``, the largest groups are
     split further (while they have more than one job), so all workers stay busy to the end. Jobs
     the batched trainer does not run come back as groups of one. Groups are returned largest
@@ -156,8 +156,8 @@ def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
 
 
 def group_size(env: str) -> int:
-    """Most agents per group for ``env`` (:data:`GROUP_SIZES`, else :data:`GROUP_SIZE`)."""
-    return GROUP_SIZES.get(env, GROUP_SIZE)
+    """Most agents per group for ``env`` (its :attr:`EnvSpec.group_size`, else :data:`GROUP_SIZE`)."""
+    return get_env_spec(env).group_size or GROUP_SIZE
 
 
 def _even_chunks(items: list, count: int) -> list[list]:
@@ -220,7 +220,7 @@ def agent_generator(seed: int, stream: str) -> torch.Generator:
 # ------------------------------------------------------------------------------------------
 
 
-def _planar_group_env(seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None):
+def _planar_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None):
     """``len(seeds) × copies`` planar copies; agent i's copies face the trial of ``seeds[i]``,
     taken from :func:`~taskexp.agents.environments.make_vec_env` for that seed (``episode_seeds``:
     unused, planar reaching keeps one trial)."""
@@ -236,16 +236,16 @@ def _planar_group_env(seeds: Sequence[int], copies: int, episode_seeds: Sequence
                 return [{} for _ in range(len(configurations))]
             return [{"TimeLimit.truncated": done} for done in truncated.tolist()]
 
-    env = QuietPlanarReachVecEnv(len(seeds) * copies, seed=0)
-    env.reset()
+    group = QuietPlanarReachVecEnv(len(seeds) * copies, seed=0)
+    group.reset()
     for agent, seed in enumerate(seeds):
-        trial = make_vec_env("planar-reach", 1, seed=seed)
+        trial = make_vec_env(env, 1, seed=seed)
         trial.reset()
         rows = range(agent * copies, (agent + 1) * copies)
-        env.set_attr("goal", trial.get_attr("goal")[0], rows)
-        env.set_attr("q0", trial.get_attr("q0")[0], rows)
-    env.reset()  # every copy restarts its (new) trial
-    return env
+        group.set_attr("goal", trial.get_attr("goal")[0], rows)
+        group.set_attr("q0", trial.get_attr("q0")[0], rows)
+    group.reset()  # every copy restarts its (new) trial
+    return group
 
 
 def _tiago_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None):
@@ -257,15 +257,17 @@ def _tiago_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds:
     return make_group_vec_env(env, seeds, copies, episode_seeds)
 
 
-#: Environments with a multi-trial vector environment: ``f(seeds, copies_per_seed, episode_seeds=None)``,
+#: Multi-trial vector environments by :attr:`EnvSpec.vec_env`, ``f(env, seeds, copies_per_seed, episode_seeds=None)``:
 #: agent i's copies seeded as ``make_vec_env(env, copies_per_seed, seeds[i], episode_seeds[i])``.
-GROUP_ENVS: dict[str, Callable] = {"planar-reach": _planar_group_env,
-                                   "tiago-reach": partial(_tiago_group_env, "tiago-reach"),
-                                   "tiago-shelf": partial(_tiago_group_env, "tiago-shelf")}
+GROUP_BUILDERS: dict[str, Callable] = {PLANAR_VEC_ENV: _planar_group_env, TIAGO_VEC_ENV: _tiago_group_env}
 
 
 def get_group_env(name: str) -> Callable | None:
-    return GROUP_ENVS.get(name)
+    """The multi-trial vector environment ``f(seeds, copies_per_seed, episode_seeds=None)`` of environment
+    ``name``, or ``None`` where the batched trainer cannot run it (no :attr:`EnvSpec.group_size`)."""
+    spec = get_env_spec(name)
+    builder = GROUP_BUILDERS.get(spec.vec_env or "")
+    return None if builder is None or spec.group_size is None else partial(builder, name)
 
 
 # ------------------------------------------------------------------------------------------
@@ -654,8 +656,6 @@ class BatchedPPO:
     """
 
     def __init__(self, configs: Sequence[RunConfig]):
-        from taskexp.envs import get_env_spec
-
         check_group(configs)
         torch.set_num_threads(1)  # one core per group; the sweep runs groups side by side
         self.configs = list(configs)

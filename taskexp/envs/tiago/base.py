@@ -22,13 +22,19 @@ from gymnasium import spaces
 from taskexp.envs.tiago.geometry import GoalRegion, StaticBox
 from taskexp.envs.tiago.sim import CONTACT_ERP, MOTOR_FORCE, SOLVER_ITERATIONS, Camera, PhysicsSettings, TiagoSim, drive
 from taskexp.errors import TaskexpError
-from taskexp.robots.urdf import UrdfRobot, tiago
+from taskexp.robots import load
+from taskexp.robots.tiago_model import TIAGO_DUAL_RIGHT, TIAGO_V0, TiagoModel
+from taskexp.robots.urdf import UrdfRobot
 
 #: Goal radius in m (thesis, Tables A.9 and A.11).
 GOAL_RADIUS = 0.1
 
 #: Fraction of each joint range the start configuration is drawn from (Tables A.9, A.11).
 START_RANGE_FRACTION = 0.8
+
+#: The robot of each task version: v0 the single-arm TIAGo's frames, v1 the TIAGo++ right arm
+#: (the thesis' robot; docs/tiago.md).
+ROBOT_MODELS: dict[int, TiagoModel] = {0: TIAGO_V0, 1: TIAGO_DUAL_RIGHT}
 
 
 def goal_distances(ee_positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -39,6 +45,8 @@ def goal_distances(ee_positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
 class TiagoEnv(gym.Env, ABC):
     """A velocity-controlled 7-DoF arm in PyBullet rewarded +1 per step inside a goal ball.
 
+    :param version: the task version (``taskexp/Tiago…-v<version>``): its robot
+        (:data:`ROBOT_MODELS`) and scene.
     :param goal_radius: radius of the rewarded ball around the goal, m.
     :param physics_frequency: physics rate in Hz, a multiple of the control rate (default:
         the task's :attr:`default_physics_frequency`).
@@ -62,7 +70,7 @@ class TiagoEnv(gym.Env, ABC):
     #: Where goals are drawn from.
     goal_region: GoalRegion
 
-    def __init__(self, goal_radius: float = GOAL_RADIUS, physics_frequency: float | None = None,
+    def __init__(self, version: int = 0, goal_radius: float = GOAL_RADIUS, physics_frequency: float | None = None,
                  motor_force: float = MOTOR_FORCE, solver_iterations: int = SOLVER_ITERATIONS,
                  contact_erp: float | None = CONTACT_ERP, preset_velocities: bool = True,
                  render_mode: str | None = None, render_size: tuple[int, int] = (640, 480)):
@@ -70,16 +78,23 @@ class TiagoEnv(gym.Env, ABC):
             raise TaskexpError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         if not np.isfinite(goal_radius) or goal_radius <= 0:
             raise TaskexpError(f"goal_radius must be a positive number of m, got {goal_radius!r}")
+        if version not in ROBOT_MODELS:
+            raise TaskexpError(f"unknown task version {version!r}; known: {', '.join(map(str, ROBOT_MODELS))}")
         frequency = self.default_physics_frequency if physics_frequency is None else physics_frequency
         physics = PhysicsSettings(float(frequency), solver_iterations, contact_erp, motor_force, preset_velocities)
+        self.version = int(version)
         self.goal_radius = float(goal_radius)
         self.render_mode = render_mode
         self.render_size = tuple(render_size)
         self.metadata = {**self.metadata, "render_fps": round(self.control_frequency)}
         #: Kinematic model of the same URDF (Jacobian methods, TAAS, TSB, batched task outcomes).
-        self.robot: UrdfRobot = tiago(control_dt=1.0 / self.control_frequency)
+        model = ROBOT_MODELS[self.version]
+        robot = load(model.name, control_dt=1.0 / self.control_frequency)
+        assert isinstance(robot, UrdfRobot)
+        self.robot: UrdfRobot = robot
         #: The PyBullet world.
-        self.sim = TiagoSim(self.robot, self.control_frequency, physics, self._obstacles(), self.goal_radius)
+        self.sim = TiagoSim(self.robot, self.control_frequency, physics, self._obstacles(), self.goal_radius,
+                            model=model)
         limits = self.robot.action_limits.astype(np.float32)
         self.action_space = spaces.Box(-limits, limits, dtype=np.float32)
         self.observation_space = self._observation_space()

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taskexp.errors import TaskexpError
+
 
 @dataclass(frozen=True)
 class Ball:
@@ -109,6 +111,19 @@ GoalRegion = Ball | BoxUnion
 REACH_GOAL_REGION = Ball((0.6, -0.25, 0.85), 0.2)
 
 
+#: TIAGo reaching v1 (the TIAGo++ right arm): :data:`REACH_GOAL_REGION` moved with the shoulder. The v0
+#: ball's centre lies (0.507, −0.264, −0.078) m from the v0 shoulder (arm_1 joint, (0.093, 0.014, 0.928));
+#: the same offset from the v1 shoulder (−0.036, −0.190, 0.893) gives (0.47, −0.45, 0.81), radius 0.2 m as
+#: before. The v0 ball itself reaches x = 0.8 m, beyond the v1 arm's 0.76 m (docs/tiago.md).
+REACH_GOAL_REGION_V1 = Ball((0.47, -0.45, 0.81), 0.2)
+
+
+def reach_goal_region(version: int) -> Ball:
+    """The goal region of TIAGo reaching version ``version`` (``taskexp/TiagoReach-v<version>``);
+    every point of each is reachable collision-free by its robot (tested)."""
+    return (REACH_GOAL_REGION, REACH_GOAL_REGION_V1)[_check_version(version)]
+
+
 @dataclass(frozen=True)
 class StaticBox:
     """A named static box obstacle of a scene.
@@ -198,3 +213,27 @@ class ShelfGeometry:
         """Centre of the goal region's bounding box (e.g. the TSB bias mean, thesis §5.3)."""
         low, high = self.goal_region().bounds
         return (low + high) / 2
+
+
+#: The v0 shelf (``taskexp/TiagoShelf-v0``): two 0.28 m compartments; its well-informed bias centre lies
+#: inside the middle board (docs/reproduction_shelf.md). Kept so that the runs stored on it keep their meaning.
+SHELF_V0 = ShelfGeometry()
+
+#: The v1 shelf (``taskexp/TiagoShelf-v1``), designed for the TIAGo++ right arm; every number's reason is
+#: in docs/tiago.md § "The shelf (v1)".
+SHELF_V1 = ShelfGeometry(front_x=0.35, depth=0.30, y_range=(-0.85, -0.05), board_tops=(0.50, 1.20),
+                         board_thickness=0.02, wall_thickness=0.02, goal_margin=0.08)
+
+#: Versions of the TIAGo scenes (the Gymnasium version of the task's id).
+VERSIONS = (0, 1)
+
+
+def _check_version(version: int) -> int:
+    if version not in VERSIONS:
+        raise TaskexpError(f"unknown TIAGo task version {version!r}; known: {', '.join(map(str, VERSIONS))}")
+    return version
+
+
+def shelf_geometry(version: int) -> ShelfGeometry:
+    """The shelf of TIAGo shelf version ``version`` (``taskexp/TiagoShelf-v<version>``)."""
+    return (SHELF_V0, SHELF_V1)[_check_version(version)]

@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import spaces
 
 from taskexp.envs.tiago.base import TiagoEnv
-from taskexp.envs.tiago.geometry import REACH_GOAL_REGION, Ball, StaticBox
+from taskexp.envs.tiago.geometry import Ball, StaticBox, reach_goal_region
 
 
 class TiagoReachEnv(TiagoEnv):
@@ -69,10 +69,10 @@ class TiagoReachEnv(TiagoEnv):
     default_physics_frequency = 25.0
     camera = ((-0.9, -1.7, 1.7), (0.3, -0.25, 0.75), 45.0)
 
-    def __init__(self, goal_region: Ball = REACH_GOAL_REGION, **kwargs):
-        self.goal_region = goal_region
+    def __init__(self, goal_region: Ball | None = None, version: int = 0, **kwargs):
+        self.goal_region = reach_goal_region(version) if goal_region is None else goal_region
         self._trial: tuple[np.ndarray, np.ndarray] | None = None
-        super().__init__(**kwargs)
+        super().__init__(version=version, **kwargs)
 
     def _obstacles(self) -> Sequence[StaticBox]:
         return ()

@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import spaces
 
 from taskexp.envs.tiago.base import TiagoEnv
-from taskexp.envs.tiago.geometry import ShelfGeometry, StaticBox
+from taskexp.envs.tiago.geometry import ShelfGeometry, StaticBox, shelf_geometry
 
 
 class TiagoShelfEnv(TiagoEnv):
@@ -63,10 +63,10 @@ class TiagoShelfEnv(TiagoEnv):
     default_physics_frequency = 100.0
     camera = ((-0.9, -1.7, 1.8), (0.4, -0.25, 0.75), 45.0)
 
-    def __init__(self, shelf: ShelfGeometry | None = None, **kwargs):
-        self.shelf = ShelfGeometry() if shelf is None else shelf
+    def __init__(self, shelf: ShelfGeometry | None = None, version: int = 0, **kwargs):
+        self.shelf = shelf_geometry(version) if shelf is None else shelf
         self.goal_region = self.shelf.goal_region()
-        super().__init__(**kwargs)
+        super().__init__(version=version, **kwargs)
 
     def _obstacles(self) -> Sequence[StaticBox]:
         return self.shelf.obstacles()

@@ -17,8 +17,8 @@ Simulation choices (all documented, with their measured effect, in ``docs/tiago.
 * ``VELOCITY_CONTROL`` motors with maximum force :data:`MOTOR_FORCE` on every arm joint; every
   physics step starts from the motor targets (``PhysicsSettings.preset_velocities``);
 * self-collision on (``URDF_USE_SELF_COLLISION``; parent–child pairs excluded by PyBullet,
-  plus the two always-overlapping pairs of
-  :data:`taskexp.robots.tiago_model.SELF_COLLISION_EXCLUDED_PAIRS`); the arm collides
+  plus the always-overlapping pairs of the model,
+  :attr:`taskexp.robots.tiago_model.TiagoModel.self_collision_excluded_pairs`); the arm collides
   with the torso column, the upper torso, the mobile base, the floor and every obstacle;
 * joint limits: before every physics substep the commanded velocity of each joint is
   clipped to ``[(lower − q)·f, (upper − q)·f]`` (``f`` the physics rate) so that no
@@ -42,7 +42,7 @@ import pybullet as pb
 
 from taskexp.envs.tiago.geometry import StaticBox
 from taskexp.errors import TaskexpError
-from taskexp.robots.tiago_model import ARM_JOINT_EFFORT, FIXED_LINKS, SELF_COLLISION_EXCLUDED_PAIRS
+from taskexp.robots.tiago_model import ARM_JOINT_EFFORT, TIAGO_V0, TiagoModel
 from taskexp.robots.urdf import TIAGO_EE_LINK, UrdfRobot
 
 #: Maximum force (N·m) of each arm joint's velocity motor: the URDF effort limit. Large
@@ -136,11 +136,15 @@ class TiagoSim:
     :param physics: integration settings.
     :param obstacles: static boxes that collide with the arm (e.g. the shelf).
     :param marker_radius: radius of the goal marker drawn by :meth:`render_image`, m.
+    :param model: the TIAGo model ``robot`` was built from (default robot v0): its fixed links and
+        always-overlapping link pairs are kept out of collision (both models' joint effort is
+        :data:`MOTOR_FORCE`, the motors' default maximum force).
     """
 
     def __init__(self, robot: UrdfRobot, control_frequency: float, physics: PhysicsSettings,
-                 obstacles: Sequence[StaticBox] = (), marker_radius: float = 0.1):
+                 obstacles: Sequence[StaticBox] = (), marker_radius: float = 0.1, model: TiagoModel = TIAGO_V0):
         self.robot = robot
+        self.model = model
         self.physics = physics
         self.control_frequency = float(control_frequency)
         self.substeps = physics.substeps(control_frequency)
@@ -185,13 +189,13 @@ class TiagoSim:
         self.link_name = {index: name for name, index in self.link_index.items()}
         self.arm_joints = [joint_index[name] for name in self.robot.joint_names]
         self.ee_link_index = self.link_index[TIAGO_EE_LINK]
-        fixed = [self.link_index[name] for name in FIXED_LINKS]
+        fixed = [self.link_index[name] for name in self.model.fixed_links]
         for a in fixed:
             for b in fixed:
                 if a < b:
                     call(pb.setCollisionFilterPair, self.robot_id, self.robot_id, a, b, 0)
             call(pb.setCollisionFilterPair, self.robot_id, self.floor_id, a, -1, 0)
-        for first, second in SELF_COLLISION_EXCLUDED_PAIRS:
+        for first, second in self.model.self_collision_excluded_pairs:
             call(pb.setCollisionFilterPair, self.robot_id, self.robot_id, self.link_index[first],
                  self.link_index[second], 0)
         for obstacle in obstacles:
