@@ -85,3 +85,16 @@ def test_versioned_environments_have_keys_of_their_own():
     new = RunConfig("tiago-shelf-v1", "ppo", 1.0, 0, 3_000_000).to_config()
     assert old["env"] == "tiago-shelf" and new["env"] == "tiago-shelf-v1"
     assert config_key(old) != config_key(new)
+
+
+def test_every_field_added_after_the_freeze_defaults_to_none():
+    """The rule that keeps keys stable: a field outside the frozen lists must default to ``None`` (so a run
+    that does not set it stores no trace of it)."""
+    from dataclasses import fields
+
+    from taskexp.agents.config import KEYED_FIELDS
+    from taskexp.agents.hyperparameters import PPOHyperparameters
+
+    later = [f for f in fields(RunConfig) if f.name not in KEYED_FIELDS]
+    assert later and all(f.default is None for f in later), [f.name for f in later]
+    assert all(f.default is None for f in fields(PPOHyperparameters) if f.name not in PPOHyperparameters.KEYED)

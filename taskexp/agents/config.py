@@ -17,7 +17,7 @@ from taskexp.agents.hyperparameters import PPOHyperparameters
 from taskexp.envs import get_env_spec
 from taskexp.errors import ConfigError, TaskexpError
 from taskexp.methods import get_method
-from taskexp.methods.base import KEYED_ALWAYS, OPTION_FIELDS
+from taskexp.methods.base import OPTION_FIELDS
 from taskexp.validation import whole
 from taskexp.trainers import BATCHED_ENVS
 
@@ -32,6 +32,13 @@ MAX_SEED = 2**31 - 1
 
 #: Longest run accepted (environment steps); the thesis' longest is 3 M.
 MAX_STEPS = 10**9
+
+#: The fields every stored configuration holds, ``None`` included: the job keys of the runs stored
+#: before any later field existed hash exactly these (job keys are a contract, ``tests/test_job_keys.py``).
+#: A field added later defaults to ``None`` and is stored only where a run sets it, so it changes the
+#: key of no run that does not use it.
+KEYED_FIELDS = ("env", "method", "std", "seed", "steps", "nsr", "power", "bias_init", "trainer", "eval_episodes",
+                "curve_every", "curve_episodes", "hyperparameters")
 
 #: Largest initial Std accepted (the thesis' largest is 1.0). Every action is clipped to the
 #: environment's action box, so a far larger Std only samples the box's corners; and the policies
@@ -137,10 +144,10 @@ class RunConfig:
         return {name: getattr(self, name) for name in get_method(self.method).options}
 
     def to_config(self) -> dict:
-        """Full configuration as stored (and hashed) in the database: every field, except the method
-        options added after :data:`~taskexp.methods.base.KEYED_ALWAYS` where they are ``None``."""
-        fields = {name: value for name, value in asdict(self).items()
-                  if value is not None or name not in OPTION_FIELDS or name in KEYED_ALWAYS}
+        """Full configuration as stored (and hashed) in the database: the :data:`KEYED_FIELDS` and every
+        later field a run sets (not ``None``); the hyperparameters likewise (:meth:`PPOHyperparameters.to_config`)."""
+        fields = {name: value for name, value in asdict(self).items() if name in KEYED_FIELDS or value is not None}
+        fields["hyperparameters"] = self.hyperparameters.to_config()
         return {"kind": "train", **fields, "gamma": self.gamma, "horizon": self.horizon}
 
     @classmethod

@@ -7,7 +7,8 @@ Where the thesis is silent, the value is marked *ours*; every value is stored wi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
+from typing import ClassVar
 
 from taskexp.errors import ConfigError
 
@@ -45,9 +46,21 @@ class PPOHyperparameters:
     init_uniform: float = 0.1
     max_grad_norm: float = 0.5
 
+    #: The fields every stored configuration holds (as :data:`taskexp.agents.config.KEYED_FIELDS`): a
+    #: hyperparameter added later defaults to ``None`` (SB3's behaviour) and is stored only where set.
+    KEYED: ClassVar[tuple[str, ...]] = ("learning_rate", "clip_range", "ent_coef", "gae_lambda", "n_epochs",
+                                        "episodes_per_update", "policy_hidden", "value_hidden", "hidden_layers",
+                                        "batch_size", "init_uniform", "max_grad_norm")
+
+    def to_config(self) -> dict:
+        """The hyperparameters as stored in a run's configuration (see :attr:`KEYED`)."""
+        return {name: value for name, value in asdict(self).items() if name in self.KEYED or value is not None}
+
     def __post_init__(self) -> None:
         for field in fields(self):
             value = getattr(self, field.name)
+            if value is None and field.name not in self.KEYED:
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(field.name, f"must be a finite number, got {value!r}")
             if field.type == "int" and value != int(value):

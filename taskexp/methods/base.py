@@ -24,11 +24,6 @@ if TYPE_CHECKING:  # pragma: no cover
 #: The method-specific fields of a run configuration (``None`` where a method does not use them).
 OPTION_FIELDS = ("nsr", "power", "bias_init", "controller_gain")
 
-#: Option fields that every stored configuration holds, ``None`` included: the job keys of the runs
-#: stored before any later option existed hash them (job keys are a contract). Every later option is
-#: stored only where a run sets it (not ``None``), so it changes the key of no run that does not use it.
-KEYED_ALWAYS = ("nsr", "power", "bias_init")
-
 
 class Method:
     """A learning method: PPO with some action distribution, base controller or bias.
