@@ -30,6 +30,12 @@ TRAINERS = ("sb3", "batched")
 #: ``set_random_seed``) takes at most 2**32 − 1, and derived seeds add offsets.
 MAX_SEED = 2**31 - 1
 
+#: Readings of PPO's advantage normalisation (the thesis does not specify it, spec A21): ``None`` is SB3's
+#: (every minibatch normalised); ``rewarded-updates`` normalises only in updates with at least one rewarded
+#: training episode and leaves the raw advantages elsewhere (in a sparse task an unrewarded update's
+#: advantages are value-fit noise, which normalisation scales to unit size; docs/tsb.md).
+ADVANTAGE_NORMALISATIONS = ("minibatch", "rewarded-updates")
+
 #: Longest run accepted (environment steps); the thesis' longest is 3 M.
 MAX_STEPS = 10**9
 
@@ -75,6 +81,10 @@ class RunConfig:
     :param bias_init: initial bias distribution (``tsb`` only).
     :param controller_gain: ``rrl`` and ``tsb``: gain G of the base action, ``u = a + G·b``; ``None`` is
         the thesis' controller (G = 1, no gain). A labelled deviation for the shelf ablations.
+    :param bias_sigma: ``tsb``: the reading of "2σ covers all goals" (``None``: covering, the default;
+        ``half-extent``: spec A5's, :mod:`taskexp.methods.bias_init`).
+    :param advantage_normalisation: :data:`ADVANTAGE_NORMALISATIONS` (``None``: SB3's per-minibatch
+        normalisation; ``rewarded-updates``: only in updates with a rewarded episode; SB3 trainer only).
     :param trainer: ``sb3`` (Stable-Baselines3, the reference) or ``batched`` (all seeds of a
         group in one network); default :func:`default_trainer`.
     :param eval_episodes: *ours*: episodes of each final evaluation (10).
@@ -95,6 +105,8 @@ class RunConfig:
     power: float | None = None
     bias_init: str | None = None
     controller_gain: float | None = None
+    bias_sigma: str | None = None
+    advantage_normalisation: str | None = None
     trainer: str | None = None
     eval_episodes: int = 10
     curve_every: int = 20
@@ -125,6 +137,13 @@ class RunConfig:
         if trainer == "batched" and self.env not in BATCHED_ENVS:
             raise TaskexpError(f"the batched trainer runs only on {', '.join(BATCHED_ENVS)}, not {self.env}")
         object.__setattr__(self, "trainer", trainer)
+        if self.advantage_normalisation not in (None, *ADVANTAGE_NORMALISATIONS):
+            raise ConfigError("advantage_normalisation", f"must be one of {', '.join(ADVANTAGE_NORMALISATIONS)}, "
+                                                         f"got {self.advantage_normalisation!r}")
+        if self.advantage_normalisation == ADVANTAGE_NORMALISATIONS[0]:
+            object.__setattr__(self, "advantage_normalisation", None)
+        if self.advantage_normalisation is not None and trainer != "sb3":
+            raise TaskexpError("--advantage-normalisation rewarded-updates runs only with the sb3 trainer")
         if self.hyperparameters is None:
             object.__setattr__(self, "hyperparameters", method.hyperparameters(spec.hyperparameters))
         elif not isinstance(self.hyperparameters, PPOHyperparameters):

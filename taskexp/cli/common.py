@@ -42,6 +42,14 @@ BiasInitOption = typer.Option(None, "--bias-init", help="TSB: initial bias distr
 ControllerGainOption = typer.Option(
     None, "--controller-gain", show_default=False,
     help="RRL, TSB: gain G of the base action, u = a + G·b (a deviation: the thesis has none, G = 1; default 1).")
+BiasSigmaOption = typer.Option(
+    None, "--bias-sigma", show_default=False,
+    help="TSB: reading of '2σ covers all goals': covering (2σ = the goal region's covering radius, the default) "
+         "or half-extent (2σ = half the region's largest extent, spec A5).")
+AdvantageNormalisationOption = typer.Option(
+    None, "--advantage-normalisation", show_default=False,
+    help="minibatch (SB3's, the default) or rewarded-updates (normalise only in updates with a rewarded "
+         "episode; an ablation for sparse rewards, sb3 trainer only).")
 TrainerOption = typer.Option(None, help="sb3 (one Stable-Baselines3 PPO per run, the reference) or batched (all "
                                         "seeds of a group in one network); default: batched where it runs the "
                                         "environment (planar-reach, tiago-reach, tiago-shelf) and the method (ppo, "

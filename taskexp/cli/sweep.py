@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from taskexp.cli.common import (
+    AdvantageNormalisationOption,
     BiasInitOption,
     DbOption,
     EnvOption,
@@ -37,6 +38,10 @@ def sweep(
     controller_gain: str | None = typer.Option(
         None, "--controller-gain", show_default=False,
         help="RRL, TSB: gains G of the base action, u = a + G·b (list; a deviation: the thesis has none, G = 1)."),
+    bias_sigma: str | None = typer.Option(
+        None, "--bias-sigma", show_default=False,
+        help="TSB: readings of '2σ covers all goals' (list of covering, half-extent; default covering)."),
+    advantage_normalisation: str | None = AdvantageNormalisationOption,
     steps: int | None = StepsOption,
     trainer: str | None = TrainerOption,
     workers: int | None = typer.Option(
@@ -79,14 +84,16 @@ def sweep(
                "power": None if power is None else parse_values(power, field="power"),
                "bias_init": None if bias_init is None else [part.strip() for part in bias_init.split(",")],
                "controller_gain": None if controller_gain is None else parse_values(controller_gain,
-                                                                                    field="controller_gain")}
+                                                                                    field="controller_gain"),
+               "bias_sigma": None if bias_sigma is None else [part.strip() for part in bias_sigma.split(",")]}
     steps = get_env_spec(env).steps if steps is None else steps
     if std is None:
         from taskexp.reporting.thesis import thesis_stds
 
         std = "1.0,0.7,0.5,0.3" if thesis_stds(env) else "1.0"
     configs = expand_grid(env, methods, parse_values(std, field="std"), range(seeds), steps, options,
-                          max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer)
+                          max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer,
+                          advantage_normalisation=advantage_normalisation)
     job_configs = [c.to_config() for c in configs]
     if dry_run:  # only reads: creates and changes nothing, not even a missing database
         try:

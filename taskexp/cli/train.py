@@ -6,6 +6,8 @@ import typer
 
 from taskexp.cli.common import (
     BiasInitOption,
+    AdvantageNormalisationOption,
+    BiasSigmaOption,
     ControllerGainOption,
     DbOption,
     EnvOption,
@@ -29,6 +31,8 @@ def train(
                                        show_default=False),
     bias_init: str | None = BiasInitOption,
     controller_gain: float | None = ControllerGainOption,
+    bias_sigma: str | None = BiasSigmaOption,
+    advantage_normalisation: str | None = AdvantageNormalisationOption,
     seed: int = typer.Option(0, help="Seed of the trial (goal, initial configuration), network and noise."),
     steps: int | None = StepsOption,
     trainer: str | None = TrainerOption,
@@ -46,7 +50,8 @@ def train(
 
     steps = get_env_spec(env).steps if steps is None else steps
     config = RunConfig(env, method, std, seed, steps, nsr=nsr, power=power, bias_init=bias_init,
-                       controller_gain=controller_gain, trainer=trainer)
+                       controller_gain=controller_gain, bias_sigma=bias_sigma,
+                       advantage_normalisation=advantage_normalisation, trainer=trainer)
     database = Database(db)
     with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
                   TimeRemainingColumn(), console=stderr_console(), transient=True) as progress:

@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from taskexp.robots import Robot
 
 #: The method-specific fields of a run configuration (``None`` where a method does not use them).
-OPTION_FIELDS = ("nsr", "power", "bias_init", "controller_gain")
+OPTION_FIELDS = ("nsr", "power", "bias_init", "controller_gain", "bias_sigma")
 
 
 class Method:

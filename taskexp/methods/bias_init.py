@@ -14,6 +14,11 @@ goal regions our environments sample from (numbers per environment in ``docs/tsb
   first of equally long ones) to the region's boundary (the centre of that face, on the
   positive side), same σ;
 * ``wide``: ``x_prior`` = centre, ``σ = R`` (twice the well-informed σ).
+
+"Two times its standard deviation covers all expected goal positions" has a second reading
+(``--bias-sigma half-extent``, spec A5): ``2σ`` = half the extent of the goal region's largest
+dimension, a smaller σ where the region is not a ball (v1 shelf: 0.15 instead of 0.20 m). The
+default is the covering reading, the only one under which 2σ literally covers every goal.
 """
 
 from __future__ import annotations
@@ -127,10 +132,23 @@ def check_bias_init(value) -> str:
     return value
 
 
-def bias_prior(env: str, init: str = "well-informed") -> BiasPrior:
-    """The initial bias distribution of TSB on ``env`` for the initialisation ``init`` (module docstring)."""
+#: Readings of "2σ covers all expected goal positions" (module docstring); ``covering`` is the default.
+BIAS_SIGMAS = ("covering", "half-extent")
+
+
+def check_bias_sigma(value) -> str | None:
+    """The canonical ``bias_sigma``: ``None`` for the default reading (``covering``), else ``half-extent``."""
+    if value is not None and value not in BIAS_SIGMAS:
+        raise ConfigError("bias_sigma", f"must be one of {', '.join(BIAS_SIGMAS)}, got {value!r}")
+    return None if value in (None, BIAS_SIGMAS[0]) else value
+
+
+def bias_prior(env: str, init: str = "well-informed", sigma_reading: str | None = None) -> BiasPrior:
+    """The initial bias distribution of TSB on ``env`` for the initialisation ``init`` and the σ reading
+    ``sigma_reading`` (:data:`BIAS_SIGMAS`; ``None``: covering) (module docstring)."""
     region = goal_region(env)
-    sigma = region.radius / 2
+    reading = check_bias_sigma(sigma_reading) or BIAS_SIGMAS[0]
+    sigma = region.radius / 2 if reading == "covering" else float(np.max(region.high - region.low)) / 4
     if check_bias_init(init) == "wide":
         return BiasPrior(init, region.centre.copy(), 2 * sigma)
     centre = region.centre.copy()

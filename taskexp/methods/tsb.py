@@ -54,12 +54,13 @@ class TSBMethod(Method):
     name = "tsb"
     help = ("Task Space Biasing: a learned per-episode task-space target x ~ N(x_prior + g(c), σ²I) "
             "drives b = J0(q)† d(x, q), plus a PPO residual (--bias-init)")
-    defaults: ClassVar[dict[str, Any]] = {"bias_init": "well-informed", "controller_gain": None}
+    defaults: ClassVar[dict[str, Any]] = {"bias_init": "well-informed", "controller_gain": None, "bias_sigma": None}
 
     def check_options(self, options: dict[str, Any]) -> None:
-        from taskexp.methods.bias_init import check_bias_init
+        from taskexp.methods.bias_init import check_bias_init, check_bias_sigma
 
         check_bias_init(options["bias_init"])
+        options["bias_sigma"] = check_bias_sigma(options["bias_sigma"])
         options["controller_gain"] = check_controller_gain(options["controller_gain"])
 
     def check_env(self, spec) -> None:
@@ -82,7 +83,7 @@ class TSBMethod(Method):
         from taskexp.methods.bias_init import bias_prior
         from taskexp.methods.tsb_sb3 import TSBPolicy
 
-        prior = bias_prior(config.env, config.bias_init)
+        prior = bias_prior(config.env, config.bias_init, config.bias_sigma)
         return TSBPolicy, dict(self.network(config), std=config.std, x_prior=prior.centre.tolist(),
                                bias_std=prior.sigma)
 
@@ -99,4 +100,5 @@ class TSBMethod(Method):
         return [("bias", model.bias_row())]
 
     def describe(self, options: dict[str, Any]) -> str:
-        return f"TSB, {options['bias_init']}" + gain_label(options)
+        sigma = "" if options.get("bias_sigma") is None else f", σ {options['bias_sigma']}"
+        return f"TSB, {options['bias_init']}" + sigma + gain_label(options)

@@ -99,6 +99,8 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
                 raise TaskexpError("training-episode curve needs rollouts of exactly one episode per copy")
             train_curve.append({"step": self.start, "mean_return": float(self.returns.mean()),
                                 "performance": float(self.discounted.mean())})
+            if config.advantage_normalisation == "rewarded-updates":  # read by the update that follows
+                self.model.normalize_advantage = bool(self.returns.max() > 0)
             updates = self.num_timesteps // (config.horizon * hp.episodes_per_update)
             if updates % config.curve_every == 0:
                 curve_point(self.num_timesteps)
