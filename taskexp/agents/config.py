@@ -128,6 +128,14 @@ class RunConfig:
         for name, low, high in (("seed", 0, MAX_SEED), ("steps", 1, MAX_STEPS), ("eval_episodes", 1, 10**6),
                                 ("curve_every", 1, 10**6), ("curve_episodes", 1, 10**6)):
             object.__setattr__(self, name, whole(name, getattr(self, name), low, high))
+        object.__setattr__(self, "trainer", self._checked_trainer(method))
+        object.__setattr__(self, "advantage_normalisation", self._checked_advantage_normalisation())
+        if self.hyperparameters is None:
+            object.__setattr__(self, "hyperparameters", method.hyperparameters(spec.hyperparameters))
+        elif not isinstance(self.hyperparameters, PPOHyperparameters):
+            raise TaskexpError("hyperparameters must be a PPOHyperparameters")
+
+    def _checked_trainer(self, method) -> str:
         trainer = default_trainer(self.env, self.method) if self.trainer is None else self.trainer
         if trainer not in TRAINERS:
             raise ConfigError("trainer", f"must be one of {', '.join(TRAINERS)}, got {trainer!r}")
@@ -136,18 +144,17 @@ class RunConfig:
                                f"(it runs with: {', '.join(method.trainers)})")
         if trainer == "batched" and self.env not in BATCHED_ENVS:
             raise TaskexpError(f"the batched trainer runs only on {', '.join(BATCHED_ENVS)}, not {self.env}")
-        object.__setattr__(self, "trainer", trainer)
+        return trainer
+
+    def _checked_advantage_normalisation(self) -> str | None:
+        """The canonical value (``None`` for SB3's ``minibatch``), after :meth:`_checked_trainer`."""
         if self.advantage_normalisation not in (None, *ADVANTAGE_NORMALISATIONS):
             raise ConfigError("advantage_normalisation", f"must be one of {', '.join(ADVANTAGE_NORMALISATIONS)}, "
                                                          f"got {self.advantage_normalisation!r}")
-        if self.advantage_normalisation == ADVANTAGE_NORMALISATIONS[0]:
-            object.__setattr__(self, "advantage_normalisation", None)
-        if self.advantage_normalisation is not None and trainer != "sb3":
+        value = None if self.advantage_normalisation == ADVANTAGE_NORMALISATIONS[0] else self.advantage_normalisation
+        if value is not None and self.trainer != "sb3":
             raise TaskexpError("--advantage-normalisation rewarded-updates runs only with the sb3 trainer")
-        if self.hyperparameters is None:
-            object.__setattr__(self, "hyperparameters", method.hyperparameters(spec.hyperparameters))
-        elif not isinstance(self.hyperparameters, PPOHyperparameters):
-            raise TaskexpError("hyperparameters must be a PPOHyperparameters")
+        return value
 
     @property
     def gamma(self) -> float:

@@ -42,6 +42,12 @@ def build_model(config: RunConfig, train_env):
     return model
 
 
+def normalises_advantages(config: RunConfig, returns: np.ndarray) -> bool:
+    """Whether the update after a rollout with training-episode ``returns`` normalises its advantages:
+    always (SB3's default), or with ``rewarded-updates`` only where an episode was rewarded."""
+    return config.advantage_normalisation != "rewarded-updates" or bool(np.max(returns) > 0)
+
+
 def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
     """Train one agent with Stable-Baselines3 and evaluate it.
 
@@ -99,8 +105,7 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
                 raise TaskexpError("training-episode curve needs rollouts of exactly one episode per copy")
             train_curve.append({"step": self.start, "mean_return": float(self.returns.mean()),
                                 "performance": float(self.discounted.mean())})
-            if config.advantage_normalisation == "rewarded-updates":  # read by the update that follows
-                self.model.normalize_advantage = bool(self.returns.max() > 0)
+            self.model.normalize_advantage = normalises_advantages(config, self.returns)  # for the next update
             updates = self.num_timesteps // (config.horizon * hp.episodes_per_update)
             if updates % config.curve_every == 0:
                 curve_point(self.num_timesteps)
