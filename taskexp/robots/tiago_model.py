@@ -315,19 +315,21 @@ def _header(model: TiagoModel, torso_lift_height: float) -> list[str]:
 TorsoShapes = tuple[list[Primitive], list[Primitive], list[Primitive]]
 
 
+def _base_and_column(torso: dict) -> tuple[Primitive, np.ndarray, dict]:
+    """The mobile-base cylinder (base_link frame: from just above the floor up), and the torso column's
+    centre in ``torso_fixed_link`` (given in base_link coordinates) with its facts."""
+    cylinder = torso["base_cylinder_m"]
+    base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2
+                                        - torso["base_link_height_above_floor_m"]),
+                           (0.0, 0.0, 0.0), (cylinder["radius"], cylinder["height"]))
+    column = torso["torso_column_box_m"]
+    return base_shape, np.subtract(column["center_in_base_link"], torso["torso_fixed_joint"]["xyz"]), column
+
+
 def _torso_v0(facts: dict, lift_z: float, model: TiagoModel) -> TorsoShapes:
     """Base, column and upper-torso primitives of robot v0 (single-arm TIAGo)."""
-    torso = facts["torso"]
-    base_height = torso["base_link_height_above_floor_m"]
-    fixed_joint = torso["torso_fixed_joint"]
     joints = facts["joints"]
-    # Mobile-base envelope: the cylinder from just above the floor up (base_link frame).
-    cylinder = torso["base_cylinder_m"]
-    base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2 - base_height),
-                           (0.0, 0.0, 0.0), (cylinder["radius"], cylinder["height"]))
-    # Torso column: the box given in base_link coordinates, moved into torso_fixed_link.
-    column = torso["torso_column_box_m"]
-    column_centre = np.subtract(column["center_in_base_link"], fixed_joint["xyz"])
+    base_shape, column_centre, column = _base_and_column(facts["torso"])
     column_shape = Primitive("box", tuple(column_centre), (0.0, 0.0, 0.0), tuple(column["size"]))
     # Upper torso on torso_lift_link: from the column top up to UPPER_TORSO_TOP, behind the shoulder.
     column_top = column_centre[2] + column["size"][2] / 2 - lift_z  # in torso_lift_link
@@ -357,13 +359,7 @@ def _torso_v1(facts: dict, lift_z: float, model: TiagoModel) -> TorsoShapes:
     the two base-plate boxes; on ``torso_lift_link`` the fitted core, top plate, neck and right shoulder housing."""
     del lift_z  # the dual torso's primitives are given in the lift link's own frame
     torso = facts["torso"]
-    base_height = torso["base_link_height_above_floor_m"]
-    fixed_joint = torso["torso_fixed_joint"]
-    cylinder = torso["base_cylinder_m"]
-    base_shape = Primitive("cylinder", (0.0, 0.0, BASE_GROUND_CLEARANCE + cylinder["height"] / 2 - base_height),
-                           (0.0, 0.0, 0.0), (cylinder["radius"], cylinder["height"]))
-    column = torso["torso_column_box_m"]
-    column_centre = np.subtract(column["center_in_base_link"], fixed_joint["xyz"])
+    base_shape, column_centre, column = _base_and_column(torso)
     fixed_shapes = [Primitive("box", _point(column_centre), (0.0, 0.0, 0.0), tuple(column["size"]))]
     fixed_shapes += [Primitive("box", tuple(plate["center_in_torso_fixed_link"]), (0.0, 0.0, 0.0), tuple(plate["size"]))
                      for plate in torso["torso_base_plate_boxes_m"]]
