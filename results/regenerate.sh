@@ -2,57 +2,125 @@
 # Rewrite the learning reports and chapter-5 figures under results/ from the databases in
 # results/reproduction/ (read-only: nothing is written to a database). Run from the repository
 # root after `make demo`:  results/regenerate.sh
-set -euo pipefail
+#
+# Fails loudly: any failing command stops the script with its status, and every report or figure is
+# written to a temporary file first and moved into place only when the command that makes it
+# succeeded, so a failure leaves the previous file as it was (never a half-written one).
+set -Eeuo pipefail
 T=${TASKEXP:-.venv/bin/taskexp}
 R=results/reproduction
+
+if [[ ! -x "$T" ]]; then
+  echo "error: $T not found or not executable; run \`make demo\` first (or set TASKEXP=path/to/taskexp)" >&2
+  exit 1
+fi
+for db in planar.sqlite planar_full.sqlite planar_equivalence.sqlite entropy.sqlite tiago_reach.sqlite tiago_shelf.sqlite; do
+  if [[ ! -f "$R/$db" ]]; then
+    echo "error: database $R/$db not found (run from the repository root)" >&2
+    exit 1
+  fi
+done
+
+TMP=$(mktemp -d results/.regenerate.XXXXXX)
+trap 'rm -rf "$TMP"' EXIT
+trap 'echo "error: results/regenerate.sh failed at line $LINENO (status $?): $BASH_COMMAND" >&2' ERR
+
+write() {  # write FILE FUNCTION [args...]: FUNCTION's standard output into FILE, only if it succeeds
+  local file=$1; shift
+  local tmp="$TMP/$(basename "$file")"
+  "$@" > "$tmp"
+  mv "$tmp" "$file"
+}
+
+figure() {  # figure FILE taskexp-arguments...: draw into a temporary file, then move it into place
+  local file=$1; shift
+  local tmp="$TMP/$(basename "$file")"
+  "$T" "$@" --out "$tmp" >&2
+  mv "$tmp" "$file"
+}
+
+report() {  # report [taskexp report options...]: one table, its notes on standard error kept with it
+  local err="$TMP/stderr"
+  "$T" report "$@" 2> "$err" || { cat "$err" >&2; return 1; }
+  cat "$err"
+}
 
 tables() {  # tables ENV TITLE INTRO DB [report options...]: the three learning tables as one markdown file
   local env=$1 title=$2 intro=$3 db=$4; shift 4
   printf '# %s\n\n%s\n\n' "$title" "$intro"
   for table in success performance action-norm; do
-    "$T" report --table "$table" --env "$env" --compare thesis --format markdown --db "$db" "$@" 2>&1
+    report --table "$table" --env "$env" --compare thesis --format markdown --db "$db" "$@"
     echo
   done
 }
 
+VERDICTS='Verdicts: ✓ agrees only where an equivalence test (TOST, α = 0.05) puts the difference inside the margin (success ± 10 percentage points, performance ± 10 % of the task'"'"'s best thesis performance, action norm ± 10 % of the thesis value), ✗ differs where the difference test rejects (Welch'"'"'s t-test with the thesis'"'"' standard deviation reconstructed from its 95 % half-width and n = 25; Boschloo'"'"'s exact test for success), ? undecided otherwise (hover a verdict cell for the difference, both p-values and the smallest difference detectable with 80 % power; all numbers in `--format csv` and `--format json`). Margins and their reasons: `taskexp/reporting/verdicts.py`.'
+
 # Chapter 5: the shelf (docs/reproduction_shelf.md)
-{
+shelf() {
   printf '# TIAGo shelf (thesis ch. 5): final metrics of PPO, RRL and TSB, 1 M steps per run (thesis: 3 M)\n\n'
   printf 'Database `%s/tiago_shelf.sqlite`; runs and discussion: `docs/reproduction_shelf.md`. The thesis reports no table for the shelf, so there is nothing to compare cell by cell; its claims are in `claims_shelf.md`.\n\n' "$R"
   for mode in stochastic deterministic; do
     for table in performance success action-norm; do
-      "$T" report --table "$table" --env tiago-shelf --eval "$mode" --format markdown --db "$R/tiago_shelf.sqlite" 2>&1
+      report --table "$table" --env tiago-shelf --eval "$mode" --format markdown --db "$R/tiago_shelf.sqlite"
       echo
     done
   done
-} > results/reproduction_shelf.md
-"$T" report --table claims --env tiago-shelf --format markdown --db "$R/tiago_shelf.sqlite" > results/claims_shelf.md
-"$T" plot curves --env tiago-shelf --method ppo,rrl,tsb --db "$R/tiago_shelf.sqlite" --out results/fig5_4_shelf_curves.png
-"$T" plot curves --env tiago-shelf --method tsb --bias-init well-informed,shifted,wide --zoom 300000 \
-    --db "$R/tiago_shelf.sqlite" --out results/fig5_8_bias_inits.png
-"$T" plot bias --env tiago-shelf --seed 0 --db "$R/tiago_shelf.sqlite" --out results/fig5_5_6_bias_seed0.png
-"$T" show --env tiago-shelf --bias-init well-informed,shifted,wide --out results/fig5_7_bias_init.png
+}
+write results/reproduction_shelf.md shelf
+write results/claims_shelf.md report --table claims --env tiago-shelf --format markdown --db "$R/tiago_shelf.sqlite"
+figure results/fig5_4_shelf_curves.png plot curves --env tiago-shelf --method ppo,rrl,tsb --db "$R/tiago_shelf.sqlite"
+figure results/fig5_8_bias_inits.png plot curves --env tiago-shelf --method tsb --bias-init well-informed,shifted,wide \
+    --zoom 300000 --db "$R/tiago_shelf.sqlite"
+figure results/fig5_5_6_bias_seed0.png plot bias --env tiago-shelf --seed 0 --db "$R/tiago_shelf.sqlite"
+figure results/fig5_7_bias_init.png show --env tiago-shelf --bias-init well-informed,shifted,wide
 
 # TIAGo reaching, Tables A.4-A.6 reduced (docs/reproduction.md)
-tables tiago-reach "TIAGo reaching: reduced reproduction of thesis Tables A.4–A.6, with a verdict per cell" \
-  "Runs: \`taskexp sweep --env tiago-reach --method taas,ppo --nsr 0,50,90,100 --std 1.0,0.3 --seeds 5 --steps 1000000 --trainer batched\`, database \`$R/tiago_reach.sqlite\` (its one older SB3 run is not shown: \`--trainer batched\`). Discussion: \`docs/reproduction.md\`. Verdicts as in \`reproduction_planar.md\`." \
-  "$R/tiago_reach.sqlite" --trainer batched > results/reproduction_tiago_reach.md
-"$T" report --table claims --env tiago-reach --trainer batched --format markdown --db "$R/tiago_reach.sqlite" \
-  > results/claims_tiago_reach.md
+write results/reproduction_tiago_reach.md tables tiago-reach \
+  "TIAGo reaching: reduced reproduction of thesis Tables A.4–A.6, with a verdict per cell" \
+  "Runs: \`taskexp sweep --env tiago-reach --method taas,ppo --nsr 0,50,90,100 --std 1.0,0.3 --seeds 5 --steps 1000000 --trainer batched\`, database \`$R/tiago_reach.sqlite\` (its one older SB3 run is not shown: \`--trainer batched\`). Discussion: \`docs/reproduction.md\`. $VERDICTS" \
+  "$R/tiago_reach.sqlite" --trainer batched
+write results/claims_tiago_reach.md report --table claims --env tiago-reach --trainer batched --format markdown \
+  --db "$R/tiago_reach.sqlite"
+
+# Planar, the reduced reproduction of Tables 4.1-4.3 (first round, SB3, 10 seeds)
+planar_reduced() {
+  local db="$R/planar.sqlite"
+  tables planar-reach "Planar reaching: reduced reproduction of thesis Tables 4.1–4.3, with a verdict per cell" \
+    "Runs: \`taskexp sweep --env planar-reach --nsr 0,50,90,100 --std 1.0,0.3 --seeds 10 --steps 500000\` and \`taskexp sweep --env planar-reach --method ppo --std 1.0,0.3 --seeds 10 --steps 500000\` (the PPO column), database \`$db\` (schema 1, read as is; first run with \`--seeds 5\`, then resumed with \`--seeds 10\`). Discussion: \`docs/reproduction.md\`. Each table is \`taskexp report --table success|performance|action-norm --env planar-reach --compare thesis --format markdown --db $db\`; a verdict compares our 10 seeds with the thesis' 25 trials. $VERDICTS" \
+    "$db"
+  printf 'Interquartile means with stratified-bootstrap 95 %% intervals (`taskexp report --table performance --env planar-reach --stat iqm --format markdown --db %s`; Agarwal et al. 2021). Failed trials pull the mean down; the IQM is robust to them:\n\n' "$db"
+  report --table performance --env planar-reach --stat iqm --format markdown --db "$db"
+  printf '\nProbability that a TAAS run with NSR 50 %% scores a higher performance than a PPO run (`taskexp report --table improvement --env planar-reach --a taas:nsr=50 --b ppo --format markdown --db %s`):\n\n' "$db"
+  report --table improvement --env planar-reach --a taas:nsr=50 --b ppo --format markdown --db "$db"
+  printf "\nDeterministic evaluation (mean action), for comparison (\`--eval deterministic\`, no verdicts: the thesis' numbers are of the stochastic policy):\n\n"
+  for table in success performance action-norm; do
+    report --table "$table" --env planar-reach --eval deterministic --format markdown --db "$db"
+    echo
+  done
+}
+write results/reproduction_planar.md planar_reduced
+claims_planar() {
+  printf "# Planar reaching: the thesis' claims checked against our results\n\n"
+  printf '`taskexp report --table claims --env planar-reach --format markdown --db %s/planar.sqlite --db %s/entropy.sqlite` (learning runs: the reduced reproduction, 10 seeds per cell; entropy: `results/entropy_planar.md`, norm scaling `mean`). How each claim is decided: `docs/reproduction.md`.\n\n' "$R" "$R"
+  report --table claims --env planar-reach --format markdown --db "$R/planar.sqlite" --db "$R/entropy.sqlite"
+}
+write results/claims_planar.md claims_planar
 
 # Planar, the full Tables A.1-A.3
-tables planar-reach "Planar reaching: the full thesis Tables A.1–A.3 (batched trainer, 25 seeds per cell)" \
-  "Runs: \`taskexp sweep --env planar-reach --method taas,ppo --nsr 0,50,90,99.9,100 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched\` (complete: 1,050 runs), database \`$R/planar_full.sqlite\`. Discussion: \`docs/reproduction.md\`." \
-  "$R/planar_full.sqlite" > results/reproduction_planar_full.md
-"$T" report --table claims --env planar-reach --format markdown --db "$R/planar_full.sqlite" --db "$R/entropy.sqlite" \
-  > results/claims_planar_full.md
+write results/reproduction_planar_full.md tables planar-reach \
+  "Planar reaching: the full thesis Tables A.1–A.3 (batched trainer, 25 seeds per cell)" \
+  "Runs: \`taskexp sweep --env planar-reach --method taas,ppo --nsr 0,50,90,99.9,100 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched\` (complete: 1,050 runs), database \`$R/planar_full.sqlite\`. Discussion: \`docs/reproduction.md\`. $VERDICTS" \
+  "$R/planar_full.sqlite"
+write results/claims_planar_full.md report --table claims --env planar-reach --format markdown \
+  --db "$R/planar_full.sqlite" --db "$R/entropy.sqlite"
 
 # The batched trainer against the SB3 reference
-"$T" report --table trainers --env planar-reach --format markdown \
-  --db "$R/planar_equivalence.sqlite" --db "$R/planar_full.sqlite" > results/trainers_planar.md
-"$T" plot trainers --env planar-reach --db "$R/planar_equivalence.sqlite" --db "$R/planar_full.sqlite" \
-  --out results/trainers_planar_curves.png
+write results/trainers_planar.md report --table trainers --env planar-reach --format markdown \
+  --db "$R/planar_equivalence.sqlite" --db "$R/planar_full.sqlite"
+figure results/trainers_planar_curves.png plot trainers --env planar-reach \
+  --db "$R/planar_equivalence.sqlite" --db "$R/planar_full.sqlite"
 # ... and against the SB3 runs of the reduced reproduction (first-round code, evaluation every 5 updates)
-"$T" report --table trainers --env planar-reach --format markdown \
-  --db "$R/planar.sqlite" --db "$R/planar_full.sqlite" > results/trainers_planar_round1.md
+write results/trainers_planar_round1.md report --table trainers --env planar-reach --format markdown \
+  --db "$R/planar.sqlite" --db "$R/planar_full.sqlite"
 echo "results/ regenerated"

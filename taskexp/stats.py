@@ -5,7 +5,8 @@
   standard deviation reconstructed from a published mean, 95 % half-width and n, and
   Boschloo's exact unconditional test for two success counts.
 * Differences of two samples with 95 % intervals: Welch's for means, Newcombe's hybrid score
-  interval for success proportions.
+  interval for success proportions; and equivalence against a margin (two one-sided tests, TOST,
+  on the same two intervals), with the smallest difference the difference test would detect.
 * Robust aggregates of Agarwal et al., "Deep Reinforcement Learning at the Edge of the
   Statistical Precipice" (NeurIPS 2021): the interquartile mean (IQM), the probability of
   improvement and performance profiles, each with percentile intervals from the stratified
@@ -170,9 +171,18 @@ def welch_difference_ci95(a: np.ndarray, b: np.ndarray) -> Difference:
 def wilson_ci95(successes: int, n: int) -> tuple[float, float]:
     """Wilson's score interval (95 %, no continuity correction) of a binomial proportion:
     ``(p̂ + z²/2n ± z √(p̂(1 − p̂)/n + z²/4n²)) / (1 + z²/n)``."""
+    return wilson_ci(successes, n, 0.95)
+
+
+def wilson_ci(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson's score interval of a binomial proportion at ``confidence`` (two-sided; see
+    :func:`wilson_ci95`)."""
     from scipy.special import ndtri
 
-    z = float(ndtri(0.975))
+    return _wilson(successes, n, float(ndtri(0.5 + confidence / 2)))
+
+
+def _wilson(successes: int, n: int, z: float) -> tuple[float, float]:
     p = successes / n
     centre, spread = p + z**2 / (2 * n), z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2))
     return float((centre - spread) / (1 + z**2 / n)), float((centre + spread) / (1 + z**2 / n))
@@ -184,11 +194,106 @@ def newcombe_difference_ci95(successes_a: int, n_a: int, successes_b: int, n_b: 
     ``[d − √((p̂_b − l_b)² + (u_a − p̂_a)²),  d + √((u_b − p̂_b)² + (p̂_a − l_a)²)]``. Unlike the Wald
     interval it stays inside [−1, 1] and keeps its width at rates of 0 or 100 %, which five seeds
     often give."""
+    return newcombe_difference_ci(successes_a, n_a, successes_b, n_b, 0.95)
+
+
+def newcombe_difference_ci(successes_a: int, n_a: int, successes_b: int, n_b: int,
+                           confidence: float = 0.95) -> Difference:
+    """:func:`newcombe_difference_ci95` at ``confidence`` (two-sided)."""
+    from scipy.special import ndtri
+
+    z = float(ndtri(0.5 + confidence / 2))
+    return Difference(*_newcombe(successes_a, n_a, successes_b, n_b, z))
+
+
+def _newcombe(successes_a: int, n_a: int, successes_b: int, n_b: int, z: float) -> tuple[float, float, float]:
+    """``(d, low, high)`` of Newcombe's interval built from Wilson intervals with quantile ``z``."""
     p_a, p_b = successes_a / n_a, successes_b / n_b
-    (l_a, u_a), (l_b, u_b) = wilson_ci95(successes_a, n_a), wilson_ci95(successes_b, n_b)
+    (l_a, u_a), (l_b, u_b) = _wilson(successes_a, n_a, z), _wilson(successes_b, n_b, z)
     difference = p_b - p_a
-    return Difference(float(difference), float(difference - np.hypot(p_b - l_b, u_a - p_a)),
-                      float(difference + np.hypot(u_b - p_b, p_a - l_a)))
+    return (float(difference), float(difference - np.hypot(p_b - l_b, u_a - p_a)),
+            float(difference + np.hypot(u_b - p_b, p_a - l_a)))
+
+
+# --- equivalence: two one-sided tests (TOST) against a margin ------------------------------------
+
+
+@dataclass(frozen=True)
+class Equivalence:
+    """Two one-sided tests of ``|μ_b − μ_a| < margin`` (Schuirmann 1987).
+
+    :param difference: the estimate ``b − a`` with its ``1 − 2α`` (90 %) interval: equivalence at
+        level α holds exactly when that interval lies inside ``(−margin, margin)``.
+    :param p_value: the TOST p-value, the larger of the two one-sided p-values.
+    :param detectable: the smallest difference the two-sided difference test at α detects with
+        80 % power, ``(q_{1−α/2} + q_{0.8}) · SE`` (its standard error read from the 95 % interval).
+    """
+
+    name: str
+    margin: float
+    difference: Difference
+    p_value: float
+    detectable: float
+
+    @property
+    def holds(self) -> bool:
+        return self.p_value < ALPHA
+
+
+POWER = 0.8
+"""Power at which :attr:`Equivalence.detectable` is the smallest detectable difference."""
+
+
+def welch_equivalence(mean_a: float, sd_a: float, n_a: int, mean_b: float, sd_b: float, n_b: int,
+                      margin: float) -> Equivalence:
+    """TOST of ``|μ_b − μ_a| < margin`` with Welch's t (summary statistics, as :func:`welch_from_stats`):
+    ``p = max(P(T ≥ (d + δ)/SE), P(T ≤ (d − δ)/SE))`` with Welch–Satterthwaite degrees of freedom."""
+    from scipy.special import stdtrit
+
+    difference = mean_b - mean_a
+    lower = welch_from_stats(mean_b + margin, sd_b, n_b, mean_a, sd_a, n_a, "greater").p_value  # H1: d > −δ
+    upper = welch_from_stats(mean_b - margin, sd_b, n_b, mean_a, sd_a, n_a, "less").p_value  # H1: d < δ
+    if sd_a == 0 and sd_b == 0:
+        interval, detectable = Difference(difference, difference, difference), 0.0
+    else:
+        error, df = _welch_error_and_df(sd_a**2 / n_a, n_a, sd_b**2 / n_b, n_b)
+        half = float(stdtrit(df, 1 - ALPHA)) * error
+        interval = Difference(float(difference), float(difference - half), float(difference + half))
+        detectable = float((stdtrit(df, 1 - ALPHA / 2) + stdtrit(df, POWER)) * error)
+    return Equivalence("welch_tost", float(margin), interval, float(max(lower, upper)), detectable)
+
+
+def newcombe_equivalence(successes_a: int, n_a: int, successes_b: int, n_b: int, margin: float) -> Equivalence:
+    """TOST of ``|p_b − p_a| < margin`` for two proportions by inverting Newcombe's hybrid score interval:
+    each one-sided p-value is the α at which the one-sided ``1 − α`` Newcombe bound meets ``∓margin``
+    (found by bisection in the normal quantile; the bound is monotone in it), so that equivalence at
+    α = 0.05 is exactly "the 90 % Newcombe interval lies inside ``(−margin, margin)``"."""
+    from scipy.special import ndtr, ndtri
+
+    counts = (int(successes_a), int(n_a), int(successes_b), int(n_b))
+
+    def bound(z: float, side: int) -> float:  # one-sided bound at quantile z (z < 0: beyond the estimate)
+        _, low, high = _newcombe(*counts, abs(z))
+        return (low if (z >= 0) == (side < 0) else high)
+
+    def p_one_sided(side: int) -> float:  # side −1: H1 d > −δ (lower bound above −δ); +1: d < δ
+        target = side * margin
+        inside = (lambda z: bound(z, side) > target) if side < 0 else (lambda z: bound(z, side) < target)
+        lo, hi = -12.0, 12.0
+        if not inside(lo):
+            return 1.0
+        if inside(hi):
+            return float(ndtr(-hi))
+        for _ in range(60):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if inside(mid) else (lo, mid)
+        return float(ndtr(-lo))
+
+    interval = newcombe_difference_ci(*counts, 1 - 2 * ALPHA)
+    wide = newcombe_difference_ci(*counts, 1 - ALPHA)
+    z = float(ndtri(1 - ALPHA / 2))
+    detectable = float((z + ndtri(POWER)) * (wide.high - wide.low) / (2 * z))
+    return Equivalence("newcombe_tost", float(margin), interval, max(p_one_sided(-1), p_one_sided(1)), detectable)
 
 
 # --- robust aggregates (Agarwal et al. 2021) ---------------------------------------------------

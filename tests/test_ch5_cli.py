@@ -370,7 +370,10 @@ def test_shelf_tables_have_one_row_per_method_with_intervals_and_seeds(cli, shel
     assert table["TSB (wide)"] == f"{np.mean(finals):.1f} (± {t_band(finals):.1f}) [3]"
     code, out, _ = cli("report", "--table", "action-norm", "--env", "tiago-shelf", "--format", "csv",
                        "--db", shelf_db)
-    assert code == 0 and f"{0.6:.2f} (± {t_band([0.5, 0.6, 0.7]):.2f}) [3]" in out
+    header, first = out.splitlines()[:2]  # CSV: numbers in their own columns
+    row = dict(zip(header.split(","), first.split(","), strict=True))
+    assert code == 0 and float(row["value"]) == pytest.approx(0.6) and row["n"] == "3"
+    assert float(row["ci95"]) == pytest.approx(t_band([0.5, 0.6, 0.7]))
 
 
 def test_shelf_claims_read_the_stored_train_curves_bias_rows_and_bias_init(cli, shelf_db):
@@ -426,7 +429,8 @@ def test_real_tsb_run_through_train_plot_and_report(cli, tmp_db, figures):
     np.testing.assert_allclose(positions.axes[0].collections[0].get_offsets()[0], row["goal"][-1][0])
     code, out, err = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "csv",
                          "--db", tmp_db)
-    assert code == 0 and out.splitlines()[0] == "Std / NSR,TSB (wide)", (out, err)
+    assert code == 0 and out.splitlines()[0].startswith("table,env,method,std,nsr,value,ci95,n"), (out, err)
+    assert [line.split(",")[2] for line in out.splitlines()[1:]] == ["tsb:bias_init=wide"]
 
 
 def test_reaching_tables_put_rrl_and_tsb_beside_the_taas_grid(cli, tmp_db):
@@ -438,9 +442,11 @@ def test_reaching_tables_put_rrl_and_tsb_beside_the_taas_grid(cli, tmp_db):
                 db.finish_job(db.start_job(config, seed=seed), [("eval", {
                     "mode": "stochastic", "episodes": 10, "mean_return": 120.0, "performance": 10 * std + seed,
                     "success": True, "rms_action_norm": 1.0})])
-    code, out, err = cli("report", "--table", "performance", "--env", "tiago-reach", "--format", "csv", "--db", tmp_db)
+    code, out, err = cli("report", "--table", "performance", "--env", "tiago-reach", "--format", "markdown",
+                         "--db", tmp_db)
     assert code == 0, err
-    header, std1, std03 = out.splitlines()
-    assert header == "Std / NSR,0 %,50 %,RRL,TSB (well-informed)"
-    assert std1.split(",")[0] == "1" and std03.split(",")[0] == "0.3"
-    assert std1.split(",")[-1] == f"10.5 (± {t_band([10, 11]):.1f}) [2]"
+    header, _, std1, std03 = [[c.strip() for c in line.strip("|").split("|")] for line in out.splitlines()
+                              if line.startswith("|")]
+    assert header == ["Std / NSR", "0 %", "50 %", "RRL", "TSB (well-informed)"]
+    assert std1[0] == "1" and std03[0] == "0.3"
+    assert std1[-1] == f"10.5 (± {t_band([10, 11]):.1f}) [2]"

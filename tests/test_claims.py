@@ -12,7 +12,7 @@ import pytest
 
 from claims_helpers import add_entropy, add_runs, spread, successes
 from taskexp.reporting import claims
-from taskexp.reporting.claims import CONFIRMED, NOT_ENOUGH, REFUTED, ClaimData
+from taskexp.reporting.claims import CONFIRMED, NOT_ENOUGH, REFUTED, UNDECIDED, ClaimData
 from taskexp.storage import Database
 
 N = 5  # seeds per cell: the fewest a verdict takes
@@ -131,11 +131,11 @@ def test_grid_claims(make_db, check, env, metric, confirming, refuting):
     assert result == NOT_ENOUGH and "no TAAS runs" in detail
 
 
-def test_within_noise_is_not_enough_data(make_db):
+def test_within_noise_is_undecided(make_db):
     db = make_db()
     nsr_grid(db, "planar-reach", "performance", {50.0: 85.0, 90.0: 84.5, 100.0: 85.0}, sd=5.0)
     result, detail = verdict(claims.nsr90_performs_below, db, "planar-reach")
-    assert result == NOT_ENOUGH and "within noise" in detail
+    assert result == UNDECIDED and "within noise" in detail  # every cell has its seeds: undecided, not "no data"
 
 
 @pytest.mark.parametrize("env", ["planar-reach", "tiago-reach"])
@@ -163,7 +163,7 @@ def test_no_full_success_on_tiago(make_db):
     assert verdict(claims.no_full_success, good, "tiago-reach")[0] == CONFIRMED
     assert verdict(claims.no_full_success, bad, "tiago-reach")[0] == REFUTED
     result, detail = verdict(claims.no_full_success, within_noise, "tiago-reach")
-    assert result == NOT_ENOUGH and "no failed seed, within noise" in detail
+    assert result == UNDECIDED and "no failed seed, within noise" in detail
     assert verdict(claims.no_full_success, few, "tiago-reach")[0] == NOT_ENOUGH
 
 
@@ -287,7 +287,7 @@ def test_claims_report_json_and_errors(cli, make_db, tmp_path):
     assert len(records) == len([c for c in claims.CLAIMS if c.env == "planar-reach"])
     for record in records:
         assert set(record) == {"claim", "source", "statistic", "verdict", "detail"}
-        assert record["verdict"] in (CONFIRMED, REFUTED, NOT_ENOUGH)
+        assert record["verdict"] in (CONFIRMED, REFUTED, UNDECIDED, NOT_ENOUGH)
     by_claim = {r["claim"]: r["verdict"] for r in records}
     assert by_claim["90 % NSR performs below 50 % and 100 % NSR at every Std"] == CONFIRMED
     assert "claims:" in err  # the counts go to standard error with JSON

@@ -98,3 +98,29 @@ def test_every_field_added_after_the_freeze_defaults_to_none():
     later = [f for f in fields(RunConfig) if f.name not in KEYED_FIELDS]
     assert later and all(f.default is None for f in later), [f.name for f in later]
     assert all(f.default is None for f in fields(PPOHyperparameters) if f.name not in PPOHyperparameters.KEYED)
+
+
+def test_beta_and_sde_sample_freq_are_stored_only_for_their_methods():
+    """``beta`` (colored) and ``sde_sample_freq`` (gsde), added after the freeze, leave every other run's
+    configuration as it was; a colored run stores its β (1.0 by default), one key per β."""
+    pinned = PINNED[1]
+    env, method, std, seed, steps, options = pinned[0]
+    plain = RunConfig(env, method, std, seed, steps, **options).to_config()
+    assert "beta" not in plain and "sde_sample_freq" not in plain and config_key(plain) == pinned[2]
+    colored = [RunConfig(env, "colored", std, seed, steps, beta=beta).to_config() for beta in (None, 1, 0, 2)]
+    assert colored[0] == colored[1] and colored[0]["beta"] == 1.0
+    assert len({config_key(c) for c in colored[1:]}) == 3
+    gsde = RunConfig(env, "gsde", std, seed, steps).to_config()
+    assert gsde["sde_sample_freq"] == -1 and "beta" not in gsde
+
+
+def test_physics_is_keyed_only_where_it_is_not_the_default():
+    """``physics`` (issue 17) came after the key freeze: PyBullet (``None``, also when named) is stored as
+    nothing, so every stored TIAGo run keeps its key; a MuJoCo run gets a key of its own."""
+    args = ("tiago-reach", "taas", 1.0, 3, 1_000_000)
+    key = "f6e4de705ce2e53a53ea782eeb5c322fa4952c34989164bc53e5e22e5c9d5547"  # PINNED's tiago_reach run
+    assert config_key(RunConfig(*args, nsr=90.0).to_config()) == key
+    assert config_key(RunConfig(*args, nsr=90.0, physics="pybullet").to_config()) == key
+    mujoco = RunConfig(*args, nsr=90.0, physics="mujoco")
+    assert mujoco.to_config()["physics"] == "mujoco" and config_key(mujoco.to_config()) != key
+    assert RunConfig.from_config(mujoco.to_config()) == mujoco

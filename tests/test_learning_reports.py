@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -52,6 +54,8 @@ def t_interval(values):
 
 
 def cells(text: str) -> list[list[str]]:
+    """Markdown table cells, without the hover titles (``<span title="...">...</span>``) of verdict cells."""
+    text = re.sub(r'<span title="[^"]*">(.*?)</span>', r"\1", text)
     return [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("|")]
 
 
@@ -79,7 +83,9 @@ def test_performance_and_action_norm_cells_are_mean_and_t_interval(cli, learning
 def test_deterministic_evaluation_is_selectable(cli, learning_db):
     _, out, _ = cli("report", "--table", "action-norm", "--env", "planar-reach", "--format", "csv", "--eval",
                     "deterministic", "--db", learning_db)
-    assert f"{np.mean([0.45, 0.475, 0.425]):.2f}" in out.splitlines()[1]
+    header, *rows = out.splitlines()  # CSV: one row per cell, the mean in its own column
+    values = [float(dict(zip(header.split(","), row.split(","), strict=True))["value"]) for row in rows]
+    assert any(value == pytest.approx(np.mean([0.45, 0.475, 0.425])) for value in values)
 
 
 def test_compare_thesis_puts_the_thesis_value_beside_ours(cli, learning_db):
@@ -89,7 +95,8 @@ def test_compare_thesis_puts_the_thesis_value_beside_ours(cli, learning_db):
     assert header == ["Std / NSR", "0 %", "0 % thesis", "50 %", "50 % thesis"]
     assert std1 == ["1", "67 % [3]", "92 % ·", "100 % [3]", "100 % ·"]  # Table A.2; 3 seeds: not judged
     assert std03 == ["0.3", "0 % [2]", "64 % ·", "–", "80 % ·"]
-    assert "0 of 0 cells agree at α = 0.05 (4 cells with fewer than 5 seeds of ours not judged)" in out
+    assert ("0 of 0 cells agree (equivalent within the margin, TOST at α = 0.05), 0 differ, 0 undecided (4 cells "
+            "with fewer than 5 seeds of ours not judged)") in out
     _, out, _ = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown",
                     "--compare", "thesis", "--db", learning_db)
     assert cells(out)[2][2] == "82.8 (± 10.4) ·"  # Table A.1
@@ -99,7 +106,7 @@ def test_compare_thesis_puts_the_thesis_value_beside_ours(cli, learning_db):
 def test_learning_tables_render_in_every_format(cli, learning_db, fmt):
     code, out, err = cli("report", "--table", "success", "--env", "planar-reach", "--format", fmt, "--db", learning_db)
     assert code == 0, err
-    assert "67" in out
+    assert ("0.666" if fmt == "csv" else "67") in out  # CSV: the rate as a number, not "67 % [3]"
 
 
 def test_report_errors_are_one_line(cli, learning_db, tmp_path):

@@ -3,6 +3,7 @@ PyBullet's :class:`TiagoSim`, contacts against torso and shelf, joint limits, de
 
 from __future__ import annotations
 
+import mujoco  # type: ignore[import-untyped]
 import numpy as np
 import pytest
 
@@ -193,7 +194,7 @@ def test_board_push_penetrates_no_deeper_than_pybullet_and_never_tunnels(shelf_p
 
 
 @pytest.mark.parametrize("which", ["reach", "shelf"])
-def test_joint_limits_hold_at_every_substep_and_are_reached(which, reach_pair, shelf_pair):
+def test_joint_limits_hold_at_every_substep_and_are_reached(which, reach_pair, shelf_pair, monkeypatch):
     """Full-speed commands held for 1 s drive joints onto their limits (and into torso, floor and
     shelf); the angles never leave the range after any physics substep and do end on the limits."""
     robot, mj, _ = {"reach": reach_pair, "shelf": shelf_pair}[which]
@@ -201,25 +202,25 @@ def test_joint_limits_hold_at_every_substep_and_are_reached(which, reach_pair, s
     hold = round(1 / robot.control_dt)
     rng = np.random.default_rng(0)
     on_limit = np.zeros(7, dtype=bool)
-    original = mj._physics_step
+    original = mujoco.mj_step2  # drive() calls it once per world and substep
+    substeps = []
 
-    def checked(targets):
-        original(targets)
-        mj._clamp()
+    def checked(model, data):
+        original(model, data)
+        mj._clamp()  # what drive() does after the substep
         assert np.all(mj.data.qpos >= lower) and np.all(mj.data.qpos <= upper)
+        substeps.append(1)
 
-    mj._physics_step = checked
-    try:
-        mj.restore()
-        mj.set_joint_angles(middle(robot))
-        for t in range(8 * hold):
-            if t % hold == 0:
-                command = np.sign(rng.standard_normal(7)) * robot.action_limits
-            q = drive([mj], command[None])[0]
-            assert np.all(q >= lower) and np.all(q <= upper)
-            on_limit |= (q == lower) | (q == upper)
-    finally:
-        del mj._physics_step
+    monkeypatch.setattr(mujoco, "mj_step2", checked)
+    mj.restore()
+    mj.set_joint_angles(middle(robot))
+    for t in range(8 * hold):
+        if t % hold == 0:
+            command = np.sign(rng.standard_normal(7)) * robot.action_limits
+        q = drive([mj], command[None])[0]
+        assert np.all(q >= lower) and np.all(q <= upper)
+        on_limit |= (q == lower) | (q == upper)
+    assert len(substeps) == 8 * hold * mj.substeps
     assert on_limit.sum() >= 2
 
 

@@ -57,7 +57,9 @@ def test_verdicts_per_cell_and_metric_with_the_right_tests(two_trainer_dbs):
     assert success["difference"]["low"] < 0 < success["difference"]["high"]
     assert records[("taas", 0.3, "trainers:performance")]["difference"] is not None  # 3 runs: an interval, no verdict
     assert records[("taas", 0.3, "trainers:performance")]["verdict"] == "not judged"
-    assert report.notes[0].startswith("5 of 6 comparisons show no difference")  # PPO performance differs
+    # PPO performance differs; success 7/8 vs 8/8 and 6/6 vs 6/6 cannot be shown within ± 10 pp: undecided
+    assert report.notes[0].startswith("3 of 6 comparisons show the trainers equivalent within the margin")
+    assert success["verdict"] == "undecided" and "1 differ, 2 undecided" in report.notes[0]
     assert "(3 not judged" in report.notes[0]  # TAAS Std 0.3: three seeds
     json.dumps(report.records)  # JSON-ready
     row = report.frame[(report.frame["cell"] == "PPO, Std 1") & (report.frame["metric"] == "performance")].iloc[0]

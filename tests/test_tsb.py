@@ -235,7 +235,7 @@ def test_tsb_run_through_the_cli_stores_the_bias_row(cli, tmp_db):
     (job,) = Database(tmp_db).jobs(kind="train")
     assert job.config["bias_init"] == "shifted" and job.config["hyperparameters"]["clip_range"] == 0.1
     results = Database(tmp_db).find_done(job.key).results
-    assert [result.kind for result in results] == ["eval", "eval", "curve", "train_curve", "bias", "summary"]
+    assert [result.kind for result in results] == ["eval", "eval", "curve", "train_curve", "bias", "summary", "policy"]
     bias = next(result.data for result in results if result.kind == "bias")
     assert bias["step"] == [0, 3000] and bias["episodes"] == 10 and len(bias["sigma"]) == 2
     assert all(np.asarray(bias[key]).shape == (2, 10, 2) for key in ("mean", "goal", "sample"))

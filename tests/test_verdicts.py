@@ -4,6 +4,7 @@ configuration per cell), IQM cells, the improvement table and performance profil
 from __future__ import annotations
 
 import json
+import re
 import math
 
 import numpy as np
@@ -16,6 +17,8 @@ from taskexp.stats import iqm_with_ci, probability_of_improvement
 from taskexp.storage import Database
 
 RECORD_KEYS = {"table", "env", "method", "std", "nsr", "ours", "thesis", "statistic", "p_value", "verdict"}
+VERDICT_KEYS = {"margin", "difference", "difference_ci90_low", "difference_ci90_high", "tost_p_value",
+                "detectable_difference"}
 T24 = scipy.stats.t.ppf(0.975, 24)
 
 
@@ -27,15 +30,19 @@ def thesis_like(mean: float, half_width: float, n: int = 25) -> np.ndarray:
 # --- verdicts on known cases ------------------------------------------------------------------------
 
 
-def test_identical_samples_agree():
-    verdict = judge_mean(thesis_like(82.8, 10.4), 82.8, 10.4)  # Table A.1, Std 1.0 / NSR 0 %
+def test_identical_samples_agree_only_where_equivalence_is_shown():
+    verdict = judge_mean(thesis_like(1.06, 0.03), 1.06, 0.03, margin=0.106)  # Table A.3, Std 1.0 / NSR 0 %
     assert verdict.verdict == "agree" and verdict.statistic == "welch_t"
-    assert verdict.p_value == pytest.approx(1.0)
+    assert verdict.p_value == pytest.approx(1.0) and verdict.equivalence.p_value < 0.05
+    # The same means with the spread of Table A.1, Std 1.0 / NSR 0 % (82.8 ± 10.4): 25 runs cannot show
+    # equivalence within ± 9.03 (10 % of 90.3), so the cell is undecided, not "agrees".
+    wide = judge_mean(thesis_like(82.8, 10.4), 82.8, 10.4, margin=9.03)
+    assert wide.verdict == "undecided" and wide.p_value == pytest.approx(1.0) and wide.equivalence.p_value > 0.05
 
 
 def test_far_apart_samples_disagree():
-    verdict = judge_mean(spread(40.0, 10, 5.0), 82.8, 10.4)
-    assert verdict.verdict == "disagree" and verdict.p_value < 1e-6
+    verdict = judge_mean(spread(40.0, 10, 5.0), 82.8, 10.4, margin=9.03)
+    assert verdict.verdict == "differ" and verdict.p_value < 1e-6
     # The p-value is Welch's test with the reconstructed sd (10.4·5 / t₀.₉₇₅,₂₄).
     reference = scipy.stats.ttest_ind_from_stats(40.0, 5.0, 10, 82.8, 10.4 * 5 / T24, 25, equal_var=False)
     assert verdict.p_value == pytest.approx(reference.pvalue, rel=1e-9)
@@ -43,25 +50,25 @@ def test_far_apart_samples_disagree():
 
 def test_small_samples_are_not_judged():
     for values in (spread(82.8, 4, 10.0), np.array([]), np.array([1.0])):
-        verdict = judge_mean(values, 82.8, 10.4)
+        verdict = judge_mean(values, 82.8, 10.4, margin=9.03)
         assert (verdict.verdict, verdict.p_value, verdict.statistic) == ("not judged", None, None)
     assert judge_success(successes(4, 4), 0.92).verdict == "not judged"
 
 
 def test_success_verdicts_are_exact_tests_of_proportions():
-    agree = judge_success(successes(9, 10), 0.92)  # 9/10 vs 23/25
-    assert agree.verdict == "agree" and agree.statistic == "boschloo"
-    assert agree.p_value == pytest.approx(scipy.stats.boschloo_exact([[9, 23], [1, 2]]).pvalue)
+    undecided = judge_success(successes(9, 10), 0.92)  # 9/10 vs 23/25: no difference found, none excluded
+    assert undecided.verdict == "undecided" and undecided.statistic == "boschloo"
+    assert undecided.p_value == pytest.approx(scipy.stats.boschloo_exact([[9, 23], [1, 2]]).pvalue)
     disagree = judge_success(successes(2, 10), 0.92)  # 2/10 vs 23/25
-    assert disagree.verdict == "disagree" and disagree.p_value < 0.001
+    assert disagree.verdict == "differ" and disagree.p_value < 0.001
     assert judge_success(successes(10, 10), 1.0).p_value == 1.0  # 10/10 vs 25/25
 
 
 def test_summary_line():
-    verdicts = [judge_mean(thesis_like(1.0, 0.1), 1.0, 0.1), judge_mean(spread(5.0, 6, 0.1), 1.0, 0.1),
-                judge_mean(spread(1.0, 3, 0.1), 1.0, 0.1)]
-    assert summary_line(verdicts) == ("1 of 2 cells agree at α = 0.05 (1 cell with fewer than 5 seeds of ours "
-                                      "not judged)")
+    verdicts = [judge_mean(thesis_like(1.0, 0.1), 1.0, 0.1, 0.2), judge_mean(spread(5.0, 6, 0.1), 1.0, 0.1, 0.2),
+                judge_mean(spread(1.0, 3, 0.1), 1.0, 0.1, 0.2)]
+    assert summary_line(verdicts) == ("1 of 2 cells agree (equivalent within the margin, TOST at α = 0.05), 1 differ, "
+                                      "0 undecided (1 cell with fewer than 5 seeds of ours not judged)")
     assert summary_line(verdicts[:2], missing_thesis_cells=1).endswith(
         "(0 cells with fewer than 5 seeds of ours not judged); the thesis has 1 more cell of this table that we "
         "have no runs for")
@@ -85,6 +92,8 @@ def grid_db(tmp_path_factory):
 
 
 def cells(text: str) -> list[list[str]]:
+    """Markdown table cells, without the hover titles (``<span title="...">...</span>``) of verdict cells."""
+    text = re.sub(r'<span title="[^"]*">(.*?)</span>', r"\1", text)
     return [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("|")]
 
 
@@ -94,10 +103,12 @@ def test_compare_thesis_marks_every_cell_and_summarises(cli, grid_db):
     assert code == 0, err
     header, _, std1, std03 = cells(out)
     assert header == ["Std / NSR", "0 %", "0 % thesis", "50 %", "50 % thesis", "PPO"]  # registry-agnostic columns
-    assert std1[2] == "82.8 (± 10.4) ✓" and std1[4] == "90.3 (± 1.5) ✗"
+    assert std1[2] == "82.8 (± 10.4) ?" and std1[4] == "90.3 (± 1.5) ✗"  # 6 seeds cannot show ± 9.03
     assert std1[5].startswith("80.0") and std03[5] == "–"
     assert std03[2] == "54.7 (± 17.3) ·"  # three seeds: not judged
-    assert "1 of 2 cells agree at α = 0.05 (2 cells with fewer than 5 seeds of ours not judged)" in out
+    assert ("0 of 2 cells agree (equivalent within the margin, TOST at α = 0.05), 1 differ, 1 undecided (2 cells "
+            "with fewer than 5 seeds of ours not judged)") in out
+    assert 'title="undecided: ours − thesis = ' in out  # the verdict cell's hover text: difference, margin, ...
     assert "the thesis has 31 more cells" in out  # 35 cells in Table A.1, 4 shown
 
 
@@ -106,12 +117,13 @@ def test_json_records_have_the_documented_fields(cli, grid_db):
                          "--format", "json", "--db", grid_db)
     assert code == 0, err
     records = json.loads(out)
-    assert all(set(r) == RECORD_KEYS for r in records)
+    assert all(set(r) == RECORD_KEYS | VERDICT_KEYS for r in records)
     by_cell = {(r["method"], r["std"], r["nsr"]): r for r in records}
     cell = by_cell[("taas", 1.0, 50.0)]
     assert cell["ours"] == {"mean": pytest.approx(2 / 6), "ci95": None, "n": 6}  # success as a fraction
     assert cell["thesis"] == {"mean": 1.0, "ci95": None, "n": 25}
-    assert cell["statistic"] == "boschloo" and cell["verdict"] == "disagree" and cell["p_value"] < 0.05
+    assert cell["statistic"] == "boschloo" and cell["verdict"] == "differ" and cell["p_value"] < 0.05
+    assert cell["margin"] == 0.1 and cell["difference"] == pytest.approx(2 / 6 - 1)
     assert by_cell[("taas", 0.3, 0.0)]["verdict"] == "not judged"
     assert by_cell[("ppo", 1.0, None)]["thesis"] is None  # the thesis tabulates TAAS only
     assert by_cell[("taas", 0.3, 50.0)]["ours"]["n"] == 0  # a thesis cell we have no runs for, inside our grid
@@ -124,14 +136,22 @@ def test_json_records_have_the_documented_fields(cli, grid_db):
     assert perf["thesis"] is None and perf["verdict"] == "not judged"  # no --compare
 
 
-def test_csv_carries_p_values(cli, grid_db):
+def test_csv_carries_numbers_in_their_own_columns(cli, grid_db):
+    import io
+
+    import pandas as pd
+
     code, out, _ = cli("report", "--table", "performance", "--env", "planar-reach", "--compare", "thesis",
                        "--format", "csv", "--db", grid_db)
     assert code == 0
-    header, row = out.splitlines()[:2]
-    assert "0 % p,0 % verdict" in header
-    columns = dict(zip(header.split(","), row.split(","), strict=False))
-    assert float(columns["0 % p"]) == pytest.approx(1.0) and columns["0 % verdict"] == "agree"
+    frame = pd.read_csv(io.StringIO(out))
+    assert list(frame.columns[:8]) == ["table", "env", "method", "std", "nsr", "value", "ci95", "n"]
+    row = frame[(frame["method"] == "taas") & (frame["std"] == 1.0) & (frame["nsr"] == 0.0)].iloc[0]
+    assert row["value"] == pytest.approx(82.8) and row["n"] == 6 and row["thesis_value"] == 82.8
+    assert row["p_value"] == pytest.approx(1.0) and row["verdict"] == "undecided"
+    assert row["margin"] == pytest.approx(9.03) and row["detectable_difference"] > 9.03
+    for column in ("value", "ci95", "n", "p_value", "tost_p_value", "margin"):
+        assert pd.api.types.is_numeric_dtype(frame[column]), column  # numbers, not display strings
 
 
 def test_entropy_report_json(cli, tmp_path):

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
 from taskexp.agents.hyperparameters import PPOHyperparameters
-from taskexp.envs import get_env_spec
+from taskexp.envs import check_physics, env_id, get_env_spec, split_env_id
 from taskexp.errors import ConfigError, TaskexpError
 from taskexp.methods import get_method
 from taskexp.methods.base import OPTION_FIELDS
@@ -83,8 +83,14 @@ class RunConfig:
         the thesis' controller (G = 1, no gain). A labelled deviation for the shelf ablations.
     :param bias_sigma: ``tsb``: the reading of "2σ covers all goals" (``None``: covering, the default;
         ``half-extent``: spec A5's, :mod:`taskexp.methods.bias_init`).
+    :param beta: ``colored``: exponent β of the noise's power spectrum 1/f^β (0 white, 1 pink, the default, 2 red).
+    :param sde_sample_freq: ``gsde``: steps between resamplings of the exploration matrix (SB3's; -1, the
+        default: once per episode).
     :param advantage_normalisation: :data:`ADVANTAGE_NORMALISATIONS` (``None``: SB3's per-minibatch
         normalisation; ``rewarded-updates``: only in updates with a rewarded episode; SB3 trainer only).
+    :param physics: the physics engine of the environment (:attr:`EnvSpec.physics`): ``None`` is
+        PyBullet (the default, every run stored before issue 17; ``"pybullet"`` is stored as ``None``),
+        ``"mujoco"`` the MuJoCo backend of the TIAGo tasks (docs/tiago.md).
     :param trainer: ``sb3`` (Stable-Baselines3, the reference) or ``batched`` (all seeds of a
         group in one network); default :func:`default_trainer`.
     :param eval_episodes: *ours*: episodes of each final evaluation (10).
@@ -92,6 +98,13 @@ class RunConfig:
         the free per-update training-episode curve is recorded as well).
     :param curve_episodes: *ours*: episodes per periodic evaluation (stochastic policy, 10).
     :param hyperparameters: PPO settings; default: the environment's, as adjusted by the method.
+    :param robot: the arm of an environment that takes one (:attr:`EnvSpec.robots`: ``reach``; docs/arms.md):
+        ``panda``, ``kuka-iiwa``, ``tiago`` (``tiago-dual-right`` is stored as ``tiago``) or a URDF path (stored
+        absolute); required there, an error elsewhere.
+    :param ee_link: the end-effector link (``None``: the arm's default; ``--ee-link``).
+    :param robot_sha256: SHA-256 of the URDF file of a ``robot`` path, computed here (never give it for a new
+        run): stored with the run, so a changed file gives another job key, and a stored run whose file has
+        changed since is refused when rebuilt (:meth:`from_config`). ``None`` for named robots.
 
     Options a method does not use are ``None``; giving one is an error.
     """
@@ -106,14 +119,21 @@ class RunConfig:
     bias_init: str | None = None
     controller_gain: float | None = None
     bias_sigma: str | None = None
+    beta: float | None = None
+    sde_sample_freq: int | None = None
     advantage_normalisation: str | None = None
+    physics: str | None = None
     trainer: str | None = None
     eval_episodes: int = 10
     curve_every: int = 20
     curve_episodes: int = 10
     hyperparameters: PPOHyperparameters = field(default=None)  # type: ignore[assignment]
+    robot: str | None = None
+    ee_link: str | None = None
+    robot_sha256: str | None = None
 
     def __post_init__(self) -> None:
+        self._check_robot()
         spec = get_env_spec(self.env)
         method = get_method(self.method)
         method.check_env(spec)
@@ -135,7 +155,33 @@ class RunConfig:
         elif not isinstance(self.hyperparameters, PPOHyperparameters):
             raise TaskexpError("hyperparameters must be a PPOHyperparameters")
 
+    def _check_robot(self) -> None:
+        """Canonical ``robot`` (checked by :func:`~taskexp.envs.env_id`) and, for a URDF path, its file's hash."""
+        if any(value is not None and not isinstance(value, str) for value in (self.robot, self.ee_link)):
+            raise TaskexpError("robot and ee_link must be strings")
+        env, robot, ee_link = split_env_id(env_id(self.env, self.robot, self.ee_link))  # (env may be reach[panda])
+        object.__setattr__(self, "env", env)
+        object.__setattr__(self, "robot", robot)
+        object.__setattr__(self, "ee_link", ee_link)
+        sha = None
+        if robot is not None and robot.endswith(".urdf"):
+            from taskexp.robots.profile import file_sha256
+
+            sha = file_sha256(robot)
+            if self.robot_sha256 is not None and self.robot_sha256 != sha:
+                raise TaskexpError(f"{robot}: the URDF has changed since this run was stored (SHA-256 "
+                                   f"{self.robot_sha256[:12]}…, now {sha[:12]}…)")
+        elif self.robot_sha256 is not None:
+            raise TaskexpError("robot_sha256 applies only to a robot given as a URDF path")
+        object.__setattr__(self, "robot_sha256", sha)
+
+    @property
+    def env_id(self) -> str:
+        """The environment as the trainers build it: :attr:`env`, or ``reach[panda]`` with a robot (:func:`env_id`)."""
+        return env_id(self.env, self.robot, self.ee_link)
+
     def _checked_trainer(self, method) -> str:
+        object.__setattr__(self, "physics", check_physics(self.env_id, self.physics))
         trainer = default_trainer(self.env, self.method) if self.trainer is None else self.trainer
         if trainer not in TRAINERS:
             raise ConfigError("trainer", f"must be one of {', '.join(TRAINERS)}, got {trainer!r}")

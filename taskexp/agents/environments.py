@@ -19,11 +19,12 @@ from collections.abc import Sequence
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from taskexp.envs import TIAGO_VEC_ENV, get_env_spec
+from taskexp.envs import TIAGO_VEC_ENV, check_physics, get_env_spec
 from taskexp.errors import TaskexpError
 
 
-def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
+def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None,
+                 physics: str | None = None) -> VecEnv:
     """``num_envs`` lock-step copies of ``env`` for the trial ``seed``.
 
     The environment's native vector environment (:attr:`EnvSpec.vec_env`) where it has one,
@@ -32,13 +33,25 @@ def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = 
     :param seed: the trial seed (goal and start of the reaching tasks).
     :param episode_seed: first per-copy seed of tasks with a new goal every episode
         (shelf); defaults to ``seed``.
+    :param physics: the run's physics engine (:attr:`RunConfig.physics`: ``None`` the environment's
+        default), passed to the environment's constructor (:func:`env_kwargs`).
     """
     spec = get_env_spec(env)
+    physics = check_physics(env, physics)
     if spec.vec_env is not None:
         module, _, function = spec.vec_env.partition(":")
-        return getattr(importlib.import_module(module), function)(env, num_envs, seed, episode_seed)
-    return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed)
+        factory = getattr(importlib.import_module(module), function)
+        extra = {"physics": physics} if physics is not None else {}  # only the TIAGo factories take it
+        return factory(env, num_envs, seed, episode_seed, **extra)
+    return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed, env_kwargs(env, physics))
                         for copy_seed in copy_seeds(env, num_envs, seed, episode_seed)])
+
+
+def env_kwargs(env: str, physics: str | None = None) -> dict:
+    """Constructor keywords of ``env`` (:attr:`EnvSpec.kwargs`) for a run on ``physics`` (``None``: the
+    default engine, no keyword; else checked by :func:`~taskexp.envs.check_physics`)."""
+    physics = check_physics(env, physics)
+    return {**get_env_spec(env).kwargs, **({"physics": physics} if physics is not None else {})}
 
 
 def copy_seeds(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> list[int]:
@@ -52,7 +65,7 @@ def copy_seeds(env: str, num_envs: int, seed: int, episode_seed: int | None = No
 
 
 def make_group_vec_env(env: str, seeds: Sequence[int], num_envs: int,
-                       episode_seeds: Sequence[int | None] | None = None) -> VecEnv:
+                       episode_seeds: Sequence[int | None] | None = None, physics: str | None = None) -> VecEnv:
     """The copies of several runs side by side in one vector environment (the batched trainer's).
 
     Copies ``s·num_envs … (s+1)·num_envs − 1`` are exactly those of
@@ -63,6 +76,7 @@ def make_group_vec_env(env: str, seeds: Sequence[int], num_envs: int,
     :mod:`taskexp.trainers.batched`.
 
     :param episode_seeds: per run, as ``make_vec_env``'s ``episode_seed`` (default ``None`` for all).
+    :param physics: as ``make_vec_env``'s.
     """
     episode_seeds = [None] * len(seeds) if episode_seeds is None else list(episode_seeds)
     if len(episode_seeds) != len(seeds):
@@ -72,10 +86,11 @@ def make_group_vec_env(env: str, seeds: Sequence[int], num_envs: int,
                 for copy_seed in copy_seeds(env, num_envs, seed, episode_seed)]
     spec = get_env_spec(env)
     if spec.vec_env is None:
-        return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed) for copy_seed in per_copy])
+        kwargs = env_kwargs(env, physics)
+        return DummyVecEnv([_seeded_factory(spec.gym_id, copy_seed, kwargs) for copy_seed in per_copy])
     if spec.vec_env != TIAGO_VEC_ENV:
         raise TaskexpError(f"{env} has no vector environment of independently seeded copies")
-    return tiago_copies(env, per_copy)
+    return tiago_copies(env, per_copy, physics)
 
 
 def planar_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
@@ -87,28 +102,30 @@ def planar_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None 
     return PlanarReachVecEnv(num_envs, fixed_goal=info["goal"], fixed_q0=info["q"], seed=seed)
 
 
-def tiago_task_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> VecEnv:
+def tiago_task_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = None,
+                       physics: str | None = None) -> VecEnv:
     """Copies of a TIAGo task (:func:`copy_seeds`): reaching copies all face the trial of ``seed``
     (``episode_seed`` is unused); shelf copy ``i`` is seeded ``episode_seed + i`` (default ``seed + i``)."""
-    return tiago_copies(env, copy_seeds(env, num_envs, seed, episode_seed))
+    return tiago_copies(env, copy_seeds(env, num_envs, seed, episode_seed), physics)
 
 
-def tiago_copies(env: str, seeds: Sequence[int]) -> VecEnv:
+def tiago_copies(env: str, seeds: Sequence[int], physics: str | None = None) -> VecEnv:
     """A :class:`~taskexp.envs.tiago.vec.TiagoVecEnv` of the TIAGo task ``env`` with one copy per
     seed, copy ``i`` reset once with ``seeds[i]`` (then the trial restarts, or the shelf draws
-    its next episode, at every reset)."""
+    its next episode, at every reset) on ``physics`` (as ``make_vec_env``'s)."""
     from taskexp.envs.tiago.vec import tiago_vec_env
 
     spec = get_env_spec(env)
     module, _, name = spec.entry_point.partition(":")
-    return tiago_vec_env(getattr(importlib.import_module(module), name), seeds, spec.horizon, **spec.kwargs)
+    return tiago_vec_env(getattr(importlib.import_module(module), name), seeds, spec.horizon,
+                         **env_kwargs(env, physics))
 
 
-def _seeded_factory(gym_id: str, seed: int):
+def _seeded_factory(gym_id: str, seed: int, kwargs: dict | None = None):
     def build():
         import gymnasium
 
-        env = gymnasium.make(gym_id)
+        env = gymnasium.make(gym_id, **(kwargs or {}))
         env.reset(seed=seed)  # later resets without a seed keep the trial (reach) or continue the stream (shelf)
         return env
 

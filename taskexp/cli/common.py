@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import typer
 import typer.core
 
@@ -46,6 +48,14 @@ BiasSigmaOption = typer.Option(
     None, "--bias-sigma", show_default=False,
     help="TSB: reading of '2σ covers all goals': covering (2σ = the goal region's covering radius, the default) "
          "or half-extent (2σ = half the region's largest extent, spec A5).")
+BetaOption = typer.Option(
+    None, "--beta", show_default=False,
+    help="colored: exponent β of the action noise's power spectrum 1/f^β over each episode, in [0, 2] "
+         "(0 white, 1 pink, 2 red; default 1).")
+SdeSampleFreqOption = typer.Option(
+    None, "--sde-sample-freq", show_default=False,
+    help="gsde: steps between resamplings of the exploration matrix (SB3's sde_sample_freq; default -1: once per "
+         "episode).")
 AdvantageNormalisationOption = typer.Option(
     None, "--advantage-normalisation", show_default=False,
     help="minibatch (SB3's, the default) or rewarded-updates (normalise only in updates with a rewarded "
@@ -55,6 +65,37 @@ TrainerOption = typer.Option(None, help="sb3 (one Stable-Baselines3 PPO per run,
                                         "environment (planar-reach, tiago-reach, tiago-shelf) and the method (ppo, "
                                         "taas), else sb3.",
                              show_default=False)
+
+#: The values of ``--physics`` (:data:`taskexp.envs.PHYSICS_ENGINES`; Typer shows them as choices).
+Physics = Literal["pybullet", "mujoco"]
+PhysicsOption = typer.Option(
+    None, "--physics", show_default=False,
+    help="Physics engine of the TIAGo tasks: pybullet (the default; every stored run) or mujoco (the MuJoCo backend, "
+         "docs/tiago.md); planar-reach has none. A MuJoCo run is stored and reported apart from its PyBullet twin.")
+
+#: ``--robot`` and ``--ee-link`` of the environments that take a robot (``reach``; docs/arms.md).
+RobotOption = typer.Option(
+    None, "--robot", show_default=False,
+    help="reach: the arm, panda, kuka-iiwa, tiago (robot v1, the TIAGo++ right arm) or a path to a .urdf file "
+         "(stored with the file's SHA-256; docs/arms.md). Other environments have a fixed robot.")
+EeLinkOption = typer.Option(
+    None, "--ee-link", show_default=False,
+    help="reach: the end-effector link (default: the arm's, or the unambiguous end of the URDF's revolute chain).")
+
+SavePolicyOption = typer.Option(
+    True, "--save-policy/--no-save-policy",
+    help="Store each run's final policy in the artifact store beside the database (docs/runs-and-sweeps.md); "
+         "not part of the run's configuration or key.")
+
+
+def check_policy_store(database, save_policy: bool) -> None:
+    """Refuse (before anything runs) to train into a database without an artifact store, unless told not to save."""
+    from taskexp.errors import TaskexpError
+    from taskexp.storage.artifacts import ENV_VAR
+
+    if save_policy and database.artifacts is None:
+        raise TaskexpError(f"database {database.url} has no artifact store for the trained policies (only an SQLite "
+                           f"file has one beside it); set ${ENV_VAR} to a folder, or pass --no-save-policy")
 
 
 def stderr_console():

@@ -8,7 +8,7 @@ from dataclasses import asdict
 
 import typer
 
-from taskexp.cli.common import DbOption, stderr_console
+from taskexp.cli.common import DbOption, EeLinkOption, RobotOption, stderr_console
 from taskexp.cli.ranges import parse_values
 from taskexp.errors import ConfigError, TaskexpError
 
@@ -21,8 +21,10 @@ app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single comma
 @app.callback(invoke_without_command=True)
 def entropy(
     env: str = typer.Option("planar-reach", help=(
-        "Environment whose robot is measured (planar-reach, tiago-reach, tiago-shelf)."
+        "Environment whose robot is measured (planar-reach, tiago-reach, tiago-shelf; reach with --robot)."
         )),
+    robot_name: str | None = RobotOption,
+    ee_link: str | None = EeLinkOption,
     power: str | None = typer.Option(None, help=(
         "Jacobian powers p: a..b, a..b:step or a comma list (default: -1..2). The joint-space baseline is always added."
         ), show_default=False),
@@ -64,10 +66,11 @@ def entropy(
 ) -> None:
     """Measure task-space entropy of joint-space noise, Jacobian methods of power p, or TAAS with NSR.
 
-    Every row is stored in the results database; identical measurements are reused.
+    Every row is stored in the results database; identical measurements are reused. Pure kinematics (the
+    robot's URDF forward kinematics and Jacobians): no physics engine is involved, so there is no --physics.
     """
     from taskexp import validation as check
-    from taskexp.envs import get_env_spec
+    from taskexp.envs import env_id, get_env_spec
     from taskexp.exploration.measure import MAX_NORM, robot_for_env
     from taskexp.exploration.noise import NORM_SCALINGS
     from taskexp.jobs.entropy import nsr_specs, power_specs, run_entropy
@@ -75,6 +78,7 @@ def entropy(
     from taskexp.reporting.render import render
     from taskexp.storage import Database
 
+    env = env_id(env, robot_name, ee_link)  # reach[panda]: stored as the measurement's env
     env_spec = get_env_spec(env)
     if power is not None and nsr is not None:
         raise TaskexpError("give either --power or --nsr, not both")

@@ -13,14 +13,14 @@ SUMMARY_FIELDS = ("env", "method", "std", "nsr", "power", "seed", "steps")
 
 
 #: Job kinds a user can list (``call`` jobs run a named function: tests and extensions).
-JOB_KINDS = ("entropy", "train", "call")
+JOB_KINDS = ("entropy", "train", "evaluate", "call")
 
 
 @app.callback(invoke_without_command=True)
 def jobs(
     failed: bool = typer.Option(False, "--failed", help="Show failed jobs with their errors."),
-    kind: str | None = typer.Option(None, help="Only jobs of this kind: entropy or train (call: jobs that run a "
-                                               "named function).", show_default=False),
+    kind: str | None = typer.Option(None, help="Only jobs of this kind: entropy, train or evaluate (call: jobs that "
+                                               "run a named function).", show_default=False),
     db: str | None = DbOption,
 ) -> None:
     """Count jobs by kind and status; --failed lists the failures with their errors.

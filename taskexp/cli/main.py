@@ -15,7 +15,7 @@ from contextlib import contextmanager
 
 import typer
 
-from taskexp.cli import entropy, jobs, plot, report, show, sweep, train
+from taskexp.cli import entropy, evaluate, export, jobs, plot, report, show, sweep, train
 from taskexp.errors import ConfigError, TaskexpError
 
 app = typer.Typer(
@@ -32,6 +32,8 @@ app.add_typer(train.app, name="train")
 app.add_typer(sweep.app, name="sweep")
 app.add_typer(jobs.app, name="jobs")
 app.add_typer(show.app, name="show")
+app.add_typer(evaluate.app, name="evaluate")
+app.add_typer(export.app, name="export")
 
 
 INTERRUPTED = "interrupted; finished results are stored and the run can be resumed"

@@ -110,9 +110,15 @@ def curves(
         "Add a right panel with the steps ≤ this (Fig. 5.8: full training and the first 300000 steps)."
         ), show_default=False),
     steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+    power: float | None = typer.Option(None, help="Only runs of this Jacobian power (methods that have one).",
+                                       show_default=False),
+    trainer: str | None = typer.Option(None, help="Only runs of this trainer (sb3, batched).", show_default=False),
     db: str | None = DbOption,
 ) -> None:
-    """Mean learning curves with 95 % Student-t confidence bands over seeds (thesis Figs. 5.4 and 5.8)."""
+    """Mean learning curves with 95 % Student-t confidence bands over seeds (thesis Figs. 5.4 and 5.8).
+
+    At most 10 curves share a panel; more are drawn one panel per Std (at most 8), and a larger selection is
+    refused: choose with --std, --nsr or --method."""
     from taskexp.reporting.plots import CURVE_METRICS, plot_learning_curves
     from taskexp.reporting.runs import CURVE_KINDS, load_selection, selection_curves
     from taskexp.storage import Database
@@ -127,9 +133,11 @@ def curves(
             raise TaskexpError(f"{flag} must be a positive number of steps, got {value}")
     if zoom is not None and until is not None and zoom >= until:
         raise TaskexpError(f"--zoom ({zoom:,}) must be below --until ({until:,})")
+    if power is not None:
+        check.number("power", power)
     database = Database(db, create=False)
-    selection = _filtered(load_selection(database, env, steps=steps), std, nsr, method, bias_init, seeds,
-                          default_bias_init=True)
+    selection = _filtered(load_selection(database, env, steps=steps, power=power, trainer=trainer), std, nsr, method,
+                          bias_init, seeds, default_bias_init=True)
     frame = selection_curves(database, selection, curve)
     if frame.empty and curve == "train_curve" and not selection.runs.empty:
         raise TaskexpError("no learning curves of the training episodes (train_curve rows) stored for this "
@@ -137,8 +145,8 @@ def curves(
     if not frame.empty and (metric not in frame or frame[metric].isna().all()):
         hint = "; success and rms_action_norm come from --curve curve" if curve == "train_curve" else ""
         raise TaskexpError(f"the {curve} rows of this selection store no {metric}{hint}")
-    plot_learning_curves(frame, out, metric, curve, until=until, zoom=zoom, subject=env)
-    for note in selection.notes:
+    warnings = plot_learning_curves(frame, out, metric, curve, until=until, zoom=zoom, subject=env)
+    for note in [*selection.notes, *warnings]:
         typer.echo(note, err=True)
     typer.echo(f"wrote {out}")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from taskexp.cli.common import DB_HELP, open_databases
+from taskexp.cli.common import DB_HELP, EeLinkOption, RobotOption, open_databases
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
@@ -21,6 +21,8 @@ def report(
     env: str | None = typer.Option(None, help=(
         "Environment (required for learning tables and claims; filters the entropy table)."
         ), show_default=False),
+    robot: str | None = RobotOption,
+    ee_link: str | None = EeLinkOption,
     fmt: str = typer.Option("terminal", "--format", help=(
         "terminal, markdown, latex, csv or json (one record per cell; fields in docs/reproduction.md)."
         )),
@@ -58,6 +60,10 @@ def report(
     _check(table, fmt, compare, eval_mode, steps, power)
     if db and len(db) > 1 and table not in ("claims", "trainers"):
         raise TaskexpError("only --table claims and --table trainers read several databases; give one --db")
+    if env is not None or robot is not None:
+        from taskexp.envs import env_id
+
+        env = env_id(env or "", robot, ee_link)  # reach[panda]: the runs and measurements of one arm
     databases = open_databases(db)
     filters = {"steps": steps, "power": power, "trainer": trainer}
     if table == "entropy":

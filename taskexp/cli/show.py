@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import typer
 
+from taskexp.cli.common import EeLinkOption, Physics, PhysicsOption, RobotOption
+
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 
 @app.callback(invoke_without_command=True)
 def show(
     out: str = typer.Option(..., "--out", help="Output PNG file."),
-    env: str = typer.Option("tiago-shelf", help="Scene: an environment with a 3-D scene (tiago-reach, tiago-shelf)."),
+    env: str = typer.Option("tiago-shelf", help="Scene: an environment with a 3-D scene (tiago-reach, tiago-shelf, "
+                                                "reach with --robot)."),
     seed: int = typer.Option(0, help="Seed of the episode (goal and start configuration) and of the random policy."),
     trace: bool = typer.Option(False, "--trace", help="Run a policy and draw the end-effector trajectory."),
     steps: int | None = typer.Option(None, help="Control steps of the trace (default: the env's horizon).",
@@ -29,11 +32,16 @@ def show(
         "the goal (thesis Fig. 5.7): well-informed, shifted, wide, or a comma list for one panel each.")),
     width: int = typer.Option(800, help="Image width in pixels."),
     height: int = typer.Option(600, help="Image height in pixels."),
+    physics: Physics | None = PhysicsOption,
+    robot: str | None = RobotOption,
+    ee_link: str | None = EeLinkOption,
 ) -> None:
     """Render the robot, the scene and the goal (optionally an end-effector trace or TSB's initial bias) into a PNG."""
+    from taskexp.envs import env_id
     from taskexp.reporting.requests import ScenePictureRequest
 
+    env = env_id(env, robot, ee_link)  # reach[panda]: the arm and its goal region
     bias_inits = () if bias_init is None else tuple(bias_init.split(","))
-    request = ScenePictureRequest(out, env, seed, trace, steps, policy, bias_inits, width, height)
+    request = ScenePictureRequest(out, env, seed, trace, steps, policy, bias_inits, width, height, physics)
     request.draw()
     typer.echo(f"wrote {request.out}")

@@ -11,7 +11,13 @@ from taskexp.cli.common import (
     EnvOption,
     MethodsOption,
     StepsOption,
+    EeLinkOption,
+    Physics,
+    PhysicsOption,
+    RobotOption,
+    SavePolicyOption,
     TrainerOption,
+    check_policy_store,
     stderr_console,
 )
 from taskexp.errors import TaskexpError
@@ -41,9 +47,18 @@ def sweep(
     bias_sigma: str | None = typer.Option(
         None, "--bias-sigma", show_default=False,
         help="TSB: readings of '2σ covers all goals' (list of covering, half-extent; default covering)."),
+    beta: str | None = typer.Option(
+        None, "--beta", show_default=False,
+        help="colored: exponents β of the noise spectrum 1/f^β (list or range in [0, 2], e.g. 0,1,2; default 1)."),
+    sde_sample_freq: str | None = typer.Option(
+        None, "--sde-sample-freq", show_default=False,
+        help="gsde: steps between resamplings of the exploration matrix (list; -1: once per episode, the default)."),
     advantage_normalisation: str | None = AdvantageNormalisationOption,
     steps: int | None = StepsOption,
     trainer: str | None = TrainerOption,
+    physics: Physics | None = PhysicsOption,
+    robot: str | None = RobotOption,
+    ee_link: str | None = EeLinkOption,
     workers: int | None = typer.Option(
         None, show_default=False,
         help="Worker processes on this machine, one torch thread each (default 2); with --executor processes, "
@@ -59,6 +74,7 @@ def sweep(
     yes: bool = typer.Option(False, "--yes", help="Accept a grid larger than the safety limit (5,000 runs)."),
     db: str | None = DbOption,
     dry_run: bool = typer.Option(False, "--dry-run", help="Only print how many jobs would run."),
+    save_policy: bool = SavePolicyOption,
 ) -> None:
     """Train every (method, Std, option values, seed) of the grid; finished jobs are kept, the rest run (again).
 
@@ -85,15 +101,18 @@ def sweep(
                "bias_init": None if bias_init is None else [part.strip() for part in bias_init.split(",")],
                "controller_gain": None if controller_gain is None else parse_values(controller_gain,
                                                                                     field="controller_gain"),
-               "bias_sigma": None if bias_sigma is None else [part.strip() for part in bias_sigma.split(",")]}
+               "bias_sigma": None if bias_sigma is None else [part.strip() for part in bias_sigma.split(",")],
+               "beta": None if beta is None else parse_values(beta, field="beta"),
+               "sde_sample_freq": None if sde_sample_freq is None else parse_values(sde_sample_freq,
+                                                                                    field="sde_sample_freq")}
     steps = get_env_spec(env).steps if steps is None else steps
     if std is None:
         from taskexp.reporting.thesis import thesis_stds
 
         std = "1.0,0.7,0.5,0.3" if thesis_stds(env) else "1.0"
     configs = expand_grid(env, methods, parse_values(std, field="std"), range(seeds), steps, options,
-                          max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer,
-                          advantage_normalisation=advantage_normalisation)
+                          max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer, physics=physics,
+                          advantage_normalisation=advantage_normalisation, robot=robot, ee_link=ee_link)
     job_configs = [c.to_config() for c in configs]
     if dry_run:  # only reads: creates and changes nothing, not even a missing database
         try:
@@ -105,6 +124,7 @@ def sweep(
     runner = executor_spec.build()  # before opening the database: an unreachable scheduler creates nothing
     try:
         database = Database(db)
+        check_policy_store(database, save_policy)
         plan = plan_sweep(database, job_configs)
         if not plan.todo:
             typer.echo(f"0 jobs to run: all {plan.total} are stored in {database.url}")
@@ -116,7 +136,7 @@ def sweep(
     address = getattr(runner, "address", None)
     if address:
         typer.echo(f"Dask scheduler {address}: {runner.capacity} worker thread(s)", err=True)
-    status = _run_with_display(database, plan, runner, steps)
+    status = _run_with_display(database, plan, runner, steps, save_policy)
     elsewhere = f"; {status.elsewhere} of them by another process" if status.elsewhere else ""
     typer.echo(f"sweep finished: {status.done} of {status.total} done, {status.failed} failed{elsewhere} "
                f"({status.steps_per_second:,.0f} env steps/s)")
@@ -125,7 +145,7 @@ def sweep(
         raise typer.Exit(1)
 
 
-def _run_with_display(database, plan, executor, steps_per_job: int):
+def _run_with_display(database, plan, executor, steps_per_job: int, save_policy: bool = True):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from taskexp.jobs.sweep import run_sweep
@@ -144,4 +164,4 @@ def _run_with_display(database, plan, executor, steps_per_job: int):
             progress.update(task, completed=status.done + status.failed + partial, running=len(status.running),
                             waiting=len(status.waiting), failed=status.failed, rate=f"{status.steps_per_second:,.0f}")
 
-        return run_sweep(database, plan, executor, on_update=update)
+        return run_sweep(database, plan, executor, on_update=update, artifacts=save_policy)

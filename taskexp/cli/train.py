@@ -7,13 +7,21 @@ import typer
 from taskexp.cli.common import (
     BiasInitOption,
     AdvantageNormalisationOption,
+    BetaOption,
     BiasSigmaOption,
     ControllerGainOption,
     DbOption,
     EnvOption,
     MethodOption,
     StepsOption,
+    SdeSampleFreqOption,
+    EeLinkOption,
+    Physics,
+    PhysicsOption,
+    RobotOption,
+    SavePolicyOption,
     TrainerOption,
+    check_policy_store,
     stderr_console,
 )
 
@@ -32,12 +40,18 @@ def train(
     bias_init: str | None = BiasInitOption,
     controller_gain: float | None = ControllerGainOption,
     bias_sigma: str | None = BiasSigmaOption,
+    beta: float | None = BetaOption,
+    sde_sample_freq: int | None = SdeSampleFreqOption,
     advantage_normalisation: str | None = AdvantageNormalisationOption,
     seed: int = typer.Option(0, help="Seed of the trial (goal, initial configuration), network and noise."),
     steps: int | None = StepsOption,
     trainer: str | None = TrainerOption,
+    physics: Physics | None = PhysicsOption,
+    robot: str | None = RobotOption,
+    ee_link: str | None = EeLinkOption,
     db: str | None = DbOption,
     force: bool = typer.Option(False, "--force", help="Train again even if this run is stored (the old one is kept)."),
+    save_policy: bool = SavePolicyOption,
 ) -> None:
     """Train one agent, evaluate it (stochastic and deterministic) and store everything."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -50,15 +64,18 @@ def train(
 
     steps = get_env_spec(env).steps if steps is None else steps
     config = RunConfig(env, method, std, seed, steps, nsr=nsr, power=power, bias_init=bias_init,
-                       controller_gain=controller_gain, bias_sigma=bias_sigma,
-                       advantage_normalisation=advantage_normalisation, trainer=trainer)
+                       controller_gain=controller_gain, bias_sigma=bias_sigma, beta=beta,
+                       sde_sample_freq=sde_sample_freq,
+                       advantage_normalisation=advantage_normalisation, trainer=trainer, physics=physics,
+                       robot=robot, ee_link=ee_link)
     database = Database(db)
+    check_policy_store(database, save_policy)
     with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
                   TimeRemainingColumn(), console=stderr_console(), transient=True) as progress:
         task = progress.add_task("train", total=steps)
         rows, reused = run_cached(database, config.to_config(),
                                   lambda: run_job(config.to_config(), lambda s: progress.update(task, completed=s)),
-                                  seed=seed, force=force)
+                                  seed=seed, force=force, artifacts=save_policy)
     for kind, data in rows:
         if kind == "eval":
             typer.echo(f"{data['mode']:>13}: success={data['success']} return={data['mean_return']:.1f} "
@@ -66,4 +83,6 @@ def train(
         if kind == "summary":
             typer.echo(f"{'steps':>13}: {data['steps']:,} in {data['wall_s']:.0f} s "
                        f"({data['steps_per_s']:,.0f} steps/s)")
+        if kind == "policy" and (save_policy or reused):
+            typer.echo(f"{'policy':>13}: {data['bytes']:,} bytes ({data['format']}), sha256 {data['sha256'][:16]}…")
     typer.echo(("reused stored run from " if reused else "stored in ") + database.url, err=True)

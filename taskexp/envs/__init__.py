@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from taskexp.agents.hyperparameters import PPOHyperparameters
-from taskexp.errors import TaskexpError
+from taskexp.errors import ConfigError, TaskexpError
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,10 @@ class EnvSpec:
         robot model, the scene), passed by Gymnasium's registration and the vector environments.
     :param group_size: most agents per group of the batched trainer, or ``None`` if it cannot run
         the environment (no multi-trial vector environment; docs/batched.md).
+    :param physics: the physics engines the environment runs on (:data:`PHYSICS_ENGINES`), its default
+        (:data:`DEFAULT_PHYSICS`) first; ``()`` where it has none (planar reaching: pure kinematics).
+    :param robots: whether the environment takes a robot (``--robot``, :attr:`RunConfig.robot`; docs/arms.md):
+        a run names it as :func:`env_id` ``reach[panda]``, whose spec :func:`get_env_spec` derives.
     """
 
     name: str
@@ -67,6 +71,8 @@ class EnvSpec:
     version: int = 0
     env_kwargs: tuple[tuple[str, Any], ...] = ()
     group_size: int | None = None
+    physics: tuple[str, ...] = ()
+    robots: bool = False
 
     def __post_init__(self) -> None:
         if not self.task:
@@ -84,6 +90,12 @@ _SHELF_PPO = PPOHyperparameters(ent_coef=0.004, episodes_per_update=20, policy_h
 PLANAR_VEC_ENV = "taskexp.agents.environments:planar_vec_env"
 TIAGO_VEC_ENV = "taskexp.agents.environments:tiago_task_vec_env"
 
+#: Physics engines of the TIAGo tasks (``--physics``): PyBullet (:class:`~taskexp.envs.tiago.sim.TiagoSim`, the
+#: default, every stored run) and MuJoCo (:class:`~taskexp.envs.tiago.mujoco_sim.MujocoTiagoSim`, docs/tiago.md).
+PHYSICS_ENGINES = ("pybullet", "mujoco")
+DEFAULT_PHYSICS = "pybullet"
+_TIAGO_PHYSICS = PHYSICS_ENGINES
+
 #: The robot of the v1 TIAGo tasks: the right arm of a TIAGo++ (thesis §5.3, Tables A.9/A.11; docs/tiago.md).
 TIAGO_V1_ROBOT = "tiago-dual-right"
 
@@ -97,25 +109,111 @@ ENVIRONMENTS: dict[str, EnvSpec] = {
         # v0: the single-arm TIAGo's frames with the thesis' limits (runs stored before v1 use these names).
         EnvSpec("tiago-reach", "taskexp/TiagoReach-v0", "tiago", 500, 0.99, "taskexp.envs.tiago.reach:TiagoReachEnv",
                 help="v0: single-arm TIAGo frames reaching in PyBullet (Table A.9)", steps=1_000_000,
-                hyperparameters=_REACH_PPO, vec_env=TIAGO_VEC_ENV, scene=True, group_size=10),
+                hyperparameters=_REACH_PPO, vec_env=TIAGO_VEC_ENV, scene=True, group_size=10,
+                physics=_TIAGO_PHYSICS),
         EnvSpec("tiago-shelf", "taskexp/TiagoShelf-v0", "tiago", 500, 0.995, "taskexp.envs.tiago.shelf:TiagoShelfEnv",
                 help="v0: single-arm TIAGo frames, 0.28 m shelf compartments (Table A.11)", steps=3_000_000,
                 goal_observed=True, new_goal_each_episode=True, hyperparameters=_SHELF_PPO, vec_env=TIAGO_VEC_ENV,
-                scene=True, robot_options=(("control_dt", 0.01),), group_size=4),
+                scene=True, robot_options=(("control_dt", 0.01),), group_size=4, physics=_TIAGO_PHYSICS),
         # v1: the thesis' robot (TIAGo++ right arm) and, for the shelf, the scene of docs/tiago.md § "The shelf (v1)".
         EnvSpec("tiago-reach-v1", "taskexp/TiagoReach-v1", TIAGO_V1_ROBOT, 500, 0.99,
                 "taskexp.envs.tiago.reach:TiagoReachEnv",
                 help="TIAGo++ right arm reaching in PyBullet (Table A.9)", steps=1_000_000,
                 hyperparameters=_REACH_PPO, vec_env=TIAGO_VEC_ENV, scene=True, group_size=10,
-                task="tiago-reach", version=1, env_kwargs=(("version", 1),)),
+                task="tiago-reach", version=1, env_kwargs=(("version", 1),), physics=_TIAGO_PHYSICS),
         EnvSpec("tiago-shelf-v1", "taskexp/TiagoShelf-v1", TIAGO_V1_ROBOT, 500, 0.995,
                 "taskexp.envs.tiago.shelf:TiagoShelfEnv",
                 help="TIAGo++ right arm reaching into a shelf, new goal every episode (Table A.11)", steps=3_000_000,
                 goal_observed=True, new_goal_each_episode=True, hyperparameters=_SHELF_PPO, vec_env=TIAGO_VEC_ENV,
                 scene=True, robot_options=(("control_dt", 0.01),), group_size=4,
-                task="tiago-shelf", version=1, env_kwargs=(("version", 1),)),
+                task="tiago-shelf", version=1, env_kwargs=(("version", 1),), physics=_TIAGO_PHYSICS),
+        # Any serial arm (issue 20, docs/arms.md): --robot panda|kuka-iiwa|tiago|PATH.urdf.
+        EnvSpec("reach", "taskexp/ArmReach-v0", "", 500, 0.99, "taskexp.envs.tiago.arm:ArmReachEnv",
+                help="any serial arm reaching (--robot panda, kuka-iiwa, tiago or a URDF; Table A.9's recipe)",
+                steps=1_000_000, hyperparameters=_REACH_PPO, vec_env=TIAGO_VEC_ENV, scene=True,
+                physics=_TIAGO_PHYSICS, robots=True),
     ]
 }
+
+#: ``--robot`` names of :func:`env_id` (paths to ``.urdf`` files are accepted too).
+ROBOT_HELP = "panda, kuka-iiwa, tiago (robot v1, the TIAGo++ right arm) or a path to a .urdf file"
+
+
+def robot_env_names() -> list[str]:
+    """Environments that take ``--robot``."""
+    return [name for name, spec in ENVIRONMENTS.items() if spec.robots]
+
+
+def env_id(env: str, robot: str | None = None, ee_link: str | None = None) -> str:
+    """The name of ``env`` on ``robot`` (``reach[panda]``, ``reach[/abs/arm.urdf|tool0]``), checked: ``env``
+    must take a robot exactly when one is given, and the robot must exist and parse (one-line errors). A
+    robot is its canonical name or the URDF's absolute path (:func:`taskexp.robots.profile.canonical_robot`).
+    ``env`` may itself be an id (``reach[panda]``, then without ``robot``): it is checked and made canonical."""
+    base, named, named_link = split_env_id(env)
+    if named is not None:
+        if robot is not None or (ee_link is not None and named_link is not None):
+            raise TaskexpError(f"env {env} names its robot already; give it once (--env reach --robot ...)")
+        env, robot, ee_link = base, named, named_link if ee_link is None else ee_link
+    spec = get_env_spec(env)
+    if robot is None:
+        if ee_link is not None:
+            raise TaskexpError("--ee-link needs --robot")
+        if spec.robots:
+            raise TaskexpError(f"env {env} needs --robot ({ROBOT_HELP})")
+        return env
+    if not spec.robots:
+        raise TaskexpError(f"env {env} takes no --robot (its robot is fixed); --robot applies to: "
+                           f"{', '.join(robot_env_names())}")
+    from taskexp.robots.profile import arm_profile, canonical_robot
+
+    robot = canonical_robot(robot)
+    arm_profile(robot, ee_link)  # parses and checks the URDF
+    return f"{env}[{robot}{'' if ee_link is None else '|' + ee_link}]"
+
+
+def split_env_id(name: str) -> tuple[str, str | None, str | None]:
+    """``(env, robot, ee_link)`` of an :func:`env_id`."""
+    if not name.endswith("]") or "[" not in name:
+        return name, None, None
+    env, _, rest = name[:-1].partition("[")
+    robot, _, ee_link = rest.partition("|")
+    return env, robot, ee_link or None
+
+
+_ROBOT_SPECS: dict[str, EnvSpec] = {}
+
+
+def _robot_spec(name: str) -> EnvSpec:
+    """The spec of an :func:`env_id` with a robot: the environment's with the robot's constructor
+    keywords and the physics engines that run it (MuJoCo refused where :func:`~taskexp.envs.tiago.arm.mujoco_refusal`
+    says so)."""
+    if name not in _ROBOT_SPECS:
+        from dataclasses import replace
+
+        env, robot, ee_link = split_env_id(name)
+        base = get_env_spec(env)
+        if not base.robots or not robot:
+            raise TaskexpError(f"unknown env {name!r}; choose one of: {', '.join(ENVIRONMENTS)}")
+        from taskexp.envs.tiago.arm import mujoco_refusal
+        from taskexp.robots.profile import arm_profile
+
+        profile = arm_profile(robot, ee_link)
+        physics = tuple(engine for engine in base.physics if engine != "mujoco" or mujoco_refusal(profile) is None)
+        kwargs = (*base.env_kwargs, ("robot", robot), ("ee_link", ee_link))
+        # A Gymnasium id of its own (gymnasium.make(spec.gym_id) builds this arm's env: pictures, DummyVecEnv).
+        import hashlib
+
+        from gymnasium.envs.registration import register, registry
+
+        stem, _, version = base.gym_id.rpartition("-v")
+        label = robot if "/" not in robot and robot.isascii() and ee_link is None else \
+            "urdf" + hashlib.sha256(name.encode()).hexdigest()[:12]
+        gym_id = f"{stem}-{label}-v{version}"
+        if gym_id not in registry:
+            register(id=gym_id, entry_point=base.entry_point, max_episode_steps=base.horizon, kwargs=dict(kwargs))
+        _ROBOT_SPECS[name] = replace(base, name=name, gym_id=gym_id, robot=robot, task=base.task, env_kwargs=kwargs,
+                                     physics=physics)
+    return _ROBOT_SPECS[name]
 
 
 def batched_env_names() -> tuple[str, ...]:
@@ -138,7 +236,31 @@ def get_env_spec(name: str) -> EnvSpec:
     try:
         return ENVIRONMENTS[name]
     except KeyError:
+        if name.endswith("]") and "[" in name:
+            return _robot_spec(name)
         raise TaskexpError(f"unknown env {name!r}; choose one of: {', '.join(ENVIRONMENTS)}") from None
+
+
+def check_physics(env: str, physics: str | None) -> str | None:
+    """``physics`` as a run stores it: ``None`` for the default engine (:data:`DEFAULT_PHYSICS`, also when
+    named), else the engine's name; a :class:`TaskexpError` unless ``env`` runs on it."""
+    if physics is None:
+        return None
+    if physics not in PHYSICS_ENGINES:
+        raise ConfigError("physics", f"must be one of {', '.join(PHYSICS_ENGINES)}, got {physics!r}")
+    spec = get_env_spec(env)
+    if physics not in spec.physics:
+        if spec.robots and physics == "mujoco":
+            from taskexp.envs.tiago.arm import mujoco_refusal
+            from taskexp.robots.profile import arm_profile
+
+            _, robot, ee_link = split_env_id(env)
+            raise TaskexpError(mujoco_refusal(arm_profile(robot or "", ee_link)) or f"{env} runs only on pybullet")
+        engines = f"runs only on {', '.join(spec.physics)}" if spec.physics else \
+            "has no physics engine (kinematics only)"
+        users = ", ".join(name for name, other in ENVIRONMENTS.items() if physics in other.physics)
+        raise TaskexpError(f"{env} {engines}; --physics {physics} applies to: {users}")
+    return None if physics == DEFAULT_PHYSICS else physics
 
 
 def register_envs() -> None:

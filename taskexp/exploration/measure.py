@@ -49,7 +49,8 @@ MAX_BINS = 10**6
 class EntropySpec:
     """One entropy measurement, validated when it is built.
 
-    :param env: environment name (its robot is measured).
+    :param env: environment name (its robot is measured); with a robot its :func:`taskexp.envs.env_id`
+        (``reach[panda]``, ``reach[/abs/arm.urdf]``; docs/arms.md).
     :param method: ``joint`` (isotropic joint noise), ``jacobian`` (method of power p on
         isotropic task noise) or ``taas`` (p = 0 with Null Space Reduction, eq. 4.5).
     :param power: p for ``jacobian`` (|p| ≤ 20) and ``taas`` (default 0), ``None`` for ``joint``.
@@ -68,6 +69,8 @@ class EntropySpec:
         reading: one σ_v, ``E‖u‖²`` exact on average over the C configurations) or ``per-config``
         (exact at every configuration). ``None`` for ``joint`` and ``taas``, whose σ does not
         depend on the configuration (a value given for them is dropped).
+    :param robot_sha256: SHA-256 of the URDF file of an ``env`` on a URDF path, set here (stored, so that a
+        changed file is another measurement); ``None`` otherwise and then not stored.
     """
 
     env: str
@@ -82,11 +85,19 @@ class EntropySpec:
     horizon: int | None = None
     bins: int | None = None
     norm_scaling: str | None = None
+    robot_sha256: str | None = None
 
     def __post_init__(self):
-        from taskexp.envs import get_env_spec
+        from taskexp.envs import get_env_spec, split_env_id
 
         get_env_spec(self.env)
+        _, robot, _ = split_env_id(self.env)
+        if robot is not None and robot.endswith(".urdf"):
+            from taskexp.robots.profile import file_sha256
+
+            object.__setattr__(self, "robot_sha256", file_sha256(robot))
+        else:
+            object.__setattr__(self, "robot_sha256", None)
         if self.method not in SAMPLING_METHODS:
             raise ConfigError("method", f"must be one of {', '.join(SAMPLING_METHODS)}, got {self.method!r}")
         if self.scope not in SCOPES:
@@ -144,6 +155,8 @@ class EntropySpec:
         config = {"kind": "entropy", **asdict(self)}
         if config["norm_scaling"] is None:
             del config["norm_scaling"]
+        if config["robot_sha256"] is None:
+            del config["robot_sha256"]
         return config
 
 
@@ -207,6 +220,12 @@ def robot_for_env(env: str) -> Robot:
     from taskexp.robots import load
 
     spec = get_env_spec(env)
+    if spec.robots:  # reach[panda]: the arm of its profile (docs/arms.md), at 25 Hz
+        from taskexp.envs import split_env_id
+        from taskexp.robots.profile import arm_profile
+
+        _, robot, ee_link = split_env_id(env)
+        return arm_profile(robot or "", ee_link).robot()
     return load(spec.robot, **dict(spec.robot_options))
 
 

@@ -16,7 +16,7 @@ log = logging.getLogger("taskexp.jobs")
 
 def run_cached(db: Database, config: dict, compute: Callable[[], ResultRows], seed: int | None = None,
                force: bool = False, poll_seconds: float = 1.0,
-               heartbeat_seconds: float = HEARTBEAT_SECONDS) -> tuple[ResultRows, bool]:
+               heartbeat_seconds: float = HEARTBEAT_SECONDS, artifacts: bool = True) -> tuple[ResultRows, bool]:
     """Return the stored result rows of ``config`` or compute and store them.
 
     The job of ``config`` (a plain key has one job; a failed or interrupted one is reused) is
@@ -30,6 +30,8 @@ def run_cached(db: Database, config: dict, compute: Callable[[], ResultRows], se
         attempt of the key and the old job is kept.
     :param poll_seconds: the longest pause between looks at a job another process is running
         (the pauses grow from 0.05 s).
+    :param artifacts: store the artifacts rows carry (a trained policy); ``False`` drops them
+        (:meth:`Database.finish_job`).
     :return: ``(rows, reused)``.
     """
     if force:
@@ -59,5 +61,5 @@ def run_cached(db: Database, config: dict, compute: Callable[[], ResultRows], se
             except TaskexpError as store_error:  # keep the original exception; the owner check reclaims the job
                 log.warning("job %d could not be marked failed: %s", job_id, store_error)
             raise
-    db.finish_job(job_id, rows)
+    db.finish_job(job_id, rows, artifacts=artifacts)
     return rows, False

@@ -45,7 +45,9 @@ class JobOutcome:
 def run_job(config: dict, progress: Callable[[int], None] | None = None) -> ResultRows:
     """Run one job configuration in this process, dispatching on ``config["kind"]``.
 
-    ``train`` runs the configuration's trainer (:func:`taskexp.trainers.train`); ``call`` runs the function named by
+    ``train`` runs the configuration's trainer (:func:`taskexp.trainers.train`), whose rows end with the final
+    policy's bytes (the coordinating process stores or drops them: ``--no-save-policy`` is its choice, not part
+    of the configuration); ``call`` runs the function named by
     ``config["target"]`` (``"module:function"``, called as ``function(config, progress)``),
     which lets other job kinds (and the tests) use the same executors.
     """
@@ -53,7 +55,7 @@ def run_job(config: dict, progress: Callable[[int], None] | None = None) -> Resu
         from taskexp.agents.config import RunConfig
         from taskexp.trainers import train
 
-        return train(RunConfig.from_config(config), progress)
+        return train(RunConfig.from_config(config), progress, save_policy=True)
     if config["kind"] == "call":
         return _function(config["target"])(config, progress)
     raise TaskexpError(f"unknown job kind {config['kind']!r}")
@@ -81,7 +83,7 @@ def run_group(configs: list[dict], progress: Callable[[int], None] | None = None
                                f"(taskexp.trainers.batched.train_group), which is not available: {exc}") from None
         from taskexp.agents.config import RunConfig
 
-        return train_group([RunConfig.from_config(config) for config in configs], progress)
+        return train_group([RunConfig.from_config(config) for config in configs], progress, save_policy=True)
     if kinds == {"call"} and len({config.get("group_target") for config in configs}) == 1 and configs[0].get(
             "group_target"):
         return _function(configs[0]["group_target"])(configs, progress)

@@ -89,8 +89,9 @@ class SweepStatus:
 class _SweepRun:
     """One run of :func:`run_sweep`: the queue, the tasks in flight, jobs waited for, results not yet stored."""
 
-    def __init__(self, db: Database, plan: Plan, executor: Executor, heartbeat: Heartbeat):
+    def __init__(self, db: Database, plan: Plan, executor: Executor, heartbeat: Heartbeat, artifacts: bool = True):
         self.db, self.plan, self.executor, self.heartbeat = db, plan, executor, heartbeat
+        self.artifacts = artifacts  # store the trained policies the outcomes carry (else drop them)
         self.status = SweepStatus(total=plan.total, done=plan.done)
         self.queue: deque[list[tuple[int, dict]]] = deque(plan_tasks(plan.todo, executor.capacity))
         self.configs = dict(plan.todo)
@@ -148,7 +149,7 @@ class _SweepRun:
         """Commit an outcome; ``False`` if the database stayed locked (the outcome is kept for a retry)."""
         try:
             if outcome.error is None:
-                self.db.finish_job(outcome.job_id, outcome.rows or [])
+                self.db.finish_job(outcome.job_id, outcome.rows or [], artifacts=self.artifacts)
                 self.status.finished_steps += self.configs[outcome.job_id].get("steps", 0)
                 self.status.done += 1
             else:
@@ -217,7 +218,8 @@ def _describe_config(config: dict) -> str:
 
 def run_sweep(db: Database, plan: Plan, executor: Executor,
               on_update: Callable[[SweepStatus], None] | None = None, poll_seconds: float = 0.5,
-              recheck_seconds: float = 2.0, heartbeat_seconds: float = HEARTBEAT_SECONDS) -> SweepStatus:
+              recheck_seconds: float = 2.0, heartbeat_seconds: float = HEARTBEAT_SECONDS,
+              artifacts: bool = True) -> SweepStatus:
     """Run the planned jobs on ``executor``; commit each outcome as it arrives.
 
     Jobs are claimed one by one before they are submitted; a job running in another live
@@ -225,14 +227,15 @@ def run_sweep(db: Database, plan: Plan, executor: Executor,
     or run here if its owner dies. This process' running jobs get a heartbeat every
     ``heartbeat_seconds``. A result the database refuses because it stayed locked is kept
     and stored at the next chance; if it still cannot be stored at the end,
-    :class:`UnstoredResultsError` names the job.
+    :class:`UnstoredResultsError` names the job. ``artifacts``: store the trained policies the outcomes
+    carry in the database's artifact store (``False``, ``--no-save-policy``: drop them).
 
     On Ctrl-C (KeyboardInterrupt), SIGTERM (see :mod:`taskexp.cli.main`) or any error the
     workers are stopped, the interrupted jobs are put back to ``pending`` and the exception
     propagates: every finished job is already committed.
     """
     with Heartbeat(db.heartbeat, interval=heartbeat_seconds) as heartbeat:
-        run = _SweepRun(db, plan, executor, heartbeat)
+        run = _SweepRun(db, plan, executor, heartbeat, artifacts)
         status = run.status
         try:
             while run.busy:

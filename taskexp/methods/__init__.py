@@ -8,12 +8,15 @@ from __future__ import annotations
 
 from taskexp.errors import TaskexpError
 from taskexp.methods.base import OPTION_FIELDS, Method
+from taskexp.methods.colored import ColoredNoiseMethod
+from taskexp.methods.gsde import GSDEMethod
 from taskexp.methods.ppo import PPOMethod
 from taskexp.methods.rrl import RRLMethod
 from taskexp.methods.taas import TAASMethod
 from taskexp.methods.tsb import TSBMethod
 
-METHODS: dict[str, Method] = {method.name: method for method in (PPOMethod(), TAASMethod(), RRLMethod(), TSBMethod())}
+METHODS: dict[str, Method] = {method.name: method for method in (PPOMethod(), TAASMethod(), RRLMethod(), TSBMethod(),
+                                                                  ColoredNoiseMethod(), GSDEMethod())}
 
 
 def get_method(name: str) -> Method:

@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from taskexp.robots import Robot
 
 #: The method-specific fields of a run configuration (``None`` where a method does not use them).
-OPTION_FIELDS = ("nsr", "power", "bias_init", "controller_gain", "bias_sigma")
+OPTION_FIELDS = ("nsr", "power", "bias_init", "controller_gain", "bias_sigma", "beta", "sde_sample_freq")
 
 
 class Method:
@@ -36,12 +36,16 @@ class Method:
     :cvar help: one line for the CLI help.
     :cvar defaults: the options this method uses, with their default values.
     :cvar trainers: the trainers that can run it (``sb3``, ``batched``).
+    :cvar batched_head: the batched trainer's action distribution (``gaussian``: PPO's diagonal Gaussian,
+        ``task-space``: TAAS; :class:`~taskexp.trainers.batched.BatchedPolicy`); ``None`` where
+        ``batched`` is not among the trainers.
     """
 
     name: ClassVar[str]
     help: ClassVar[str]
     defaults: ClassVar[dict[str, Any]] = {}
     trainers: ClassVar[tuple[str, ...]] = ("sb3",)
+    batched_head: ClassVar[str | None] = None
 
     # --------------------------------------------------------------- configuration
     @property
@@ -102,6 +106,10 @@ class Method:
         from stable_baselines3 import PPO
 
         return PPO
+
+    def algorithm_kwargs(self, config: RunConfig) -> dict[str, Any]:
+        """Further keyword arguments of the SB3 algorithm for a run (none by default; gSDE: ``use_sde``)."""
+        return {}
 
     def network(self, config: RunConfig) -> dict[str, Any]:
         """``policy_kwargs`` shared by all our policies: the thesis networks and initialisation (Table A.8)."""

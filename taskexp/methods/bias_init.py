@@ -108,12 +108,33 @@ def _shelf_region(version: int) -> GoalRegion:
                       "less their goal margins", boxes)
 
 
+def _arm_region(version: int) -> GoalRegion:
+    raise TaskexpError("the goal region of env reach depends on its robot: name the env with it (reach[panda])")
+
+
+def arm_reach_region(env: str) -> GoalRegion:
+    """The goal ball of ``reach`` on a robot (:func:`taskexp.envs.env_id` ``reach[panda]``; docs/arms.md)."""
+    from taskexp.envs import split_env_id
+    from taskexp.envs.tiago.arm import derived_goal_ball
+    from taskexp.envs.tiago.geometry import Ball
+    from taskexp.robots.profile import arm_profile
+
+    _, robot, ee_link = split_env_id(env)
+    if robot is None:
+        return _arm_region(0)
+    profile = arm_profile(robot, ee_link)
+    ball = Ball(*profile.goal_ball) if profile.goal_ball is not None else derived_goal_ball(profile)[0]
+    rule = "the thesis' tiago-reach-v1 ball" if profile.goal_ball is not None else "derived from its workspace"
+    return _ball(f"reach on {robot}: goal ball {rule} (docs/arms.md)", ball.centre, ball.radius)
+
+
 #: Tasks (:attr:`EnvSpec.task`) whose goal region is known, with the function that derives it from the
-#: geometry of the environment's version.
+#: geometry of the environment's version (``reach``: from its robot, :func:`arm_reach_region`).
 GOAL_REGIONS: dict[str, Callable[[int], GoalRegion]] = {
     "planar-reach": lambda version: _planar_region(),
     "tiago-reach": _reach_region,
     "tiago-shelf": _shelf_region,
+    "reach": _arm_region,
 }
 
 
@@ -122,6 +143,8 @@ def goal_region(env: str) -> GoalRegion:
     spec = get_env_spec(env)
     if spec.task not in GOAL_REGIONS:
         raise TaskexpError(f"no goal region known for env {env!r} (TSB runs on the tasks: {', '.join(GOAL_REGIONS)})")
+    if spec.robots:
+        return arm_reach_region(env)
     return GOAL_REGIONS[spec.task](spec.version)
 
 

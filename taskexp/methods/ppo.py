@@ -17,6 +17,7 @@ class PPOMethod(Method):
     name = "ppo"
     help = "PPO with SB3's diagonal Gaussian in joint space (the baseline)"
     trainers = ("sb3", "batched")
+    batched_head = "gaussian"
 
     def policy(self, config, robot) -> tuple[type, dict[str, Any]]:
         from taskexp.taas.policy import UniformInitPolicy

@@ -24,6 +24,7 @@ class TAASMethod(Method):
     help = "Task-Space-Aware Action Sampling with Null Space Reduction (--nsr, --power)"
     defaults: ClassVar[dict[str, Any]] = {"nsr": 0.0, "power": 0.0}
     trainers = ("sb3", "batched")
+    batched_head = "task-space"
 
     def check_options(self, options: dict[str, Any]) -> None:
         nsr, power = options["nsr"], options["power"]

@@ -83,7 +83,7 @@ class TSBMethod(Method):
         from taskexp.methods.bias_init import bias_prior
         from taskexp.methods.tsb_sb3 import TSBPolicy
 
-        prior = bias_prior(config.env, config.bias_init, config.bias_sigma)
+        prior = bias_prior(config.env_id, config.bias_init, config.bias_sigma)
         return TSBPolicy, dict(self.network(config), std=config.std, x_prior=prior.centre.tolist(),
                                bias_std=prior.sigma)
 

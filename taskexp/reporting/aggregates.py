@@ -8,6 +8,8 @@ without a Std grid (the shelf) has one task.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 
@@ -87,7 +89,7 @@ def profile_curves(selection: Selection, metric: str = "performance", points: in
     thresholds = np.linspace(min(0.0, scores.min()), scores.max(), points)
     columns: dict[str, list[np.ndarray]] = {}
     for cell in selection.cells:
-        label = Cell(cell.method, None, cell.nsr, cell.bias_init).label
+        label = replace(cell, std=None).label
         columns.setdefault(label, []).append(selection.values(cell, column))
     return thresholds, {label: (*performance_profile(tasks, thresholds), sum(map(len, tasks)))
                         for label, tasks in columns.items()}

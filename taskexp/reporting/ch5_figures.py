@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -252,4 +252,58 @@ def plot_bias_initialisation(priors: Sequence[BiasPrior], region: GoalRegion, im
         ax.set_title(f"{prior.name}: centre ({', '.join(f'{v:.2f}' for v in prior.centre)}) m, "
                      f"2σ = {2 * prior.sigma:.3f} m", fontsize=8)
     fig.suptitle(title or "Initial bias distributions: centre and 2σ sphere (blue); goal region (red)", fontsize=10)
+    save_figure(fig, out)
+
+
+#: The end-effector trace drawn over a scene picture: a thick line in a colour that no part of the
+#: scene has (TIAGo is grey and white, the shelf brown, the goal red), with a dark edge.
+TRACE_COLOR = "#ff00ff"
+
+
+def trace_positions(gym_id: str, seed: int, steps: int, policy, physics: str | None = None) -> np.ndarray:
+    """End-effector positions ``(k, 3)`` of ``steps`` steps of ``policy`` from the reset of ``gym_id`` with
+    ``seed`` (the rollout :func:`taskexp.envs.tiago.pictures.scene_picture` draws)."""
+    import gymnasium as gym
+
+    options: dict[str, Any] = {} if physics is None else {"physics": physics}
+    env = gym.make(gym_id, **options)
+    try:
+        observation, info = env.reset(seed=seed)
+        positions = [info["ee_position"]]
+        for _ in range(steps):
+            observation, _, terminated, truncated, info = env.step(policy(observation, env.action_space))
+            positions.append(info["ee_position"])
+            if terminated or truncated:
+                break
+        return np.array(positions, dtype=float)
+    finally:
+        env.close()
+
+
+def plot_scene_trace(image: np.ndarray, camera: tuple, positions: np.ndarray, out: str | Path,
+                     title: str | None = None, label: str = "end-effector trace") -> None:
+    """A scene picture with the end-effector path over it: a thick magenta line (:data:`TRACE_COLOR`),
+    start and end marked, and a legend (the goal is the red ball of the picture)."""
+    from matplotlib.lines import Line2D
+
+    from taskexp.reporting.plots import pyplot, save_figure
+
+    plt = pyplot()
+    height, width = image.shape[:2]
+    pixels = project_points(positions, camera, width, height)
+    fig, ax = plt.subplots(figsize=(width / 100, height / 100))
+    ax.imshow(image)
+    ax.plot(pixels[:, 0], pixels[:, 1], "-", color="black", lw=4.5, alpha=0.6, solid_capstyle="round")
+    ax.plot(pixels[:, 0], pixels[:, 1], "-", color=TRACE_COLOR, lw=2.5, solid_capstyle="round",
+            label=f"{label} ({len(positions) - 1} steps)")
+    ax.plot(*pixels[0], "o", ms=9, color="lime", mec="black", label="start")
+    ax.plot(*pixels[-1], "X", ms=10, color=TRACE_COLOR, mec="black", label="end")
+    handles, _ = ax.get_legend_handles_labels()
+    handles.append(Line2D([], [], ls="", marker="o", ms=10, color="red", alpha=0.5, label="goal"))
+    ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
+    ax.axis("off")
+    if title:
+        ax.set_title(title, fontsize=9)
     save_figure(fig, out)

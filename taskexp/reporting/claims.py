@@ -3,8 +3,12 @@
 Each claim is one small function registered with :func:`claim`: the environment it is about,
 the claim in one sentence, its source (section, line of the thesis text file, quoted phrase;
 line numbers as in ``shared/reference/thesis_ch5_spec.md`` §7) and the statistic that decides
-it. The function returns a verdict: ``confirmed``, ``refuted`` or ``not enough data`` (with
+it. The function returns a verdict: ``confirmed``, ``refuted``, ``undecided`` (the data meet
+the seed rule but the tests decide neither way: more seeds would) or ``not enough data`` (with
 what is missing: which cells, how many seeds). Adding a claim is adding one function.
+
+Notation: ``p`` is always the Jacobian power (``p = 0``); a test's p-value is written
+``p-value``.
 
 Ordering claims ("A above B at every Std") are decided pair by pair with one-sided tests at
 α = 0.05 (Welch's t-test for means, Boschloo's exact test for success rates; entropy rows by
@@ -13,8 +17,13 @@ Welch's test from their mean, 95 % half-width and number of configurations):
 * a strict claim (A > B) holds for a pair when A > B is significant; a non-strict one (A ≥ B)
   when A's estimate is at least B's; a pair refutes the claim when B > A is significant;
 * the claim is **refuted** if any pair refutes it, **confirmed** if every pair holds (and there is
-  at least one), and otherwise **not enough data**: cells with fewer than 5 seeds, missing cells,
-  or differences within the noise (more seeds would decide them).
+  at least one), **not enough data** where cells are missing or have fewer than 5 seeds, and
+  otherwise **undecided**: every cell meets the seed rule, but some differences are within the
+  noise (more seeds would decide them).
+
+A claim of sameness ("comparable final performances") is confirmed only by an equivalence test
+(TOST against a stated margin, as the table verdicts: :mod:`taskexp.reporting.verdicts`), never
+by a test that merely fails to reject.
 
 Learning claims read the run groups a report would show (:mod:`taskexp.reporting.runs`);
 entropy claims read local and global measurements at the thesis' norm scaling (``mean``), one
@@ -37,10 +46,15 @@ from taskexp.reporting.render import Report
 from taskexp.reporting.runs import RUN_COLUMNS, Selection, load_runs, select_runs, selection_curves
 from taskexp.reporting.thesis import THESIS_TRIALS, thesis_stds, thesis_task
 from taskexp.reporting.verdicts import MIN_SEEDS
-from taskexp.stats import ALPHA, boschloo, sd_from_ci95, welch_from_stats
+from taskexp.stats import ALPHA, boschloo, sd_from_ci95, welch_equivalence, welch_from_stats
 from taskexp.storage import Database
 
-CONFIRMED, REFUTED, NOT_ENOUGH = "confirmed", "refuted", "not enough data"
+CONFIRMED, REFUTED, UNDECIDED, NOT_ENOUGH = "confirmed", "refuted", "undecided", "not enough data"
+VERDICTS = (CONFIRMED, REFUTED, UNDECIDED, NOT_ENOUGH)
+
+SAME_MARGIN = 0.10
+"""“Comparable” final performances: equivalent within this fraction of the best mean compared (TOST): a
+scale of the task's performances that does not shrink to nothing where one of them is near zero."""
 
 SATURATION = 0.25
 """“Only marginal” entropy gain above 90 % NSR: below this fraction of the gain from 0 to 90 %."""
@@ -183,11 +197,11 @@ def judge_pairs(pairs: Sequence[tuple[str, Side | None, Side | None]], strict: b
         p_claim, p_reverse = a.p_above(b), b.p_above(a)
         text = f"{label}: {a} vs {b}"
         if p_reverse < ALPHA:
-            refuting.append(f"{text}, reverse p = {p_reverse:.2g}")
+            refuting.append(f"{text}, reverse p-value = {p_reverse:.2g}")
         elif (p_claim < ALPHA) if strict else (a.mean >= b.mean):
-            held.append((p_claim, f"{text}, p = {p_claim:.2g}"))
+            held.append((p_claim, f"{text}, p-value = {p_claim:.2g}"))
         else:
-            open_.append(f"{text}, p = {p_claim:.2g} (within noise)")
+            open_.append(f"{text}, p-value = {p_claim:.2g} (within noise)")
     if refuting:
         return Outcome(REFUTED, f"refuted by {len(refuting)} of {len(pairs)} comparisons: " + "; ".join(refuting[:4]))
     if not pairs:
@@ -198,7 +212,7 @@ def judge_pairs(pairs: Sequence[tuple[str, Side | None, Side | None]], strict: b
     parts = [f"holds in {len(held)} of {len(pairs)} comparisons"]
     parts += [f"undecided: {'; '.join(open_[:3])}"] if open_ else []
     parts += [f"missing: {'; '.join(missing[:4])}" + (" ..." if len(missing) > 4 else "")] if missing else []
-    return Outcome(NOT_ENOUGH, "; ".join(parts))
+    return Outcome(NOT_ENOUGH if missing else UNDECIDED, "; ".join(parts))
 
 
 def _nsr_side(data: ClaimData, std: float, nsr: float, column: str, success: bool) -> Side | None:
@@ -391,23 +405,23 @@ ALL_SUCCESS_RATE = 0.5 ** (1 / THESIS_TRIALS)
        "§4.6.3, L871: “none of the success rates in Table 4.4 reaches 100 %”",
        f"per TAAS cell with at least {MIN_SEEDS} seeds: one failed seed shows a rate below 100 %; a cell without "
        f"failures refutes only if the exact binomial test rejects a rate ≤ {ALL_SUCCESS_RATE:.3f} (below which "
-       f"{THESIS_TRIALS} trials more likely than not include a failure): p = {ALL_SUCCESS_RATE:.3f}ⁿ")
+       f"{THESIS_TRIALS} trials more likely than not include a failure): p-value = {ALL_SUCCESS_RATE:.3f}ⁿ")
 def no_full_success(data: ClaimData) -> Outcome:
     """The thesis observed no cell of 25 trials without a failure. A failed seed of ours proves the
     cell's success probability below 1; n successes of n are significant evidence against "a failure
-    among 25 trials is likely" only when ``ALL_SUCCESS_RATE ** n < α`` (n ≥ 109 seeds)."""
+    among 25 trials is likely" only when the p-value ``ALL_SUCCESS_RATE ** n < α`` (n ≥ 109 seeds)."""
     cells = [(c, data.values(c, "success")) for c in data.cells(method="taas")]
     judged = [(c, v) for c, v in cells if v.size >= MIN_SEEDS]
     if not judged:
         return Outcome(NOT_ENOUGH, f"no TAAS cell of {data.env} has {MIN_SEEDS} seeds ({len(cells)} cells stored)")
     full = [(c, ALL_SUCCESS_RATE ** v.size) for c, v in judged if v.all()]
-    significant = [f"{c.label}: p = {p:.2g}" for c, p in full if p < ALPHA]
+    significant = [f"{c.label}: p-value = {p:.2g}" for c, p in full if p < ALPHA]
     if significant:
         return Outcome(REFUTED, f"no failure in {len(significant)} of {len(judged)} cells, significantly: "
                                 f"{'; '.join(significant[:5])}")
     if full:
-        return Outcome(NOT_ENOUGH, f"{len(full)} of {len(judged)} cells have no failed seed, within noise: "
-                                   + "; ".join(f"{c.label} p = {p:.2g}" for c, p in full[:5]))
+        return Outcome(UNDECIDED, f"{len(full)} of {len(judged)} cells have no failed seed, within noise: "
+                                  + "; ".join(f"{c.label} p-value = {p:.2g}" for c, p in full[:5]))
     best = max(judged, key=lambda item: item[1].mean())
     return Outcome(CONFIRMED, f"all {len(judged)} cells below 100 %; highest {best[0].label}: "
                               f"{100 * best[1].mean():.0f} % [{best[1].size}]")
@@ -545,10 +559,14 @@ def initial_ordering(data: ClaimData) -> Outcome:
 @claim("tiago-shelf", "TSB is robust to the bias initialisation: shifted and wide reach the final performance of "
        "well-informed", "§5.3.2, L1047: “the initial performance gap diminishes as training progresses, ultimately "
        "resulting in comparable final performances”; Fig. 5.8: “All initializations perform on par”",
-       "two-sided Welch t-test of the final performance of shifted and of wide against well-informed: confirmed if "
-       "neither differs at α = 0.05")
+       f"Welch's TOST of the final performance of shifted and of wide against well-informed, margin ± "
+       f"{100 * SAME_MARGIN:g} % of the best of the three means: confirmed if both are equivalent, refuted if either "
+       "differs (two-sided Welch t-test, p-value < 0.05), else undecided")
 def robust_to_bias_init(data: ClaimData) -> Outcome:
     reference = _final(data, "tsb", "well-informed")
+    finals = [side.mean for init in ("well-informed", "shifted", "wide") for side in _final(data, "tsb", init).values()
+              if side.n]
+    scale = max(map(abs, finals), default=0.0)
     lines, verdicts = [], []
     for other in ("shifted", "wide"):
         sides = _final(data, "tsb", other)
@@ -560,9 +578,13 @@ def robust_to_bias_init(data: ClaimData) -> Outcome:
                 verdicts.append(NOT_ENOUGH)
                 continue
             p = min(1.0, 2 * min(side.p_above(base), base.p_above(side)))
-            verdicts.append(REFUTED if p < ALPHA else CONFIRMED)
-            lines.append(f"{side} vs {base}, p = {p:.2g}")
-    verdict = REFUTED if REFUTED in verdicts else CONFIRMED if set(verdicts) == {CONFIRMED} else NOT_ENOUGH
+            same = welch_equivalence(base.mean, base.sd, base.n, side.mean, side.sd, side.n,
+                                     SAME_MARGIN * scale)
+            verdicts.append(REFUTED if p < ALPHA else CONFIRMED if same.holds else UNDECIDED)
+            lines.append(f"{side} vs {base}, difference p-value = {p:.2g}, equivalence (± {same.margin:.3g}) "
+                         f"TOST p-value = {same.p_value:.2g}")
+    verdict = REFUTED if REFUTED in verdicts else NOT_ENOUGH if NOT_ENOUGH in verdicts else \
+        CONFIRMED if set(verdicts) == {CONFIRMED} else UNDECIDED
     return Outcome(verdict, "; ".join(lines))
 
 
@@ -625,9 +647,9 @@ def claims_report(env: str, databases: list[Database], mode: str = "stochastic",
     records = check_claims(data)
     frame = pd.DataFrame([{"claim": r["claim"], "verdict": r["verdict"], "detail": r["detail"],
                            "statistic": r["statistic"], "source": r["source"]} for r in records])
-    counts = {v: sum(r["verdict"] == v for r in records) for v in (CONFIRMED, REFUTED, NOT_ENOUGH)}
+    counts = {v: sum(r["verdict"] == v for r in records) for v in VERDICTS}
     notes = [f"{len(records)} claims: " + ", ".join(f"{n} {v}" for v, n in counts.items()),
              f"α = {ALPHA:g}; cells need {MIN_SEEDS} seeds; databases: {', '.join(db.url for db in databases)}",
              *data.selection.notes]
     title = f"{env}: the thesis' claims checked against our results ({mode} evaluation)"
-    return Report(frame, records, title, notes)
+    return Report(frame, records, title, notes, footnote_columns=("statistic", "source"))

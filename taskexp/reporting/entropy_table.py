@@ -55,10 +55,27 @@ def entropy_frame(records: list[dict], fmt: str) -> pd.DataFrame:
         "E‖u‖²": [f"{v:g}" for v in frame["norm"]],
         "RMS ‖u‖": [_num(v) for v in frame["rms_action_norm"]],
         "entropy": [f"{_num(e)} (± {_num(c)})" for e, c in zip(frame["entropy"], frame["ci95"], strict=True)],
-        "closed form": [_num(v) for v in frame["analytic"]],
+        "closed form": [_num(row["analytic"]) + (LINEARISED_MARK if _linearisation_differs(row) else "")
+                        for row in frame.to_dict("records")],
         "C × S": [f"{c} × {s}" for c, s in zip(frame["configs"], frame["samples"], strict=True)],
         "seed": frame["seed"],
     }).reset_index(drop=True)
+
+
+LINEARISED_MARK = " †"
+LINEARISED_NOTE = ("† closed form: the entropy of the linearised step, H(N(0, Δt² J Σ_u Jᵀ)), without clipping "
+                   "(docs/entropy.md); a linearisation, not the measured entropy. Marked where p ≥ 1 and it lies "
+                   "outside the measurement's 95 % interval: there the step is far from linear (large joint steps "
+                   "near singular configurations, clipped actions), and the measured column is the one to read.")
+
+
+def _linearisation_differs(row: dict) -> bool:
+    """A Jacobian-method row with p ≥ 1 whose closed form lies outside the measurement's 95 % interval."""
+    power, analytic, entropy, ci95 = (row.get(k) for k in ("power", "analytic", "entropy", "ci95"))
+    if power is None or analytic is None or pd.isna(power) or pd.isna(analytic) or power < 1:
+        return False
+    width = 0.0 if ci95 is None or pd.isna(ci95) else float(ci95)
+    return entropy is not None and abs(float(analytic) - float(entropy)) > width
 
 
 def entropy_records(records: list[dict]) -> list[dict]:
@@ -79,8 +96,10 @@ def entropy_records(records: list[dict]) -> list[dict]:
 
 
 def entropy_report(records: list[dict]) -> Report:
-    return Report(entropy_frame(records, "terminal"), entropy_records(records), "Task-space entropy (nats)",
-                  csv_frame=entropy_frame(records, "csv"))
+    frame = entropy_frame(records, "terminal")
+    marked = bool(len(frame)) and frame["closed form"].str.endswith(LINEARISED_MARK).any()
+    return Report(frame, entropy_records(records), "Task-space entropy (nats)",
+                  notes=[LINEARISED_NOTE] if marked else [], csv_frame=entropy_frame(records, "csv"))
 
 
 def one_series(records: list[dict]) -> list[dict]:

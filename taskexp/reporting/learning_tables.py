@@ -17,13 +17,19 @@ Each cell pools the seeds of one run group (:mod:`taskexp.reporting.runs`):
   ``90.9 (88.1–92.3)``.
 
 ``[n]`` is the number of seeds; ``–`` a missing cell. With ``compare=True`` each thesis column
-is followed by the thesis' value and a verdict (:mod:`taskexp.reporting.verdicts`).
+is followed by the thesis' value and a verdict (:mod:`taskexp.reporting.verdicts`: ✓ agrees,
+✗ differs, ? undecided, · not judged); in Markdown the verdict cell's title (hover text) gives the
+difference, the margin, both p-values and the smallest detectable difference.
+
+The CSV output is one row per cell with numbers in their own columns (:data:`CSV_COLUMNS`), not
+the display strings: ``value``, ``ci95``, ``n`` of ours, the thesis' ``thesis_value``,
+``thesis_ci95``, ``thesis_n`` and the verdict's fields (:meth:`Verdict.fields`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -33,7 +39,7 @@ from taskexp.reporting.methods import THESIS_METHOD, Cell
 from taskexp.reporting.render import Report
 from taskexp.reporting.runs import Selection, bias_init_rank
 from taskexp.reporting.thesis import THESIS_TRIALS, thesis_cells, thesis_value
-from taskexp.reporting.verdicts import LEGEND, NOT_JUDGED, Verdict, judge_mean, judge_success, summary_line
+from taskexp.reporting.verdicts import LEGEND, NOT_JUDGED, Verdict, judge_mean, judge_success, margin, summary_line
 from taskexp.stats import iqm_with_ci, mean_and_ci95
 
 TABLES = ("success", "performance", "action-norm")
@@ -43,6 +49,12 @@ TITLES = {"success": "success rate", "performance": "average performance (cumula
           "action-norm": "root mean squared action norm"}
 DIGITS = {"performance": 1, "action-norm": 2}
 STATS = ("mean", "iqm")
+VERDICT_COLUMNS = ("statistic", "p_value", "verdict", "margin", "difference", "difference_ci90_low",
+                   "difference_ci90_high", "tost_p_value", "detectable_difference")
+CSV_COLUMNS = ("table", "env", "method", "std", "nsr", "value", "ci95", "n", "iqm", "iqm_low", "iqm_high",
+               "thesis_value", "thesis_ci95", "thesis_n", *VERDICT_COLUMNS)
+"""Columns of the CSV output (``iqm*`` only with ``stat="iqm"``, thesis and verdict columns only with
+``compare=True``)."""
 
 
 def _number(value: float | None) -> float | None:
@@ -69,24 +81,26 @@ def summarise(table: str, values: np.ndarray, stat: str = "mean") -> tuple[str, 
     return f"{mean:.{digits}f}{interval} [{count}]", record
 
 
-def _thesis(table: str, env: str, cell: Cell, values: np.ndarray) -> tuple[dict | None, Verdict, str]:
-    """The thesis' cell (record, verdict, display text); ``None`` where the thesis has no such cell."""
-    found = thesis_value(env, THESIS_METRIC[table], cell.std, cell.nsr) if cell.method == THESIS_METHOD else None
+def _thesis(table: str, env: str, cell: Cell, values: np.ndarray
+            ) -> tuple[dict | None, Verdict, str, str]:
+    """The thesis' cell: record, verdict, display text and hover title; ``None`` where the thesis has no such cell."""
+    metric = THESIS_METRIC[table]
+    found = thesis_value(env, metric, cell.std, cell.nsr) if cell.method == THESIS_METHOD else None
     if found is None:
-        return None, NOT_JUDGED, "–"
+        return None, NOT_JUDGED, "–", ""
     value, ci = found
     record = {"mean": value, "ci95": _number(ci), "n": THESIS_TRIALS}
     if table == "success":
-        verdict = judge_success(values, value)
-        return record, verdict, f"{100 * value:.0f} % {verdict.mark}"
-    verdict = judge_mean(values, value, ci)
+        verdict = judge_success(values, value, margin(metric, env, value))
+        return record, verdict, f"{100 * value:.0f} % {verdict.mark}", verdict.describe(100, " pp")
+    verdict = judge_mean(values, value, ci, margin(metric, env, value))
     digits = DIGITS[table]
-    return record, verdict, f"{value:.{digits}f} (± {ci:.{digits}f}) {verdict.mark}"
+    return record, verdict, f"{value:.{digits}f} (± {ci:.{digits}f}) {verdict.mark}", verdict.describe()
 
 
 def _column_order(cell: Cell) -> tuple:
     return (cell.nsr is None, cell.method != THESIS_METHOD, cell.method, cell.nsr or 0.0,
-            bias_init_rank(cell.bias_init))
+            bias_init_rank(cell.bias_init), cell.physics or "")
 
 
 def _check_options(table: str, compare: bool, stat: str) -> None:
@@ -110,35 +124,48 @@ class _TableBuilder:
     compare: bool
     stat: str
     rows: list[dict] = field(default_factory=list)
-    csv_rows: list[dict] = field(default_factory=list)
+    hovers: list[dict] = field(default_factory=list)
     records: list[dict] = field(default_factory=list)
     verdicts: list[Verdict] = field(default_factory=list)
     compared: set[tuple[float | None, float | None]] = field(default_factory=set)
 
     def add_row(self, row: dict, cells: list[tuple[str, Cell]]) -> None:
-        csv_row = dict(row)
+        hover = {name: "" for name in row}
         for name, cell in cells:
-            self._add_cell(cell, row, csv_row, name)
+            self._add_cell(cell, row, hover, name)
         self.rows.append(row)
-        self.csv_rows.append(csv_row)
+        self.hovers.append(hover)
 
-    def _add_cell(self, cell: Cell, row: dict, csv_row: dict, name: str) -> None:
+    def _add_cell(self, cell: Cell, row: dict, hover: dict, name: str) -> None:
         values = self.selection.values(cell, METRICS[self.table])
         text, ours = summarise(self.table, values, self.stat)
-        thesis, verdict, thesis_text = (_thesis(self.table, self.env, cell, values) if self.compare
-                                        else (None, NOT_JUDGED, "–"))
-        row[name] = csv_row[name] = text
+        thesis, verdict, thesis_text, title = (_thesis(self.table, self.env, cell, values) if self.compare
+                                               else (None, NOT_JUDGED, "–", ""))
+        row[name], hover[name] = text, ""
         if self.compare and cell.method == THESIS_METHOD:
-            row[f"{name} thesis"] = csv_row[f"{name} thesis"] = thesis_text
-            csv_row[f"{name} p"] = verdict.p_value
-            csv_row[f"{name} verdict"] = verdict.verdict if thesis is not None else None
+            row[f"{name} thesis"], hover[f"{name} thesis"] = thesis_text, title
             if thesis is not None:
                 self.verdicts.append(verdict)
                 self.compared.add((cell.std, cell.nsr))
         if len(values) or thesis is not None:
             self.records.append({"table": self.table, "env": self.env, "method": cell.variant, "std": cell.std,
-                                 "nsr": cell.nsr, "ours": ours, "thesis": thesis, "statistic": verdict.statistic,
-                                 "p_value": verdict.p_value, "verdict": verdict.verdict})
+                                 "nsr": cell.nsr, "ours": ours, "thesis": thesis, **verdict.fields()})
+
+    def csv_frame(self) -> pd.DataFrame:
+        """One row per cell, numbers in their own columns (:data:`CSV_COLUMNS`)."""
+        rows = []
+        for record in self.records:
+            ours, thesis = record["ours"], record["thesis"] or {}
+            row = {key: record[key] for key in ("table", "env", "method", "std", "nsr")}
+            row.update(value=ours["mean"], ci95=ours["ci95"], n=ours["n"])
+            if self.stat == "iqm":
+                row.update({key: ours.get(key) for key in ("iqm", "iqm_low", "iqm_high")})
+            if self.compare:
+                row.update(thesis_value=thesis.get("mean"), thesis_ci95=thesis.get("ci95"), thesis_n=thesis.get("n"))
+                row.update({key: record[key] for key in VERDICT_COLUMNS})
+            rows.append(row)
+        columns = [c for c in CSV_COLUMNS if any(c in row for row in rows)] or list(CSV_COLUMNS[:8])
+        return pd.DataFrame(rows, columns=columns)
 
 
 def learning_report(selection: Selection, table: str, env: str, mode: str = "stochastic", compare: bool = False,
@@ -149,10 +176,10 @@ def learning_report(selection: Selection, table: str, env: str, mode: str = "sto
     tabulated = thesis_cells(env, THESIS_METRIC[table])
     build = _TableBuilder(selection, table, env, compare, stat)
     if tabulated:  # the thesis' grid: Std rows, one column per NSR of its method, then the other methods
-        columns = sorted({Cell(c.method, None, c.nsr, c.bias_init) for c in cells}, key=_column_order)
+        columns = sorted({replace(c, std=None) for c in cells}, key=_column_order)
         for std in sorted({c.std for c in cells if c.std is not None}, reverse=True):
             build.add_row({"Std / NSR": f"{std:g}"},
-                          [(column.column, Cell(column.method, std, column.nsr, column.bias_init))
+                          [(column.column, replace(column, std=std))
                            for column in columns])
     else:  # one row per method
         with_nsr = any(c.nsr is not None for c in cells)
@@ -167,7 +194,7 @@ def learning_report(selection: Selection, table: str, env: str, mode: str = "sto
     elif compare:
         notes.append(f"the thesis reports no {table} table for {env}: nothing to compare")
     return Report(pd.DataFrame(build.rows), build.records, table_title(table, env, mode, stat), notes,
-                  pd.DataFrame(build.csv_rows))
+                  build.csv_frame(), hover=pd.DataFrame(build.hovers) if compare else None)
 
 
 def table_title(table: str, env: str, mode: str, stat: str = "mean") -> str:

@@ -42,23 +42,33 @@ class Cell:
     std: float | None = None
     nsr: float | None = None
     bias_init: str | None = None
+    #: The runs' physics engine where it is not the default (``mujoco``; ``None``: PyBullet or none):
+    #: runs on another engine are other cells, never pooled with the default's.
+    physics: str | None = None
 
     @property
     def variant(self) -> str:
         """The method with its options that are not table axes (``tsb:bias_init=shifted``)."""
-        return self.method if self.bias_init is None else f"{self.method}:bias_init={self.bias_init}"
+        variant = self.method if self.bias_init is None else f"{self.method}:bias_init={self.bias_init}"
+        return variant if self.physics is None else f"{variant}:physics={self.physics}"
+
+    @property
+    def _engine(self) -> str:
+        return "" if self.physics is None else f" [{self.physics}]"
 
     @property
     def column(self) -> str:
-        """Column label in a Std × NSR grid: ``50 %`` for the thesis' method, else ``PPO``, ``TSB (shifted)``."""
+        """Column label in a Std × NSR grid: ``50 %`` for the thesis' method, else ``PPO``, ``TSB (shifted)``;
+        ``[mujoco]`` appended for another physics engine than the default."""
         if self.nsr is not None:
-            return f"{self.nsr:g} %" if self.method == THESIS_METHOD else f"{method_label(self.method)} {self.nsr:g} %"
-        return method_label(self.method) + ("" if self.bias_init is None else f" ({self.bias_init})")
+            nsr = f"{self.nsr:g} %" if self.method == THESIS_METHOD else f"{method_label(self.method)} {self.nsr:g} %"
+            return nsr + self._engine
+        return method_label(self.method) + ("" if self.bias_init is None else f" ({self.bias_init})") + self._engine
 
     @property
     def label(self) -> str:
-        """Full human-readable label: ``TAAS, Std 1, NSR 50 %``."""
-        parts = [method_label(self.method) + ("" if self.bias_init is None else f" ({self.bias_init})")]
+        """Full human-readable label: ``TAAS, Std 1, NSR 50 %`` (``TAAS [mujoco], ...`` on MuJoCo)."""
+        parts = [method_label(self.method) + ("" if self.bias_init is None else f" ({self.bias_init})") + self._engine]
         if self.std is not None:
             parts.append(f"Std {self.std:g}")
         if self.nsr is not None:

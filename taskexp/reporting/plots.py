@@ -159,16 +159,24 @@ def plot_sample_patterns(robot, q: np.ndarray, out: str | Path, norm: float = 0.
     u_axes, s_axes, _ = np.linalg.svd(jacobian[0])
     span = max(1.5 * robot.control_dt * np.sqrt(norm) * s_axes.max(),
                1.1 * max(np.quantile(np.abs(x), 0.98) for x in clouds))
-    for ax, (label, noise), x in zip(axes[1:], noises, clouds, strict=True):
-        ax.scatter(x[:, 0], x[:, 1], s=4, color="tab:blue", alpha=0.6)
-        for direction, value in zip(u_axes.T, s_axes, strict=True):
+    for index, (ax, (label, noise), x) in enumerate(zip(axes[1:], noises, clouds, strict=True)):
+        ax.scatter(x[:, 0], x[:, 1], s=4, color="tab:blue", alpha=0.6,
+                   label="end-effector displacement Δx after one step, one dot per sample" if index == 0 else None)
+        for rank, (direction, value) in enumerate(zip(u_axes.T, s_axes, strict=True)):
             half = direction * value * robot.control_dt * np.sqrt(norm / robot.n)
-            ax.plot([-half[0], half[0]], [-half[1], half[1]], color="grey", lw=2)
+            ax.plot([-half[0], half[0]], [-half[1], half[1]], color="grey", lw=2,
+                    label=("cross: principal axes of the manipulability ellipse at this configuration "
+                           "(directions uᵢ of J, lengths ∝ σᵢ)") if index == 0 and rank == 0 else None)
         ax.set_xlim(-span, span)
         ax.set_ylim(-span, span)
         ax.set_aspect("equal")
         ax.set_title(f"{label}\nE‖u‖² = {float(noise.mean_squared_norm(jacobian)[0]):.2g}", fontsize=8)
+        ax.set_xlabel("Δx [m]", fontsize=7)
+        ax.set_ylabel("Δy [m]" if index == 0 else "", fontsize=7)
         ax.tick_params(labelsize=6)
+    axes[0].set_xlabel("x [m]", fontsize=7)
+    axes[0].set_ylabel("y [m]", fontsize=7)
+    fig.legend(loc="lower center", ncol=2, fontsize=7, frameon=False, bbox_to_anchor=(0.5, -0.08))
     how = ("exact at this configuration" if norm_scaling == "per-config"
            else f"on average over {len(reference_jacobian)} random configurations")
     fig.suptitle(f"Task-space sample patterns, E‖u‖² = {norm:g} {how}, {samples} samples", fontsize=10)
@@ -259,10 +267,58 @@ def curve_colors(cells: list[Cell]) -> dict[Cell, str]:
     return {cell: colors.get(cell) or next(spare, "black") for cell in cells}
 
 
+MAX_CURVES_PER_PANEL = 10
+"""Most curves in one panel: the tab10 colours, and a legend that stays readable."""
+MAX_PANELS = 8
+"""Most panels (one per Std) in one learning-curve figure."""
+
+
+def curve_panels(cells: list[Cell]) -> list[list[Cell]]:
+    """The cells of each panel: all in one where at most :data:`MAX_CURVES_PER_PANEL`, else one panel per
+    Std (descending); a one-line error naming the filters where that still does not fit."""
+    if len(cells) <= MAX_CURVES_PER_PANEL:
+        return [cells]
+    stds = sorted({cell.std for cell in cells}, key=lambda std: -(std if std is not None else -np.inf))
+    panels = [[cell for cell in cells if cell.std == std] for std in stds]
+    if len(panels) > MAX_PANELS or max(map(len, panels)) > MAX_CURVES_PER_PANEL:
+        raise TaskexpError(f"{len(cells)} cells ({len(stds)} Stds, up to {max(map(len, panels))} cells per Std) are "
+                           f"too many for one figure (at most {MAX_CURVES_PER_PANEL} curves per panel, "
+                           f"{MAX_PANELS} panels, one per Std); choose fewer with --std, --nsr or --method")
+    return panels
+
+
+def short_curves(summary: list[MeanCurve]) -> list[str]:
+    """Warnings for curves too short to draw: a single point (the untrained policy at step 0)."""
+    short = [curve for curve in summary if len(curve.steps) < 2]
+    if not short:
+        return []
+    labels = ", ".join(curve.cell.label for curve in short[:6]) + (" ..." if len(short) > 6 else "")
+    steps = sorted({float(curve.steps[0]) for curve in short if len(curve.steps)})
+    return [f"warning: {len(short)} of {len(summary)} cells have a single curve point (step "
+            f"{', '.join(f'{s:,.0f}' for s in steps)}): runs too short to draw a curve, drawn as dots: {labels}"]
+
+
+def _draw_curves(ax, summary: list[MeanCurve], limit: int | None) -> None:
+    """One panel: each curve's mean and 95 % band at steps ``≤ limit``, with the legend."""
+    labels, shared = curve_labels([curve.cell for curve in summary])
+    colors = curve_colors([curve.cell for curve in summary])
+    for curve in summary:
+        keep = curve.steps <= (np.inf if limit is None else limit)
+        steps, mean, band = curve.steps[keep], curve.mean[keep], np.nan_to_num(curve.band[keep])
+        ax.plot(steps, mean, "o-" if len(steps) < 2 else "-", ms=4, color=colors[curve.cell],  # one point: a dot
+                label=f"{labels[curve.cell]} [{curve.seeds}]")
+        ax.fill_between(steps, mean - band, mean + band, color=colors[curve.cell], alpha=0.2, lw=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, title=shared or None, title_fontsize=7)
+
+
 def plot_learning_curves(curves: pd.DataFrame, out: str | Path, metric: str = "performance",
                          source: str = "train_curve", until: int | None = None, zoom: int | None = None,
-                         subject: str | None = None) -> None:
+                         subject: str | None = None) -> list[str]:
     """Mean learning curve per cell with its 95 % Student-t band over seeds (thesis Fig. 5.4; with ``zoom``, Fig. 5.8).
+
+    More than :data:`MAX_CURVES_PER_PANEL` cells are drawn one panel (row) per Std
+    (:func:`curve_panels`); a selection that does not fit that either is refused.
 
     :param curves: one row per curve point with columns ``cell`` (:class:`~taskexp.reporting.methods.Cell`),
         ``seed``, ``step`` and ``metric`` (:func:`taskexp.reporting.runs.selection_curves`).
@@ -271,6 +327,7 @@ def plot_learning_curves(curves: pd.DataFrame, out: str | Path, metric: str = "p
     :param until: use only the points at steps ``≤ until`` (Fig. 5.8 right: 300 000).
     :param zoom: add a right panel with the same curves at steps ``≤ zoom`` (Fig. 5.8: full and zoomed).
     :param subject: what the curves are of (e.g. the environment), at the start of the title.
+    :return: warnings for the user (curves too short to draw, :func:`short_curves`).
     """
     if metric not in CURVE_METRICS:
         raise TaskexpError(f"unknown curve metric {metric!r}; choose one of: {', '.join(CURVE_METRICS)}")
@@ -283,28 +340,27 @@ def plot_learning_curves(curves: pd.DataFrame, out: str | Path, metric: str = "p
         if curves.empty:
             raise TaskexpError(f"no learning-curve points at or before step {until:,}")
     summary = mean_curves(curves, metric)
-    labels, shared = curve_labels([curve.cell for curve in summary])
-    colors = curve_colors([curve.cell for curve in summary])
+    by_cell = {curve.cell: curve for curve in summary}
+    panels = curve_panels([curve.cell for curve in summary])
     limits = [None] if zoom is None else [None, zoom]
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(limits), figsize=(6.8 * len(limits), 4.6), squeeze=False, layout="constrained")
-    for ax, limit in zip(axes[0], limits, strict=True):
-        for curve in summary:
-            keep = curve.steps <= (np.inf if limit is None else limit)
-            steps, mean, band = curve.steps[keep], curve.mean[keep], np.nan_to_num(curve.band[keep])
-            ax.plot(steps, mean, "o-" if len(steps) < 2 else "-", ms=4, color=colors[curve.cell],  # one point: a dot
-                    label=f"{labels[curve.cell]} [{curve.seeds}]")
-            ax.fill_between(steps, mean - band, mean + band, color=colors[curve.cell], alpha=0.2, lw=0)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel(f"{CURVE_METRICS[metric]} ({CURVE_SOURCES.get(source, source)})")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, title=shared or None, title_fontsize=7)
-        if limit is not None:
-            ax.set_title(f"first {limit:,} steps", fontsize=9)
+    fig, axes = plt.subplots(len(panels), len(limits), figsize=(6.8 * len(limits), 4.6 if len(panels) == 1 else 3.4
+                                                                 * len(panels)),
+                             squeeze=False, layout="constrained", sharex="col" if len(panels) > 1 else "none")
+    for row, cells in enumerate(panels):
+        for ax, limit in zip(axes[row], limits, strict=True):
+            _draw_curves(ax, [by_cell[cell] for cell in cells], limit)
+            if row == len(panels) - 1:
+                ax.set_xlabel("environment steps")
+            ax.set_ylabel(f"{CURVE_METRICS[metric]} ({CURVE_SOURCES.get(source, source)})", fontsize=8 if
+                          len(panels) > 1 else None)
+            if limit is not None and row == 0:
+                ax.set_title(f"first {limit:,} steps", fontsize=9)
     caption = f"mean learning curves, {CURVE_SOURCES.get(source, source)}"
     fig.suptitle(f"{subject + ': ' if subject else ''}{caption}\n95 % Student-t confidence bands over seeds; "
                  f"[n] = seeds", fontsize=10)
     save_figure(fig, out)
+    return short_curves(summary)
 
 
 def plot_profiles(thresholds: np.ndarray, profiles: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, int]],

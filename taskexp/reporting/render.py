@@ -6,6 +6,14 @@ Every report (entropy, success, performance, action norm, improvement, claims) b
 verdict summary). Formats therefore behave the same for all reports. Notes follow the table
 in the terminal and Markdown formats; for CSV, LaTeX and JSON, whose output other programs
 read, they go to standard error.
+
+* CSV carries numbers in their own columns: a report's ``csv_frame``, or else its records
+  flattened (nested fields as ``ours_mean``, ``ours_ci95``, ...), never display strings.
+* LaTeX is plain ASCII that compiles without extra packages: backslash and ``% & _ # $ { } ~ ^`` are escaped
+  and the Unicode of the display strings (±, ✓, ‖, ², α, ...) becomes LaTeX (:data:`LATEX_SYMBOLS`).
+* The terminal table fits the terminal's width (``$COLUMNS``; cells wrap); a report's
+  ``footnote_columns`` (long texts such as a claim's source) become numbered footnotes there.
+* Markdown cells with a ``hover`` text get it as their title (``<span title="...">``).
 """
 
 from __future__ import annotations
@@ -13,6 +21,8 @@ from __future__ import annotations
 import io
 import json
 import math
+import shutil
+import textwrap
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -30,42 +40,80 @@ def _markdown_cell(value) -> str:
     return str(value).replace("|", "\\|").replace("\n", " ")
 
 
-def _markdown(frame: pd.DataFrame, title: str | None) -> str:
+def _with_title(text: str, title: str) -> str:
+    if not title:
+        return text
+    attribute = title.replace("&", "&amp;").replace('"', "&quot;").replace("<", "&lt;").replace(">", "&gt;")
+    return f'<span title="{attribute}">{text}</span>'
+
+
+def _markdown(frame: pd.DataFrame, title: str | None, hover: pd.DataFrame | None = None) -> str:
     header = "| " + " | ".join(map(_markdown_cell, frame.columns)) + " |"
     rule = "|" + "|".join("---" for _ in frame.columns) + "|"
-    body = ["| " + " | ".join(map(_markdown_cell, row)) + " |" for row in frame.itertuples(index=False)]
+    titles = [[""] * len(frame.columns)] * len(frame) if hover is None else \
+        hover.reindex(columns=frame.columns).fillna("").astype(str).to_numpy().tolist()
+    body = ["| " + " | ".join(_markdown_cell(_with_title(str(value), tip))
+                              for value, tip in zip(row, tips, strict=True)) + " |"
+            for row, tips in zip(frame.itertuples(index=False), titles, strict=True)]
     return "\n".join(([f"**{title}**", ""] if title else []) + [header, rule, *body]) + "\n"
 
 
-def _latex_escape(text: str) -> str:
-    for char, escaped in (("\\", r"\textbackslash{}"), ("%", r"\%"), ("&", r"\&"), ("_", r"\_"), ("#", r"\#")):
-        text = text.replace(char, escaped)
-    return text.replace("±", r"$\pm$")
+#: Unicode in display strings and its LaTeX (base LaTeX, no packages); anything else non-ASCII is written
+#: as its code point, so that the output always compiles.
+LATEX_SYMBOLS = {"±": r"$\pm$", "✓": r"$\surd$", "✗": r"$\times$", "×": r"$\times$", "·": r"$\cdot$",
+                 "–": "--", "—": "---", "−": "$-$", "‖": r"$\|$", "²": r"$^2$", "³": r"$^3$", "ⁿ": r"$^n$",
+                 "½": r"$\frac{1}{2}$", "α": r"$\alpha$", "μ": r"$\mu$", "σ": r"$\sigma$", "Δ": r"$\Delta$",
+                 "≤": r"$\leq$", "≥": r"$\geq$", "≈": r"$\approx$", "→": r"$\to$", "…": r"\ldots{}", "§": r"\S{}",
+                 "“": "``", "”": "''", "‘": "`", "’": "'", "√": r"$\surd$", "°": r"$^\circ$", "€": "EUR",
+                 "\u00a0": "~", "\u2009": r"\,", "\u202f": r"\,"}
+
+
+def latex_escape(text: str) -> str:
+    """``text`` as LaTeX: special characters escaped, Unicode translated (:data:`LATEX_SYMBOLS`)."""
+    specials = {"\\": r"\textbackslash{}", "%": r"\%", "&": r"\&", "_": r"\_", "#": r"\#", "$": r"\$",
+                "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
+    out = []
+    for char in str(text):
+        if char in specials:
+            out.append(specials[char])
+        elif char in LATEX_SYMBOLS:
+            out.append(LATEX_SYMBOLS[char])
+        elif ord(char) > 127:
+            out.append(f"[U+{ord(char):04X}]")
+        else:
+            out.append(char)
+    return "".join(out)
 
 
 def _latex(frame: pd.DataFrame, title: str | None) -> str:
     lines = [r"\begin{table}[h]", r"\centering", r"\begin{tabular}{" + "l" * len(frame.columns) + "}", r"\hline",
-             " & ".join(_latex_escape(str(c)) for c in frame.columns) + r" \\", r"\hline"]
-    lines += [" & ".join(_latex_escape(str(v)) for v in row) + r" \\" for row in frame.itertuples(index=False)]
+             " & ".join(latex_escape(str(c)) for c in frame.columns) + r" \\", r"\hline"]
+    lines += [" & ".join(latex_escape(str(v)) for v in row) + r" \\" for row in frame.itertuples(index=False)]
     lines += [r"\hline", r"\end{tabular}"]
     if title:
-        lines.append(r"\caption{" + _latex_escape(title) + "}")
+        lines.append(r"\caption{" + latex_escape(title) + "}")
     lines.append(r"\end{table}")
     return "\n".join(lines) + "\n"
 
 
-def _terminal(frame: pd.DataFrame, title: str | None) -> str:
+def terminal_width() -> int:
+    """The terminal's width: ``$COLUMNS`` where set, else the terminal's, else 200 (output to a pipe or a
+    file: the width reports always had there, so that saved reports do not wrap)."""
+    return max(40, shutil.get_terminal_size((200, 24)).columns)
+
+
+def _terminal(frame: pd.DataFrame, title: str | None, width: int | None = None) -> str:
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
     table = Table(title=escape(title) if title else None)
     for column in frame.columns:
-        table.add_column(escape(str(column)), justify="right")
+        table.add_column(escape(str(column)), justify="right", overflow="fold")
     for row in frame.itertuples(index=False):
         table.add_row(*(escape(str(value)) for value in row))
     buffer = io.StringIO()
-    Console(file=buffer, width=200, force_terminal=False).print(table)
+    Console(file=buffer, width=width or terminal_width(), force_terminal=False).print(table)
     return buffer.getvalue()
 
 
@@ -100,7 +148,9 @@ class Report:
     :param records: the same content as JSON-ready dicts (``--format json``).
     :param title: table title.
     :param notes: lines that follow the table (selection of runs, verdict summary, legends).
-    :param csv_frame: the CSV table where it differs from ``frame`` (e.g. with p-value columns).
+    :param csv_frame: the CSV table, numbers in their own columns (default: the records flattened).
+    :param hover: Markdown only: a title (hover text) per cell, same columns as ``frame`` ("" for none).
+    :param footnote_columns: terminal only: columns moved out of the table into numbered footnotes.
     """
 
     frame: pd.DataFrame
@@ -108,6 +158,39 @@ class Report:
     title: str | None = None
     notes: list[str] = field(default_factory=list)
     csv_frame: pd.DataFrame | None = None
+    hover: pd.DataFrame | None = None
+    footnote_columns: tuple[str, ...] = ()
+
+
+def flatten_records(records: list[dict]) -> pd.DataFrame:
+    """``records`` as a table: nested dicts become ``parent_child`` columns, lists JSON text."""
+    def flat(record: dict, prefix: str = "") -> dict:
+        out: dict = {}
+        for key, value in record.items():
+            name = f"{prefix}{key}"
+            if isinstance(value, dict):
+                out.update(flat(value, f"{name}_"))
+            else:
+                out[name] = json.dumps(json_safe(value)) if isinstance(value, (list, tuple)) else value
+        return out
+
+    return pd.DataFrame([flat(json_safe(r)) for r in records])
+
+
+def _terminal_report(report: Report, width: int) -> str:
+    """The terminal table with ``footnote_columns`` as numbered footnotes, and the notes, wrapped to ``width``."""
+    frame, footnotes = report.frame, []
+    moved = [c for c in report.footnote_columns if c in frame.columns]
+    if moved and not frame.empty:
+        footnotes = [f"[{i}] " + "; ".join(f"{c}: {row[c]}" for c in moved) for i, (_, row) in
+                     enumerate(frame.iterrows(), 1)]
+        frame = frame.drop(columns=moved)
+        frame.insert(0, "#", [f"[{i}]" for i in range(1, len(frame) + 1)])
+    text = _terminal(frame, report.title, width)
+    lines = [*footnotes, *report.notes]
+    wrapped = [textwrap.fill(line, width, subsequent_indent="    ", break_on_hyphens=False, break_long_words=True)
+               for line in lines]
+    return text + ("\n" + "\n".join(wrapped) + "\n" if wrapped else "")
 
 
 def render_report(report: Report, fmt: str) -> tuple[str, str]:
@@ -118,10 +201,9 @@ def render_report(report: Report, fmt: str) -> tuple[str, str]:
     if fmt == "json":
         return json.dumps(json_safe(report.records), indent=2, ensure_ascii=False, allow_nan=False) + "\n", notes
     if fmt == "csv":
-        return render(report.frame if report.csv_frame is None else report.csv_frame, fmt), notes
-    text = render(report.frame, fmt, report.title)
+        return render(flatten_records(report.records) if report.csv_frame is None else report.csv_frame, fmt), notes
     if fmt == "latex":
-        return text, notes
+        return render(report.frame, fmt, report.title), notes
     if fmt == "markdown":  # one paragraph per note
-        return text + "".join(f"\n{line}\n" for line in report.notes), ""
-    return text + ("\n" + notes if notes else ""), ""
+        return _markdown(report.frame, report.title, report.hover) + "".join(f"\n{line}\n" for line in report.notes), ""
+    return _terminal_report(report, terminal_width()), ""

@@ -168,6 +168,7 @@ class ScenePictureRequest(FigureRequest):
     :param bias_inits: TSB's initial bias distributions to draw instead of the goal, one panel each.
     :param width: image width in pixels, in [16, 4096].
     :param height: image height in pixels, in [16, 4096].
+    :param physics: the physics engine of the trace (``None``: PyBullet; the picture is PyBullet's either way).
     """
 
     FORMATS: ClassVar[tuple[str, ...]] = ("png",)
@@ -179,9 +180,10 @@ class ScenePictureRequest(FigureRequest):
     bias_inits: tuple[str, ...] = ()
     width: int = 800
     height: int = 600
+    physics: str | None = None
 
     def __post_init__(self) -> None:
-        from taskexp.envs import ENVIRONMENTS, get_env_spec
+        from taskexp.envs import ENVIRONMENTS, check_physics, get_env_spec
         from taskexp.methods.bias_init import bias_prior
 
         super().__post_init__()
@@ -191,6 +193,7 @@ class ScenePictureRequest(FigureRequest):
             raise TaskexpError(f"{self.env} has no 3-D scene to render; choose one of: {scenes} "
                                "(for planar traces use `taskexp plot traces`)")
         check.seed(self.seed)
+        object.__setattr__(self, "physics", check_physics(self.env, self.physics))
         for side in ("width", "height"):
             check.whole(side, getattr(self, side), *PICTURE_SIDES)
         steps = spec.horizon if self.steps is None else self.steps
@@ -209,7 +212,16 @@ class ScenePictureRequest(FigureRequest):
         act = random_policy(self.seed) if self.policy == "random" else saved_policy(self.policy)
         steps = cast(int, self.steps) if self.trace else 0
         image, camera = scene_picture(get_env_spec(self.env).gym_id, self.seed, self.width, self.height, steps, act,
-                                      show_goal=not self.bias_inits)
+                                      show_goal=not self.bias_inits, physics=self.physics)
+        if not self.bias_inits and self.trace:  # the path as a thick line with a legend over the picture
+            from taskexp.reporting.ch5_figures import plot_scene_trace, trace_positions
+
+            again = random_policy(self.seed) if self.policy == "random" else saved_policy(self.policy)
+            positions = trace_positions(get_env_spec(self.env).gym_id, self.seed, steps, again, self.physics)
+            plot_scene_trace(image, camera, positions, self.out,
+                             title=f"{self.env}: end-effector trace of the {self.policy} policy, seed {self.seed}",
+                             label=f"end-effector trace, {'random' if self.policy == 'random' else 'saved'} policy")
+            return
         if not self.bias_inits:
             _write_png(image, self.out)
             return

@@ -54,7 +54,8 @@ def _optional(value) -> float | None:
 
 
 def load_runs(db: Database, env: str, mode: str = "stochastic") -> pd.DataFrame:
-    """One row per finished training run of ``env`` (the newest job per configuration key).
+    """One row per finished training run of ``env`` (the newest job per configuration key; an arm's runs
+    under its env id, ``reach[panda]``: :func:`run_env`).
 
     Columns: ``job_id`` and ``database`` (the :attr:`Database.url`; job ids are numbered per
     database), ``cell`` (:class:`Cell`), ``group`` (the configuration without the
@@ -63,16 +64,26 @@ def load_runs(db: Database, env: str, mode: str = "stochastic") -> pd.DataFrame:
     """
     records = []
     for job, result in db.latest_results("train", "eval"):
-        if job.config.get("env") != env or result.data.get("mode") != mode:
+        if run_env(job.config) != env or result.data.get("mode") != mode:
             continue
         config = normalised_config(job.config)
-        cell = Cell(config["method"], _optional(config.get("std")), _optional(config.get("nsr")), config["bias_init"])
+        cell = Cell(config["method"], _optional(config.get("std")), _optional(config.get("nsr")), config["bias_init"],
+                    config.get("physics"))
         group = json.dumps({k: v for k, v in config.items() if k != "seed"}, sort_keys=True, default=str)
         records.append({"job_id": job.id, "database": db.url, "cell": cell, "group": group, "config": config,
                         **{k: config.get(k) for k in ("method", "std", "nsr", "power", "bias_init", "trainer",
                                                       "steps", "seed")},
                         **{k: result.data.get(k) for k in METRICS}})
     return pd.DataFrame(records, columns=RUN_COLUMNS)
+
+
+def run_env(config: dict) -> str | None:
+    """The environment a stored run ran on: its ``env``, with its robot the env id ``reach[panda]``
+    (:func:`taskexp.envs.env_id`; runs of different arms are reported apart)."""
+    env, robot, ee_link = config.get("env"), config.get("robot"), config.get("ee_link")
+    if robot is None:
+        return env
+    return f"{env}[{robot}{'' if ee_link is None else '|' + ee_link}]"
 
 
 def _rows_by_cell(runs: pd.DataFrame) -> dict[Cell, np.ndarray]:
@@ -92,7 +103,8 @@ def bias_init_rank(bias_init: str | None) -> int:
 
 def cell_order(cell: Cell) -> tuple:
     """Sort key of cells: by method, then Std descending, NSR ascending, bias initialisation (thesis order)."""
-    return (cell.method, -(cell.std or 0.0), -1.0 if cell.nsr is None else cell.nsr, bias_init_rank(cell.bias_init))
+    return (cell.method, -(cell.std or 0.0), -1.0 if cell.nsr is None else cell.nsr, bias_init_rank(cell.bias_init),
+            cell.physics or "")
 
 
 @dataclass

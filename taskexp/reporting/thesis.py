@@ -54,3 +54,11 @@ def thesis_value(env: str, metric: str, std: float | None, nsr: float | None) ->
         return None
     row = rows.iloc[0]
     return float(row.value), float(row.ci95) if pd.notna(row.ci95) else float("nan")
+
+
+def thesis_scale(env: str, metric: str) -> float:
+    """The largest value the thesis reports for ``env`` and ``metric`` (the task's best performance, the
+    scale of its performance margin; :func:`taskexp.reporting.verdicts.margin`); NaN where it reports none."""
+    frame = thesis_tables()
+    values = frame[(frame.env == thesis_task(env)) & (frame.metric == metric)]["value"]
+    return float(values.abs().max()) if len(values) else float("nan")

@@ -13,10 +13,13 @@ Each comparison also gives the difference batched − SB3 with its 95 % interval
 for success, in percentage points): how large a difference the runs exclude, which a test that
 does not reject cannot say.
 
-A metric is *equivalent* when the test does not reject equality at α = 0.05 and *differs* when it
-does; cells with fewer than :data:`~taskexp.reporting.verdicts.MIN_SEEDS` runs of either trainer
-are *not judged*. As with the thesis verdicts, "equivalent" means "no detectable difference at
-this sample size"; with k comparisons about 0.05·k rejections are expected by chance alone.
+A metric *differs* when the test rejects equality at α = 0.05, is *equivalent* only when two
+one-sided tests (TOST) show the difference inside the margin of the thesis verdicts
+(:func:`taskexp.reporting.verdicts.margin`, with the SB3 mean in place of the thesis value:
+success ± 10 pp, performance ± 10 % of the task's best thesis performance, action norm ± 10 %)
+and is *undecided* otherwise (with the smallest difference detectable at 80 % power); cells with
+fewer than :data:`~taskexp.reporting.verdicts.MIN_SEEDS` runs of either trainer are *not judged*.
+With k comparisons about 0.05·k rejections are expected by chance alone.
 Each trainer's runs of a cell are one run group (:func:`taskexp.reporting.runs.select_runs`
 with its ``trainer`` filter), so only runs of identical settings are pooled.
 """
@@ -32,9 +35,9 @@ import pandas as pd
 from taskexp.errors import TaskexpError
 from taskexp.reporting.render import Report
 from taskexp.reporting.runs import Selection, load_runs, select_runs, selection_curves
-from taskexp.reporting.verdicts import MIN_SEEDS
-from taskexp.stats import ALPHA, Difference, boschloo, mean_and_ci95, newcombe_difference_ci95, welch, \
-    welch_difference_ci95
+from taskexp.reporting.verdicts import MIN_SEEDS, margin
+from taskexp.stats import ALPHA, Difference, Equivalence, boschloo, mean_and_ci95, newcombe_difference_ci95, \
+    newcombe_equivalence, welch, welch_difference_ci95, welch_equivalence
 from taskexp.storage import Database
 
 #: The reference trainer and the trainer under test.
@@ -57,16 +60,25 @@ def trainer_selections(databases: list[Database], env: str, mode: str = "stochas
     return selections[0], selections[1], notes
 
 
-def _judge(table: str, a: np.ndarray, b: np.ndarray) -> tuple[str | None, float | None, str]:
+THESIS_METRIC = {"success": "success", "performance": "performance", "action-norm": "action_norm"}
+
+
+def _judge(table: str, a: np.ndarray, b: np.ndarray, env: str
+           ) -> tuple[str | None, float | None, str, Equivalence | None]:
     if min(a.size, b.size) < MIN_SEEDS:
-        return None, None, "not judged"
+        return None, None, "not judged", None
+    bound = margin(THESIS_METRIC[table], env, float(a.mean()))
     if table == "success":
         test = boschloo(int(a.sum()), a.size, int(b.sum()), b.size)
-    elif np.ptp(np.concatenate([a, b])) == 0:  # identical constant samples: no difference to detect
-        return "welch", 1.0, "equivalent"
+        same = newcombe_equivalence(int(a.sum()), a.size, int(b.sum()), b.size, bound)
     else:
+        same = welch_equivalence(float(a.mean()), float(a.std(ddof=1)), a.size, float(b.mean()),
+                                 float(b.std(ddof=1)), b.size, bound)
+        if np.ptp(np.concatenate([a, b])) == 0:  # identical constant samples: no difference to detect
+            return "welch", 1.0, "equivalent", same
         test = welch(a, b)
-    return test.name, test.p_value, "equivalent" if test.p_value >= ALPHA else "differs"
+    verdict = "differs" if test.p_value < ALPHA else "equivalent" if same.holds else "undecided"
+    return test.name, test.p_value, verdict, same
 
 
 def _difference(table: str, a: np.ndarray, b: np.ndarray) -> Difference | None:
@@ -114,31 +126,36 @@ def trainer_report(databases: list[Database], env: str, mode: str = "stochastic"
     for cell in cells:
         for table, column in METRICS.items():
             a, b = reference.values(cell, column), tested.values(cell, column)
-            statistic, p_value, verdict = _judge(table, a, b)
+            statistic, p_value, verdict, same = _judge(table, a, b, env)
             ours, ref = _summary(b, table), _summary(a, table)
             difference = _difference(table, a, b)
             difference_record = None if difference is None else asdict(difference)
-            mark = {"equivalent": "✓", "differs": "✗"}.get(verdict, "·")
+            mark = {"equivalent": "✓", "differs": "✗", "undecided": "?"}.get(verdict, "·")
+            tost = {"margin": same.margin if same else None, "tost_p_value": same.p_value if same else None,
+                    "detectable_difference": same.detectable if same else None}
             p_text = "–" if p_value is None else f"{p_value:.3f}"
             rows.append({"cell": cell.label, "metric": table, TRAINERS[0]: _cell_text(ref, table),
                          TRAINERS[1]: _cell_text(ours, table),
                          f"{TRAINERS[1]} − {TRAINERS[0]} (95 % CI)": _difference_text(difference, table),
-                         "p": p_text, "": mark})
+                         "p-value": p_text, "": mark})
             csv_rows.append({"cell": cell.label, "metric": table, **{f"{TRAINERS[0]}_{k}": v for k, v in ref.items()},
                              **{f"{TRAINERS[1]}_{k}": v for k, v in ours.items()},
                              **{f"difference_{k}": (difference_record or {}).get(k) for k in DIFFERENCE_FIELDS},
-                             "statistic": statistic, "p_value": p_value, "verdict": verdict})
+                             "statistic": statistic, "p_value": p_value, "verdict": verdict, **tost})
             records.append({"table": f"trainers:{table}", "env": env, "method": cell.method, "std": cell.std,
                             "nsr": cell.nsr, "ours": ours, "reference": {"trainer": TRAINERS[0], **ref},
                             "thesis": None, "difference": difference_record, "statistic": statistic,
-                            "p_value": p_value, "verdict": verdict})
+                            "p_value": p_value, "verdict": verdict, **tost})
     judged = [r for r in records if r["verdict"] != "not judged"]
     equivalent = sum(r["verdict"] == "equivalent" for r in judged)
-    summary = (f"{equivalent} of {len(judged)} comparisons show no difference between the trainers at α = {ALPHA:g} "
+    differ = sum(r["verdict"] == "differs" for r in judged)
+    summary = (f"{equivalent} of {len(judged)} comparisons show the trainers equivalent within the margin (TOST at "
+               f"α = {ALPHA:g}), {differ} differ, {len(judged) - equivalent - differ} undecided "
                f"({len(records) - len(judged)} not judged: fewer than {MIN_SEEDS} runs of a trainer); "
-               "✓ no difference detected, ✗ differs (Welch's t-test for means, Boschloo's exact test for success "
-               "rates); differences batched − sb3 with 95 % intervals (Welch; Newcombe's hybrid score interval for "
-               "success, in percentage points)")
+               "✓ equivalent (TOST; margins: success ± 10 pp, performance ± 10 % of the task's best thesis "
+               "performance, action norm ± 10 % of sb3's mean), ✗ differs (difference test p-value < 0.05: Welch's "
+               "t-test for means, Boschloo's exact test for success rates), ? undecided; differences batched − sb3 "
+               "with 95 % intervals (Welch; Newcombe's hybrid score interval for success, in percentage points)")
     title = (f"{env}: {TRAINERS[1]} trainer against the {TRAINERS[0]} reference ({mode} evaluation; "
              "mean (± 95 % t-interval) [runs])")
     return Report(pd.DataFrame(rows), records, title, [summary, *notes], csv_frame=pd.DataFrame(csv_rows))

@@ -139,6 +139,22 @@ class TiagoModel:
     link_radii: tuple[float, ...] = ARM_LINK_RADII
     link_masses: tuple[float, ...] | None = None
 
+    @property
+    def profile(self):
+        """This model as the simulators' :class:`~taskexp.robots.profile.ArmProfile`: its fixed links,
+        excluded pairs, end-effector and joint effort (the motors' force), the robot built by
+        ``taskexp.robots.load(name)``, and the thesis' goal ball of the reaching task of its version."""
+        from taskexp.envs.tiago.geometry import reach_goal_region
+        from taskexp.robots.profile import ArmProfile, file_sha256
+
+        ball = reach_goal_region(self.version)
+        return ArmProfile(name=self.name, urdf_path=self.urdf_path, ee_link=self.ee_link,
+                          fixed_links=self.fixed_links,
+                          self_collision_excluded_pairs=self.self_collision_excluded_pairs,
+                          motor_force=self.joint_effort, registry_name=self.name,
+                          goal_ball=(tuple(float(v) for v in ball.centre), float(ball.radius)),  # type: ignore[arg-type]
+                          sha256=file_sha256(self.urdf_path))
+
 
 #: Robot v0: the single-arm TIAGo frames of tiago_arm.json (``taskexp/data/tiago.urdf``; stored runs use it).
 TIAGO_V0 = TiagoModel(name="tiago", version=0, facts_path=ARM_FACTS_PATH, urdf_path=URDF_PATH,

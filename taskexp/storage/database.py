@@ -52,6 +52,8 @@ from sqlalchemy.orm import Session, selectinload, sessionmaker
 from sqlalchemy.pool import StaticPool
 
 from taskexp.errors import TaskexpError
+from taskexp.storage.artifacts import BLOB, ArtifactStore, store_folder
+from taskexp.storage.artifacts import ENV_VAR as ARTIFACTS_VAR
 from taskexp.storage.errors import (DamagedDatabaseError, DatabaseLockedError, DatabaseRefusedError, JobStateError,
                                     MissingDatabaseError)
 from taskexp.storage.lease import LEASE_SECONDS, Owner, owner_gone
@@ -355,6 +357,11 @@ class Database:
         return self._run(lambda session: {job.id: job for chunk in _chunks(ids)
                                           for job in session.scalars(select(Job).where(Job.id.in_(chunk)))})
 
+    def job(self, job_id: int) -> Job | None:
+        """The job with this id, with its results loaded (``None`` if there is none)."""
+        query = select(Job).options(selectinload(Job.results)).where(Job.id == job_id)
+        return self._run(lambda session: session.scalars(query).first())
+
     def find_done(self, key: str) -> Job | None:
         """Newest finished job with this configuration key, with its results loaded."""
         query = (select(Job).options(selectinload(Job.results)).where(Job.key == key, Job.status == "done")
@@ -527,13 +534,22 @@ class Database:
 
         return self._run(work, write=True)
 
-    def finish_job(self, job_id: int, results: list[tuple[str, dict]]) -> None:
+    @property
+    def artifacts(self) -> ArtifactStore | None:
+        """The artifact store beside this database (:mod:`taskexp.storage.artifacts`), ``None`` where it has none."""
+        folder = store_folder(self.path)
+        return None if folder is None else ArtifactStore(folder)
+
+    def finish_job(self, job_id: int, results: list[tuple[str, dict]], artifacts: bool = True) -> None:
         """Store ``(kind, data)`` result rows and mark the job done, in one transaction.
 
-        Per-point ``curve`` rows are merged into one row of arrays. A job that is already done
-        is refused (:class:`JobStateError`) and nothing is appended.
+        Per-point ``curve`` rows are merged into one row of arrays. Rows that carry an artifact's bytes
+        (a trained policy, :data:`~taskexp.storage.artifacts.BLOB`) have them written to :attr:`artifacts`
+        first and are stored without them; ``artifacts=False`` (``--no-save-policy``) drops such rows, as
+        does a database without a store (with a warning). A job that is already done is refused
+        (:class:`JobStateError`) and nothing is appended.
         """
-        rows = merge_curve_rows(results)
+        rows = self._store_artifacts(merge_curve_rows(results), artifacts)
 
         def work(session: Session) -> None:
             done = _changed(session, update(Job).where(Job.id == job_id, Job.status != "done")
@@ -543,6 +559,23 @@ class Database:
             session.add_all(Result(job_id=job_id, kind=kind, data=data) for kind, data in rows)
 
         self._run(work, write=True)
+
+    def _store_artifacts(self, rows: list[tuple[str, dict]], save: bool) -> list[tuple[str, dict]]:
+        """``rows`` with in-flight artifact bytes written to the store (or their rows dropped)."""
+        if not any(BLOB in data for _, data in rows):
+            return rows
+        store = self.artifacts if save else None
+        if save and store is None:
+            log.warning("%s has no artifact store (set $%s to a folder); the policy is not stored", self.url,
+                        ARTIFACTS_VAR)
+        kept = []
+        for kind, data in rows:
+            if BLOB not in data:
+                kept.append((kind, data))
+            elif store is not None:
+                store.put(data[BLOB])
+                kept.append((kind, {key: value for key, value in data.items() if key != BLOB}))
+        return kept
 
     def _not_changed(self, session: Session, job_id: int, what: str) -> JobStateError:
         job = session.get(Job, job_id)

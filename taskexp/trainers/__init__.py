@@ -15,7 +15,10 @@ coordinating process):
   (``performance``) return of that update's training episodes, as arrays over ``step``
   (environment steps before the update's rollout), plus ``episodes``;
 * ``summary``: ``steps, wall_s, steps_per_s, trainer`` (the batched trainer adds
-  ``group_size``; its ``wall_s`` is the group's).
+  ``group_size``; its ``wall_s`` is the group's);
+* ``policy`` (last; where the trainer is asked to save it, as every job of :func:`taskexp.jobs.executor.run_job`
+  is): ``sha256, bytes, format, trainer, method, parameters`` and, in flight only, the bytes themselves,
+  which the coordinating process writes to the artifact store (:mod:`taskexp.storage.artifacts`).
 """
 
 from __future__ import annotations
@@ -42,16 +45,17 @@ def curve_row(points: list[dict], **extra) -> dict:
     return {**{key: [point[key] for point in points] for key in keys}, **extra}
 
 
-def train(config, progress: ProgressFn | None = None) -> ResultRows:
-    """Run ``config`` with its trainer (a batched run alone is a group of one)."""
+def train(config, progress: ProgressFn | None = None, save_policy: bool = False) -> ResultRows:
+    """Run ``config`` with its trainer (a batched run alone is a group of one); ``save_policy``: with a
+    last ``policy`` row carrying the final policy's bytes (:mod:`taskexp.agents.policies`)."""
     if config.trainer == "sb3":
         from taskexp.trainers.sb3 import train as train_sb3
 
-        return train_sb3(config, progress)
+        return train_sb3(config, progress, save_policy=save_policy)
     if config.trainer == "batched":
         from taskexp.trainers.batched import train_group
 
-        return train_group([config], progress)[0]
+        return train_group([config], progress, save_policy=save_policy)[0]
     from taskexp.errors import TaskexpError
 
     raise TaskexpError(f"no trainer {config.trainer!r} for single runs")

@@ -220,11 +220,15 @@ def agent_generator(seed: int, stream: str) -> torch.Generator:
 # ------------------------------------------------------------------------------------------
 
 
-def _planar_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None):
+def _planar_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None,
+                      physics: str | None = None):
     """``len(seeds) × copies`` planar copies; agent i's copies face the trial of ``seeds[i]``,
     taken from :func:`~taskexp.agents.environments.make_vec_env` for that seed (``episode_seeds``:
-    unused, planar reaching keeps one trial)."""
+    unused, planar reaching keeps one trial; ``physics``: none, planar reaching is kinematics only)."""
     from taskexp.agents.environments import make_vec_env
+    from taskexp.envs import check_physics
+
+    check_physics(env, physics)
     from taskexp.envs.planar_vec import PlanarReachVecEnv
 
     class QuietPlanarReachVecEnv(PlanarReachVecEnv):
@@ -248,26 +252,29 @@ def _planar_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds
     return group
 
 
-def _tiago_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None):
+def _tiago_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None,
+                     physics: str | None = None):
     """``len(seeds) × copies`` TIAGo copies in one :class:`~taskexp.envs.tiago.vec.TiagoVecEnv`; agent i's
-    copies are those of ``make_vec_env(env, copies, seeds[i], episode_seeds[i])``
+    copies are those of ``make_vec_env(env, copies, seeds[i], episode_seeds[i], physics)``
     (:func:`~taskexp.agents.environments.make_group_vec_env`)."""
     from taskexp.agents.environments import make_group_vec_env
 
-    return make_group_vec_env(env, seeds, copies, episode_seeds)
+    return make_group_vec_env(env, seeds, copies, episode_seeds, physics)
 
 
-#: Multi-trial vector environments by :attr:`EnvSpec.vec_env`, ``f(env, seeds, copies_per_seed, episode_seeds=None)``:
+#: Multi-trial vector environments by :attr:`EnvSpec.vec_env`, ``f(env, seeds, copies_per_seed, episode_seeds=None,
+#: physics=None)``:
 #: agent i's copies seeded as ``make_vec_env(env, copies_per_seed, seeds[i], episode_seeds[i])``.
 GROUP_BUILDERS: dict[str, Callable] = {PLANAR_VEC_ENV: _planar_group_env, TIAGO_VEC_ENV: _tiago_group_env}
 
 
-def get_group_env(name: str) -> Callable | None:
+def get_group_env(name: str, physics: str | None = None) -> Callable | None:
     """The multi-trial vector environment ``f(seeds, copies_per_seed, episode_seeds=None)`` of environment
-    ``name``, or ``None`` where the batched trainer cannot run it (no :attr:`EnvSpec.group_size`)."""
+    ``name`` on ``physics`` (:attr:`RunConfig.physics`), or ``None`` where the batched trainer cannot run it
+    (no :attr:`EnvSpec.group_size`)."""
     spec = get_env_spec(name)
     builder = GROUP_BUILDERS.get(spec.vec_env or "")
-    return None if builder is None or spec.group_size is None else partial(builder, name)
+    return None if builder is None or spec.group_size is None else partial(builder, name, physics=physics)
 
 
 # ------------------------------------------------------------------------------------------
@@ -435,6 +442,18 @@ class TaskSpaceHead:
         return names
 
 
+def _head(configs: Sequence[RunConfig], robot, observation: str) -> GaussianHead | TaskSpaceHead:
+    """The action distribution the group's method declares (:attr:`~taskexp.methods.base.Method.batched_head`)."""
+    from taskexp.methods import get_method
+
+    head = get_method(configs[0].method).batched_head
+    if head == "gaussian":
+        return GaussianHead(configs, robot)
+    if head == "task-space":
+        return TaskSpaceHead(configs, robot, observation)
+    raise TaskexpError(f"the batched trainer has no action distribution for method {configs[0].method}")
+
+
 class BatchedPolicy:
     """S actor-critics (thesis Table A.8): policy network → mean action μ, value network → V,
     the method's action distribution around μ; all parameters with a leading agent axis.
@@ -450,8 +469,7 @@ class BatchedPolicy:
         agents = len(configs)
         self.policy_net = StackedMLP([obs_dim] + [hp.policy_hidden] * hp.hidden_layers + [robot.n], agents)
         self.value_net = StackedMLP([obs_dim] + [hp.value_hidden] * hp.hidden_layers + [1], agents)
-        self.head = GaussianHead(configs, robot) if configs[0].method == "ppo" else \
-            TaskSpaceHead(configs, robot, observation)
+        self.head = _head(configs, robot, observation)
         self._initialise([config.seed for config in configs], hp.init_uniform)
 
     @torch.no_grad()
@@ -664,7 +682,7 @@ class BatchedPPO:
         self.agents, self.copies, self.horizon, self.gamma = len(configs), self.hp.episodes_per_update, \
             first.horizon, first.gamma
         self.seeds = [config.seed for config in configs]
-        make_env = get_group_env(first.env)
+        make_env = get_group_env(first.env, first.physics)  # check_group: the group shares its physics
         assert make_env is not None  # check_group
         self._make_env = make_env
         self.env = self._make_env(self.seeds, self.copies)
@@ -817,7 +835,8 @@ class BatchedPPO:
         self.env.close()
 
 
-def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None) -> list[ResultRows]:
+def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None,
+                save_policy: bool = False) -> list[ResultRows]:
     """Train the runs ``configs`` as one batched group and evaluate them.
 
     The schedule is the SB3 trainer's (:func:`taskexp.trainers.sb3.train`): ``ceil(steps / (E·T))``
@@ -826,6 +845,8 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
     deterministic evaluations from the seed stream ``seed + EVAL_SEED_OFFSET``.
 
     :param progress: called with the environment steps every run of the group has done, after every rollout.
+    :param save_policy: add to each run's rows a last ``policy`` row carrying its agent's SB3-named state dict
+        (``batched-state-dict``, :mod:`taskexp.agents.policies`; stored by the coordinating process).
     :return: one list of result rows per config, in order: two ``eval`` rows, ``curve``,
         ``train_curve`` and ``summary`` (``trainer: "batched"``, ``group_size``; ``wall_s`` is the group's).
     """
@@ -863,9 +884,14 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
     group.restart_evaluations()
     evaluations = [group.evaluate(first.eval_episodes, deterministic, seeds) for deterministic in (False, True)]
     group.close()
+    if save_policy:
+        from taskexp.agents.policies import batched_artifact
+
+        policies = [[("policy", batched_artifact(group.policy.sb3_state_dict(s), config))]
+                    for s, config in enumerate(configs)]
     return [[("eval", evaluations[0][s].to_dict()), ("eval", evaluations[1][s].to_dict()),
              ("curve", curve_row(curves[s], episodes=first.curve_episodes)),
              ("train_curve", curve_row(train_curves[s], episodes=group.copies)),
              ("summary", {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "trainer": "batched",
-                          "group_size": len(configs)})]
+                          "group_size": len(configs)}), *(policies[s] if save_policy else [])]
             for s in range(len(configs))]

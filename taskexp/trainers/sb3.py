@@ -37,9 +37,17 @@ def build_model(config: RunConfig, train_env):
         batch_size=hp.batch_size, n_epochs=hp.n_epochs, gamma=config.gamma, gae_lambda=hp.gae_lambda,
         clip_range=hp.clip_range, ent_coef=hp.ent_coef, max_grad_norm=hp.max_grad_norm,
         policy_kwargs=policy_kwargs, device="cpu", verbose=0, seed=None,  # seeded by the caller; env seeded by us
+        **method.algorithm_kwargs(config),
     )
     model.action_space.seed(config.seed)
     return model
+
+
+def policy_rows(model, config: RunConfig, save: bool) -> ResultRows:
+    """The in-flight ``policy`` row of a trained ``model`` (``sb3-zip``, :mod:`taskexp.agents.policies`) if ``save``."""
+    from taskexp.agents.policies import sb3_artifact
+
+    return [("policy", sb3_artifact(model, config))] if save else []
 
 
 def normalises_advantages(config: RunConfig, returns: np.ndarray) -> bool:
@@ -48,10 +56,12 @@ def normalises_advantages(config: RunConfig, returns: np.ndarray) -> bool:
     return config.advantage_normalisation != "rewarded-updates" or bool(np.max(returns) > 0)
 
 
-def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
+def train(config: RunConfig, progress: ProgressFn | None = None, save_policy: bool = False) -> ResultRows:
     """Train one agent with Stable-Baselines3 and evaluate it.
 
     :param progress: called with the number of environment steps done after every rollout.
+    :param save_policy: add a last ``policy`` row carrying ``model.save``'s bytes (``sb3-zip``,
+        :mod:`taskexp.agents.policies`; the coordinating process stores them, :meth:`Database.finish_job`).
     :return: result rows: two ``eval`` rows (stochastic, deterministic), one ``curve`` row
         (periodic evaluation), one ``train_curve`` row (training episodes), the method's own
         rows (:meth:`Method.result_rows`, e.g. TSB's ``bias``) and a ``summary``.
@@ -69,11 +79,13 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
     method = get_method(config.method)
     hp = config.hyperparameters
     eval_seed = config.seed + EVAL_SEED_OFFSET
-    train_env = method.wrap_env(make_vec_env(config.env, hp.episodes_per_update, seed=config.seed), config)
+    train_env = method.wrap_env(make_vec_env(config.env_id, hp.episodes_per_update, seed=config.seed,
+                                             physics=config.physics), config)
     # Evaluation copies face the run's trial (reach tasks); where goals change every episode
     # (shelf) they draw them from their own derived seed.
-    curve_env = method.wrap_env(make_vec_env(config.env, min(config.curve_episodes, hp.episodes_per_update),
-                                             seed=config.seed, episode_seed=eval_seed), config)
+    curve_env = method.wrap_env(make_vec_env(config.env_id, min(config.curve_episodes, hp.episodes_per_update),
+                                             seed=config.seed, episode_seed=eval_seed, physics=config.physics),
+                                config)
     model = build_model(config, train_env)
     curve: list[dict] = []
     train_curve: list[dict] = []
@@ -105,7 +117,7 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
                 raise TaskexpError("training-episode curve needs rollouts of exactly one episode per copy")
             train_curve.append({"step": self.start, "mean_return": float(self.returns.mean()),
                                 "performance": float(self.discounted.mean())})
-            self.model.normalize_advantage = normalises_advantages(config, self.returns)  # for the next update
+            model.normalize_advantage = normalises_advantages(config, self.returns)  # read by the next update
             updates = self.num_timesteps // (config.horizon * hp.episodes_per_update)
             if updates % config.curve_every == 0:
                 curve_point(self.num_timesteps)
@@ -116,8 +128,9 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
     curve_point(0)
     model.learn(total_timesteps=config.steps, callback=LearningCurves())
     wall = time.perf_counter() - started
-    eval_env = method.wrap_env(make_vec_env(config.env, min(config.eval_episodes, hp.episodes_per_update),
-                                            seed=config.seed, episode_seed=eval_seed), config)
+    eval_env = method.wrap_env(make_vec_env(config.env_id, min(config.eval_episodes, hp.episodes_per_update),
+                                            seed=config.seed, episode_seed=eval_seed, physics=config.physics),
+                               config)
     rows: ResultRows = []
     for deterministic in (False, True):
         method.prepare_evaluation(eval_env, model, deterministic)
@@ -129,6 +142,7 @@ def train(config: RunConfig, progress: ProgressFn | None = None) -> ResultRows:
     rows.extend(method.result_rows(model))
     rows.append(("summary", {"steps": int(model.num_timesteps), "wall_s": wall,
                              "steps_per_s": model.num_timesteps / wall, "trainer": "sb3"}))
+    rows.extend(policy_rows(model, config, save_policy))
     for env in (train_env, curve_env, eval_env):
         env.close()
     return rows

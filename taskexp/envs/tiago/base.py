@@ -12,19 +12,23 @@ episode starts.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
-from typing import Any, ClassVar
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from taskexp.envs import PHYSICS_ENGINES
 from taskexp.envs.tiago.geometry import GoalRegion, StaticBox
-from taskexp.envs.tiago.sim import CONTACT_ERP, MOTOR_FORCE, SOLVER_ITERATIONS, Camera, PhysicsSettings, TiagoSim, drive
+from taskexp.envs.tiago.sim import CONTACT_ERP, SOLVER_ITERATIONS, Camera, PhysicsSettings, TiagoSim, drive
 from taskexp.errors import TaskexpError
-from taskexp.robots import load
+from taskexp.robots.profile import ArmProfile
 from taskexp.robots.tiago_model import TIAGO_DUAL_RIGHT, TIAGO_V0, TiagoModel
 from taskexp.robots.urdf import UrdfRobot
+
+if TYPE_CHECKING:  # pragma: no cover
+    from taskexp.envs.tiago.mujoco_sim import MujocoTiagoSim
 
 #: Goal radius in m (thesis, Tables A.9 and A.11).
 GOAL_RADIUS = 0.1
@@ -43,20 +47,28 @@ def goal_distances(ee_positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
 
 
 class TiagoEnv(gym.Env, ABC):
-    """A velocity-controlled 7-DoF arm in PyBullet rewarded +1 per step inside a goal ball.
+    """A velocity-controlled 7-DoF arm in PyBullet or MuJoCo rewarded +1 per step inside a goal ball.
 
     :param version: the task version (``taskexp/Tiago…-v<version>``): its robot
         (:data:`ROBOT_MODELS`) and scene.
     :param goal_radius: radius of the rewarded ball around the goal, m.
     :param physics_frequency: physics rate in Hz, a multiple of the control rate (default:
         the task's :attr:`default_physics_frequency`).
-    :param motor_force: maximum force of every arm joint's velocity motor, N·m.
+    :param motor_force: maximum force of every arm joint's velocity motor, N·m (default: the profile's,
+        :data:`~taskexp.envs.tiago.sim.MOTOR_FORCE` for TIAGo).
     :param solver_iterations: PyBullet constraint-solver iterations per physics step.
     :param contact_erp: PyBullet contact error-reduction parameter (``None``: PyBullet's default).
     :param preset_velocities: start every physics step from the motor targets (see
         :class:`~taskexp.envs.tiago.sim.PhysicsSettings`).
+    :param physics: the physics engine, ``"pybullet"`` (:class:`~taskexp.envs.tiago.sim.TiagoSim`, the
+        default) or ``"mujoco"`` (:class:`~taskexp.envs.tiago.mujoco_sim.MujocoTiagoSim`, built from the
+        PyBullet settings by :meth:`~taskexp.envs.tiago.mujoco_sim.MujocoPhysicsSettings.from_pybullet`:
+        its own rate, 4 substeps per control step; ``solver_iterations`` and ``contact_erp`` do not apply).
+        Pictures are PyBullet's either way.
     :param render_mode: ``None`` or ``"rgb_array"``.
     :param render_size: ``(width, height)`` of rendered images in pixels.
+    :param profile: the simulated arm (:class:`~taskexp.robots.profile.ArmProfile`, docs/arms.md); default
+        the TIAGo model of ``version`` (:data:`ROBOT_MODELS`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012 (gymnasium's convention)
@@ -71,30 +83,47 @@ class TiagoEnv(gym.Env, ABC):
     goal_region: GoalRegion
 
     def __init__(self, version: int = 0, goal_radius: float = GOAL_RADIUS, physics_frequency: float | None = None,
-                 motor_force: float = MOTOR_FORCE, solver_iterations: int = SOLVER_ITERATIONS,
-                 contact_erp: float | None = CONTACT_ERP, preset_velocities: bool = True,
-                 render_mode: str | None = None, render_size: tuple[int, int] = (640, 480)):
+                 motor_force: float | None = None, solver_iterations: int = SOLVER_ITERATIONS,
+                 contact_erp: float | None = CONTACT_ERP, preset_velocities: bool = True, physics: str = "pybullet",
+                 render_mode: str | None = None, render_size: tuple[int, int] = (640, 480),
+                 profile: ArmProfile | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise TaskexpError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         if not np.isfinite(goal_radius) or goal_radius <= 0:
             raise TaskexpError(f"goal_radius must be a positive number of m, got {goal_radius!r}")
         if version not in ROBOT_MODELS:
             raise TaskexpError(f"unknown task version {version!r}; known: {', '.join(map(str, ROBOT_MODELS))}")
+        if physics not in PHYSICS_ENGINES:
+            raise TaskexpError(f"physics must be one of {', '.join(PHYSICS_ENGINES)}, got {physics!r}")
         frequency = self.default_physics_frequency if physics_frequency is None else physics_frequency
-        physics = PhysicsSettings(float(frequency), solver_iterations, contact_erp, motor_force, preset_velocities)
+        model: TiagoModel | ArmProfile = ROBOT_MODELS[int(version)] if profile is None else profile
+        #: The simulated arm (docs/arms.md).
+        self.profile: ArmProfile = model.profile if isinstance(model, TiagoModel) else model
+        if motor_force is None:
+            motor_force = self.profile.motor_force
+        settings = PhysicsSettings(float(frequency), solver_iterations, contact_erp, motor_force, preset_velocities)
+        #: The physics engine (``pybullet`` or ``mujoco``).
+        self.physics: str = physics
         self.version = int(version)
         self.goal_radius = float(goal_radius)
         self.render_mode = render_mode
         self.render_size = tuple(render_size)
         self.metadata = {**self.metadata, "render_fps": round(self.control_frequency)}
         #: Kinematic model of the same URDF (Jacobian methods, TAAS, TSB, batched task outcomes).
-        model = ROBOT_MODELS[self.version]
-        robot = load(model.name, control_dt=1.0 / self.control_frequency)
-        assert isinstance(robot, UrdfRobot)
-        self.robot: UrdfRobot = robot
-        #: The PyBullet world.
-        self.sim = TiagoSim(self.robot, self.control_frequency, physics, self._obstacles(), self.goal_radius,
-                            model=model)
+        self.robot: UrdfRobot = self.profile.robot(1.0 / self.control_frequency)
+        #: The simulated world (:class:`TiagoSim` or :class:`MujocoTiagoSim`) and its backend's lock-step
+        #: ``drive(sims, commands)``.
+        self.sim: TiagoSim | MujocoTiagoSim
+        if physics == "mujoco":
+            from taskexp.envs.tiago import mujoco_sim
+
+            self.sim = mujoco_sim.MujocoTiagoSim(self.robot, self.control_frequency, settings, self._obstacles(),
+                                                 self.goal_radius, model=model)
+            self.drive: Callable[..., np.ndarray] = mujoco_sim.drive
+        else:
+            self.sim = TiagoSim(self.robot, self.control_frequency, settings, self._obstacles(), self.goal_radius,
+                                model=model)
+            self.drive = drive
         limits = self.robot.action_limits.astype(np.float32)
         self.action_space = spaces.Box(-limits, limits, dtype=np.float32)
         self.observation_space = self._observation_space()
@@ -169,7 +198,7 @@ class TiagoEnv(gym.Env, ABC):
         return self.observe(q0, self.goal), self._info(q0, self.robot.fk(q0))
 
     def step(self, action):
-        q = drive([self.sim], np.asarray(action, dtype=float).reshape(1, self.robot.n))[0]
+        q = self.drive([self.sim], np.asarray(action, dtype=float).reshape(1, self.robot.n))[0]
         info = self._info(q, self.robot.fk(q))
         reward = 1.0 if info["in_goal"] else 0.0
         return self.observe(q, self.goal), reward, False, False, info

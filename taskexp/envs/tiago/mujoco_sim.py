@@ -7,17 +7,14 @@ with joint-limit clamping over several worlds, ``ee_position``, ``robot_contacts
 from the same URDF (``robot.urdf``, i.e. ``taskexp/data/tiago.urdf``) and the same
 :class:`StaticBox` obstacles through ``mujoco.MjSpec``. The constructor mirrors TiagoSim's.
 
-What remains to wire (not done here, by design):
+Wiring (issue 17): ``TiagoEnv(physics="mujoco")`` builds this simulator and drives with this
+module's :func:`drive` (``TiagoEnv.drive``, also used by ``TiagoVecEnv``); runs select it with
+``RunConfig.physics`` / ``--physics mujoco`` (docs/tiago.md, "MuJoCo backend"). Not carried over:
 
-* ``TiagoEnv.__init__`` builds ``TiagoSim``; ``TiagoEnv.step`` and ``TiagoVecEnv.step_wait`` call
-  ``sim.drive`` imported from ``sim.py``: both need a backend switch (e.g. an env/CLI option
-  ``physics="mujoco"``) and this module's :func:`drive` for MuJoCo worlds (all worlds of one call
-  must be of one backend). Observations, rewards, ``info`` and the end-effector position
-  (``robot.fk``) come from the task layer unchanged.
 * The PyBullet-only settings (``solver_iterations``, ``contact_erp``) have no meaning here;
   ``physics_frequency`` of a PyBullet :class:`PhysicsSettings` is not taken over (4 substeps, below).
 * ``TiagoSim.client_id`` (used by two PyBullet-specific tests) has no counterpart.
-* Start sampling uses true distances (below), so starts differ from PyBullet's for the same seed.
+* Start sampling uses true distances (below), so starts can differ from PyBullet's for the same seed.
 
 Model (``build_spec``; every figure measured on this machine with mujoco 4.2.0, PyBullet 3.2.7):
 
@@ -75,9 +72,10 @@ Measured against TiagoSim (tests/test_mujoco_sim.py; the push measures as benchm
   within ≈ 3 mm, so with the 1 cm start clearance MuJoCo rejects more draws (of 300 draws from the
   central 80 % with the shelf, 48 accepted by PyBullet only; 38 of them keep arm_1's housing 3 mm
   above the column top, a gap that no motion of the arm changes);
-* speed (benchmarks/bench_mujoco.py, one run): one world 1.9× (reaching) and 1.7× (shelf)
-  PyBullet's env steps/s, ten worlds in lock-step 1.25× and 1.4×. ``mj_step1``+``mj_step2`` take
-  8.5 µs; the small-array NumPy work per substep (clipping, clamping) costs more than MuJoCo.
+* speed (benchmarks/bench_mujoco.py): before :class:`Lockstep`, one world 1.9× (reaching) and
+  1.7× (shelf) PyBullet's env steps/s, ten worlds 1.25× and 1.4×; with it (one NumPy operation per
+  substep over all worlds) 40 worlds 2.2×, TiagoVecEnv of 10/20/40 copies 1.4/2.0/2.2× per CPU-second
+  (loaded machine, docs/tiago.md). MuJoCo's own 4 substeps (5.5–7 µs each) now bound it.
 """
 
 from __future__ import annotations
@@ -99,9 +97,11 @@ from taskexp.envs.tiago.sim import (
     Contact,
     PhysicsSettings,
     TiagoSim,
+    with_exclusions,
 )
 from taskexp.errors import TaskexpError
-from taskexp.robots.tiago_model import SELF_COLLISION_EXCLUDED_PAIRS
+from taskexp.robots.profile import ArmProfile
+from taskexp.robots.tiago_model import SELF_COLLISION_EXCLUDED_PAIRS, TIAGO_V0, TiagoModel
 from taskexp.robots.urdf import TIAGO_EE_LINK, UrdfRobot
 
 #: Physics steps per control step when the simulator is given PyBullet's :class:`PhysicsSettings`
@@ -186,8 +186,9 @@ INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtInteg
 def _urdf_for_mujoco(path: Path) -> str:
     """The URDF text with a ``<mujoco>`` compiler element: keep fixed-joint links as bodies of their
     own (``fusestatic="false"``) so that every URDF link keeps its name, drop visual geoms."""
-    text = path.read_text(encoding="utf-8")
-    element = '<mujoco><compiler fusestatic="false" discardvisual="true" autolimits="true"/></mujoco>'
+    text = path.read_text(encoding="utf-8").replace("package://", "")
+    meshdir = f' meshdir="{path.parent.resolve()}/"' if "<mesh" in text else ""
+    element = f'<mujoco><compiler fusestatic="false" discardvisual="true" autolimits="true"{meshdir}/></mujoco>'
     patched, count = re.subn(r"(<robot\b[^>]*>)", lambda match: match.group(1) + element, text, count=1)
     if count != 1:
         raise TaskexpError(f"{path}: no <robot> element")
@@ -198,9 +199,12 @@ def _parent_child_pairs(robot: UrdfRobot) -> list[tuple[str, str]]:
     return [(joint.parent, joint.child) for joint in robot.model.joints]
 
 
-def build_spec(robot: UrdfRobot, physics: MujocoPhysicsSettings, obstacles: Sequence[StaticBox] = ()) -> mujoco.MjSpec:
+def build_spec(robot: UrdfRobot, physics: MujocoPhysicsSettings, obstacles: Sequence[StaticBox] = (),
+               excluded_pairs: Sequence[tuple[str, str]] = SELF_COLLISION_EXCLUDED_PAIRS,
+               ee_link: str = TIAGO_EE_LINK) -> mujoco.MjSpec:
     """The MuJoCo model of a TIAGo world: robot (from its URDF), floor, static obstacle boxes,
-    a velocity actuator per arm joint, the end-effector site and PyBullet's collision filter."""
+    a velocity actuator per arm joint, the end-effector site and PyBullet's collision filter
+    (``excluded_pairs``: the model's always-overlapping link pairs)."""
     spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(Path(str(robot.urdf))))
     spec.option.timestep = 1.0 / physics.frequency
     spec.option.gravity = [0.0, 0.0, 0.0]
@@ -220,10 +224,10 @@ def build_spec(robot: UrdfRobot, physics: MujocoPhysicsSettings, obstacles: Sequ
         geom.solimp = list(physics.solimp)
         geom.friction = [FRICTION, 0.0, 0.0]
         geom.condim = 3
-    spec.body(TIAGO_EE_LINK).add_site(name=EE_SITE, pos=[0.0, 0.0, 0.0])
+    spec.body(ee_link).add_site(name=EE_SITE, pos=[0.0, 0.0, 0.0])
     for parent, child in _parent_child_pairs(robot):
         spec.add_exclude(bodyname1=parent, bodyname2=child)
-    for first, second in SELF_COLLISION_EXCLUDED_PAIRS:
+    for first, second in excluded_pairs:
         spec.add_exclude(bodyname1=first, bodyname2=second)
     for name in robot.joint_names:
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -242,11 +246,15 @@ class MujocoTiagoSim:
         :meth:`MujocoPhysicsSettings.from_pybullet`).
     :param obstacles: static boxes that collide with the arm (e.g. the shelf).
     :param marker_radius: radius of the goal marker in pictures, m.
+    :param model: the robot profile or the TIAGo model ``robot`` was built from (default v0), as for
+        :class:`TiagoSim`: its always-overlapping link pairs are excluded from collision (fixed links never
+        collide: MuJoCo skips geoms welded to one body), its ``ee_link`` carries the site :data:`EE_SITE`.
     """
 
     def __init__(self, robot: UrdfRobot, control_frequency: float,
                  physics: MujocoPhysicsSettings | PhysicsSettings | None = None,
-                 obstacles: Sequence[StaticBox] = (), marker_radius: float = 0.1):
+                 obstacles: Sequence[StaticBox] = (), marker_radius: float = 0.1,
+                 model: TiagoModel | ArmProfile = TIAGO_V0):
         if physics is None:
             physics = MujocoPhysicsSettings.from_pybullet(PhysicsSettings(control_frequency), control_frequency)
         elif isinstance(physics, PhysicsSettings):
@@ -260,17 +268,20 @@ class MujocoTiagoSim:
         self.action_limits = robot.action_limits.copy()
         self.obstacles = tuple(obstacles)
         self.marker_radius = float(marker_radius)
-        self.spec = build_spec(robot, physics, self.obstacles)
+        self.tiago_model = model
+        self.profile: ArmProfile = with_exclusions(model.profile if isinstance(model, TiagoModel) else model)
+        self.spec = build_spec(robot, physics, self.obstacles, self.profile.self_collision_excluded_pairs or (),
+                               self.profile.ee_link)
         self.model: mujoco.MjModel = self.spec.compile()
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         order = [(self.model.joint(name).qposadr[0], self.model.joint(name).dofadr[0], self.model.actuator(name).id)
                  for name in robot.joint_names]
         sizes = (self.model.nq, self.model.nv, self.model.nu)
         if sizes != (robot.n,) * 3 or order != [(i, i, i) for i in range(robot.n)]:
-            raise TaskexpError(f"{robot.urdf}: MuJoCo's joints must be the {robot.n} arm joints in order")
+            raise TaskexpError(f"{robot.urdf}: MuJoCo's joints must be the {robot.n} arm joints in order "
+                               "(movable joints off the arm chain are not supported)")
         self._ee_site = self.model.site(EE_SITE).id
-        self._lower_rate, self._upper_rate = self.lower * physics.frequency, self.upper * physics.frequency
-        self._buffers = np.zeros((4, robot.n))
+        self._lockstep: Lockstep | None = None  # drive()'s arrays for the worlds last driven with this one first
         self._static_names = {self.model.geom(box.name).id: box.name for box in (FLOOR, *self.obstacles)}
         self._fresh = False  # whether positions-dependent quantities (site, geoms) match qpos
         self._picture_sim: TiagoSim | None = None
@@ -318,7 +329,7 @@ class MujocoTiagoSim:
             self._fresh = True
 
     def ee_position(self) -> np.ndarray:
-        """End-effector (``arm_tool_link`` origin, the site :data:`EE_SITE`) in the world frame, m."""
+        """End-effector (the profile's ``ee_link`` origin, the site :data:`EE_SITE`) in the world frame, m."""
         self._kinematics()
         return self.data.site_xpos[self._ee_site].copy()
 
@@ -378,7 +389,7 @@ class MujocoTiagoSim:
     def _pictures(self) -> TiagoSim:
         if self._picture_sim is None:
             self._picture_sim = TiagoSim(self.robot, self.control_frequency, PhysicsSettings(self.control_frequency),
-                                         self.obstacles, self.marker_radius)
+                                         self.obstacles, self.marker_radius, model=self.tiago_model)
         self._picture_sim.set_joint_angles(self.joint_angles())
         return self._picture_sim
 
@@ -405,21 +416,6 @@ class MujocoTiagoSim:
             self._picture_sim = None
 
     # ---- the servo (used by drive) ---------------------------------------------------
-
-    def _drive(self, command: np.ndarray) -> np.ndarray:
-        """One control step of this world alone (:func:`drive`'s semantics, with preallocated
-        buffers: the small-array NumPy calls, not MuJoCo, dominate a step's cost)."""
-        q, rate_q, low, high, target = self.data.qpos, self._buffers[0], self._buffers[1], self._buffers[2], \
-            self._buffers[3]
-        self._clamp()
-        for _ in range(self.substeps):
-            np.multiply(q, self.physics.frequency, out=rate_q)
-            np.subtract(self._lower_rate, rate_q, out=low)
-            np.subtract(self._upper_rate, rate_q, out=high)
-            np.minimum(np.maximum(command, low, out=target), high, out=target)
-            self._physics_step(target)
-            self._clamp()
-        return q
 
     def _clamp(self) -> None:
         q = self.data.qpos
@@ -456,28 +452,80 @@ def drive(sims: Sequence[MujocoTiagoSim], commands: np.ndarray) -> np.ndarray:
     a limit; a joint that overran its limit anyway put back onto it with zero velocity). All
     worlds must share robot, physics settings and control rate (the caller's duty).
 
+    The worlds of one call are stepped by a :class:`Lockstep` kept on the first world (built on the
+    first call with these worlds, reused while the same worlds come in the same order): the
+    clipping and clamping are one NumPy operation per substep over all worlds, into preallocated
+    arrays, and each world's substep is two MuJoCo calls and four array copies.
+
     :return: joint angles after the control step, shape ``(len(sims), 7)``.
     """
     first = sims[0]
-    commands = np.clip(np.asarray(commands, dtype=float).reshape(len(sims), first.robot.n),
-                       -first.action_limits, first.action_limits)
-    if len(sims) == 1:
-        return first._drive(commands[0])[None].copy()
-    rate, lower, upper = first.physics.frequency, first.lower, first.upper
-    q = _onto_limits(sims, np.array([sim.data.qpos for sim in sims]), lower, upper)
-    for _ in range(first.substeps):
-        targets = np.minimum(np.maximum(commands, (lower - q) * rate), (upper - q) * rate)
-        for sim, target in zip(sims, targets, strict=True):
-            sim._physics_step(target)
-        q = _onto_limits(sims, np.array([sim.data.qpos for sim in sims]), lower, upper)
-    return q
+    key = tuple(map(id, sims))
+    lockstep = first._lockstep
+    if lockstep is None or lockstep.key != key:
+        lockstep = first._lockstep = Lockstep(sims)
+    return lockstep.step(commands)
 
 
-def _onto_limits(sims: Sequence[MujocoTiagoSim], q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """Put joints that lie outside their range back onto the limit (zero velocity); return the angles."""
-    outside = (q < lower) | (q > upper)
-    if outside.any():
-        for i, j in zip(*np.nonzero(outside), strict=True):
-            q[i, j] = lower[j] if q[i, j] < lower[j] else upper[j]
-            sims[i]._put_on_limit(int(j), float(q[i, j]))
-    return q
+class Lockstep:
+    """Several MuJoCo worlds stepped together by :func:`drive` (the worlds' arrays looked up once).
+
+    MuJoCo's ``MjData`` arrays (``qpos``, ``qvel``, ...) are views of memory that lives as long as
+    the data does (``mj_resetData`` keeps it), so they are taken once here. Holding the worlds also
+    keeps their ids (the :attr:`key`) from being reused while this object exists.
+    """
+
+    def __init__(self, sims: Sequence[MujocoTiagoSim]):
+        first = sims[0]
+        self.sims = tuple(sims)
+        self.key = tuple(map(id, sims))
+        n, count = first.robot.n, len(sims)
+        self.substeps, self.rate = first.substeps, first.physics.frequency
+        self.lower, self.upper, self.limits = first.lower, first.upper, first.action_limits
+        self.lower_rate, self.upper_rate = self.lower * self.rate, self.upper * self.rate
+        self.fast = first.physics.preset_velocities and first.physics.bias_compensation
+        self.worlds = [(sim.model, sim.data, sim.data.qpos, sim.data.qvel, sim.data.ctrl, sim.data.qfrc_applied,
+                        sim.data.qfrc_bias) for sim in sims]
+        self.commands, self.q, self.q_rate, self.low, self.high, self.targets = (np.zeros((count, n)) for _ in range(6))
+        self.below, self.above = np.empty((count, n), dtype=bool), np.empty((count, n), dtype=bool)
+
+    def step(self, commands: np.ndarray) -> np.ndarray:
+        """One control step of every world (:func:`drive`); the joint angles afterwards, a new array."""
+        q, low, high, targets, rate = self.q, self.low, self.high, self.targets, self.rate
+        np.clip(np.asarray(commands, dtype=float).reshape(q.shape), -self.limits, self.limits, out=self.commands)
+        for row, world in zip(q, self.worlds, strict=True):
+            row[:] = world[2]
+        self._onto_limits()
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2  # looked up per call (tests wrap them)
+        for _ in range(self.substeps):
+            np.multiply(q, rate, out=self.q_rate)  # bounds lower·f − q·f, upper·f − q·f (MujocoTiagoSim's own)
+            np.subtract(self.lower_rate, self.q_rate, out=low)
+            np.subtract(self.upper_rate, self.q_rate, out=high)
+            np.maximum(self.commands, low, out=targets)
+            np.minimum(targets, high, out=targets)
+            if self.fast:
+                for world, target, row in zip(self.worlds, targets, q, strict=True):
+                    model, data, qpos, qvel, ctrl, applied, bias = world
+                    qvel[:] = target  # the preset (see MujocoTiagoSim._physics_step)
+                    ctrl[:] = target
+                    step1(model, data)
+                    applied[:] = bias
+                    step2(model, data)
+                    row[:] = qpos
+            else:
+                for sim, target, row in zip(self.sims, targets, q, strict=True):
+                    sim._physics_step(target)
+                    row[:] = sim.data.qpos
+            self._onto_limits()
+        for sim in self.sims:
+            sim._fresh = False
+        return q.copy()
+
+    def _onto_limits(self) -> None:
+        """Put joints that lie outside their range back onto the limit (zero velocity)."""
+        q, below, above = self.q, self.below, self.above
+        if np.less(q, self.lower, out=below).any() or np.greater(q, self.upper, out=above).any():
+            np.greater(q, self.upper, out=above)  # (not computed where the first test decided)
+            for i, j in zip(*np.nonzero(below | above), strict=True):
+                q[i, j] = self.lower[j] if below[i, j] else self.upper[j]
+                self.sims[i]._put_on_limit(int(j), float(q[i, j]))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
@@ -64,7 +64,7 @@ def saved_policy(path: str | Path) -> Policy:
 
 
 def scene_picture(gym_id: str, seed: int, width: int, height: int, steps: int = 0, policy: Policy | None = None,
-                  show_goal: bool = True) -> tuple[np.ndarray, Camera]:
+                  show_goal: bool = True, physics: str | None = None) -> tuple[np.ndarray, Camera]:
     """Reset ``gym_id`` with ``seed``, run ``steps`` steps of ``policy`` (drawing the
     end-effector trace) and render the scene, with the camera it was rendered from (to draw
     world points into the picture, e.g. TSB's initial bias distributions, thesis Fig. 5.7:
@@ -72,6 +72,8 @@ def scene_picture(gym_id: str, seed: int, width: int, height: int, steps: int = 
 
     :param policy: the policy of the trace (default: :func:`random_policy` of ``seed``).
     :param show_goal: draw the episode's goal ball.
+    :param physics: the physics engine of the trace (``None``: the environment's default, PyBullet);
+        the picture is drawn by PyBullet either way.
     :return: RGB image ``(height, width, 3)``, ``uint8``, and the camera ``(eye, target, field of view)``.
     """
     import gymnasium as gym
@@ -79,7 +81,8 @@ def scene_picture(gym_id: str, seed: int, width: int, height: int, steps: int = 
     from taskexp.envs.tiago.base import TiagoEnv
 
     act = policy if policy is not None else random_policy(seed)
-    env = gym.make(gym_id)
+    kwargs: dict[str, Any] = {} if physics is None else {"physics": physics}
+    env = gym.make(gym_id, **kwargs)
     scene = env.unwrapped
     if not isinstance(scene, TiagoEnv) or not isinstance(env.action_space, spaces.Box):
         env.close()

@@ -42,8 +42,9 @@ import pybullet as pb
 
 from taskexp.envs.tiago.geometry import StaticBox
 from taskexp.errors import TaskexpError
+from taskexp.robots.profile import OVERLAP_SAMPLES, ArmProfile
 from taskexp.robots.tiago_model import ARM_JOINT_EFFORT, TIAGO_V0, TiagoModel
-from taskexp.robots.urdf import TIAGO_EE_LINK, UrdfRobot
+from taskexp.robots.urdf import UrdfRobot
 
 #: Maximum force (N·m) of each arm joint's velocity motor: the URDF effort limit. Large
 #: enough that a velocity jump of twice the action limit is reached within one physics step,
@@ -136,15 +137,19 @@ class TiagoSim:
     :param physics: integration settings.
     :param obstacles: static boxes that collide with the arm (e.g. the shelf).
     :param marker_radius: radius of the goal marker drawn by :meth:`render_image`, m.
-    :param model: the TIAGo model ``robot`` was built from (default robot v0): its fixed links and
-        always-overlapping link pairs are kept out of collision (both models' joint effort is
-        :data:`MOTOR_FORCE`, the motors' default maximum force).
+    :param model: the robot profile (:class:`~taskexp.robots.profile.ArmProfile`) or the TIAGo model
+        ``robot`` was built from (default robot v0, converted by :attr:`TiagoModel.profile`): its fixed links
+        and always-overlapping link pairs are kept out of collision (pairs measured by
+        :func:`always_overlapping_pairs` where the profile has none), its end-effector is :meth:`ee_position`'s.
     """
 
     def __init__(self, robot: UrdfRobot, control_frequency: float, physics: PhysicsSettings,
-                 obstacles: Sequence[StaticBox] = (), marker_radius: float = 0.1, model: TiagoModel = TIAGO_V0):
+                 obstacles: Sequence[StaticBox] = (), marker_radius: float = 0.1,
+                 model: TiagoModel | ArmProfile = TIAGO_V0):
         self.robot = robot
         self.model = model
+        #: The profile of the simulated arm (fixed links, excluded pairs, end-effector).
+        self.profile: ArmProfile = with_exclusions(model.profile if isinstance(model, TiagoModel) else model)
         self.physics = physics
         self.control_frequency = float(control_frequency)
         self.substeps = physics.substeps(control_frequency)
@@ -180,7 +185,7 @@ class TiagoSim:
         flags = pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_INERTIA_FROM_FILE
         self.robot_id = call(pb.loadURDF, str(self.robot.urdf), [0.0, 0.0, 0.0], useFixedBase=True, flags=flags)
         self._bodies[self.robot_id] = "robot"
-        self.link_index = {"base_footprint": -1}
+        self.link_index = {self.robot.base_link: -1}
         joint_index = {}
         for j in range(call(pb.getNumJoints, self.robot_id)):
             info = call(pb.getJointInfo, self.robot_id, j)
@@ -188,14 +193,14 @@ class TiagoSim:
             self.link_index[info[12].decode()] = j
         self.link_name = {index: name for name, index in self.link_index.items()}
         self.arm_joints = [joint_index[name] for name in self.robot.joint_names]
-        self.ee_link_index = self.link_index[TIAGO_EE_LINK]
-        fixed = [self.link_index[name] for name in self.model.fixed_links]
+        self.ee_link_index = self.link_index[self.profile.ee_link]
+        fixed = [self.link_index[name] for name in self.profile.fixed_links]
         for a in fixed:
             for b in fixed:
                 if a < b:
                     call(pb.setCollisionFilterPair, self.robot_id, self.robot_id, a, b, 0)
             call(pb.setCollisionFilterPair, self.robot_id, self.floor_id, a, -1, 0)
-        for first, second in self.model.self_collision_excluded_pairs:
+        for first, second in self.profile.self_collision_excluded_pairs or ():
             call(pb.setCollisionFilterPair, self.robot_id, self.robot_id, self.link_index[first],
                  self.link_index[second], 0)
         for obstacle in obstacles:
@@ -254,7 +259,8 @@ class TiagoSim:
         self._q = angles
 
     def ee_position(self) -> np.ndarray:
-        """End-effector (``arm_tool_link`` origin) position in the world frame from PyBullet, m."""
+        """End-effector (the profile's ``ee_link`` origin; TIAGo: ``arm_tool_link``) position in the world
+        frame from PyBullet, m."""
         state = self._call(pb.getLinkState, self.robot_id, self.ee_link_index, computeForwardKinematics=True)
         return np.array(state[4])
 
@@ -394,3 +400,54 @@ def _onto_limits(sims: Sequence[TiagoSim], q: np.ndarray, lower: np.ndarray, upp
             q[i, j] = lower[j] if q[i, j] < lower[j] else upper[j]
             sims[i]._put_on_limit(int(j), float(q[i, j]))
     return q
+
+
+_MEASURED_PAIRS: dict[tuple[str, str, str], tuple[tuple[str, str], ...]] = {}
+
+
+def with_exclusions(profile: ArmProfile) -> ArmProfile:
+    """``profile`` with its self-collision exclusions: its own, or :func:`always_overlapping_pairs`
+    (measured once per URDF content and end-effector in a process)."""
+    if profile.self_collision_excluded_pairs is not None:
+        return profile
+    key = (str(profile.urdf_path), profile.sha256, profile.ee_link)
+    if key not in _MEASURED_PAIRS:
+        _MEASURED_PAIRS[key] = always_overlapping_pairs(profile)
+    return profile.with_exclusions(_MEASURED_PAIRS[key])
+
+
+def always_overlapping_pairs(profile: ArmProfile, samples: int = OVERLAP_SAMPLES,
+                             seed: int = 0) -> tuple[tuple[str, str], ...]:
+    """The non-adjacent link pairs of ``profile``'s URDF whose collision shapes touch or overlap
+    (PyBullet contact distance ≤ 0) in every one of ``samples`` configurations uniform over the
+    chain's full joint ranges (``default_rng(seed)``; the rule by which tiago_model's exclusions were
+    chosen). Pairs of fixed links are not considered (they never collide); movable joints off the
+    chain stay at 0."""
+    robot = profile.robot()
+    client = pb.connect(pb.DIRECT)
+    try:
+        body = pb.loadURDF(str(profile.urdf_path), [0.0, 0.0, 0.0], useFixedBase=True,
+                           flags=pb.URDF_USE_SELF_COLLISION, physicsClientId=client)
+        names = {-1: robot.base_link}
+        joints = {}
+        for j in range(pb.getNumJoints(body, physicsClientId=client)):
+            info = pb.getJointInfo(body, j, physicsClientId=client)
+            joints[info[1].decode()] = j
+            names[j] = info[12].decode()
+        index = {name: i for i, name in names.items()}
+        fixed = {index[name] for name in profile.fixed_links if name in index}
+        arm = [joints[name] for name in robot.joint_names]
+        counts: dict[tuple[int, int], int] = {}
+        for q in robot.sample_configurations(np.random.default_rng(seed), samples, 1.0):
+            for joint, angle in zip(arm, q, strict=True):
+                pb.resetJointState(body, joint, float(angle), 0.0, physicsClientId=client)
+            pb.performCollisionDetection(physicsClientId=client)
+            touching = {tuple(sorted((point[3], point[4])))
+                        for point in pb.getContactPoints(body, body, physicsClientId=client) if point[8] <= 0.0}
+            for pair in touching:
+                counts[pair] = counts.get(pair, 0) + 1
+    finally:
+        pb.disconnect(physicsClientId=client)
+    pairs = [(names[a], names[b]) for (a, b), count in sorted(counts.items())
+             if count == samples and a != b and not (a in fixed and b in fixed)]
+    return tuple(pairs)

@@ -1,7 +1,8 @@
 """Natively vectorised TIAGo tasks for Stable-Baselines3 (thesis §4.6, §5.3).
 
 :class:`TiagoVecEnv` steps ``N`` copies of a TIAGo task in lock-step as one batch: one
-PyBullet world per copy, driven together by :func:`~taskexp.envs.tiago.sim.drive` (the motor
+PyBullet (or MuJoCo) world per copy, driven together by the backend's ``drive``
+(:func:`taskexp.envs.tiago.sim.drive`, :func:`taskexp.envs.tiago.mujoco_sim.drive`: the motor
 targets of all copies clipped at once), then the end-effector positions of all copies from one
 batched URDF forward-kinematics call, batched distances, rewards and observations, and the
 time limit counted here. There is no per-copy Gymnasium wrapper (``TimeLimit``,
@@ -25,7 +26,6 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from taskexp.envs.tiago.base import TiagoEnv, goal_distances
-from taskexp.envs.tiago.sim import drive
 from taskexp.errors import TaskexpError
 
 
@@ -43,13 +43,14 @@ class TiagoVecEnv(VecEnv):
         if not envs:
             raise TaskexpError("TiagoVecEnv needs at least one environment")
         first = envs[0]
-        if any(type(env) is not type(first) or env.sim.physics != first.sim.physics
+        if any(type(env) is not type(first) or env.physics != first.physics or env.sim.physics != first.sim.physics
                or env.goal_radius != first.goal_radius for env in envs):
             raise TaskexpError("TiagoVecEnv needs copies of one task with the same settings")
         if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
             raise TaskexpError(f"horizon must be a positive integer, got {horizon!r}")
         self.envs = envs
         self.sims = [env.sim for env in envs]
+        self._drive = first.drive  # the backend's lock-step drive (PyBullet or MuJoCo)
         self.robot = first.robot
         self.goal_radius = first.goal_radius
         self.horizon = int(horizon)
@@ -85,7 +86,7 @@ class TiagoVecEnv(VecEnv):
             raise TaskexpError("TiagoVecEnv.step() called before reset()")
         if self._actions is None:
             raise TaskexpError("TiagoVecEnv.step_wait() called without step_async()")
-        q = drive(self.sims, self._actions)
+        q = self._drive(self.sims, self._actions)
         self._actions = None
         ee_positions = self.robot.fk(q)
         distances = goal_distances(ee_positions, self.goals)
