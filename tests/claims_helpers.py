@@ -38,14 +38,17 @@ def add_runs(db: Database, env: str, method: str, std: float, nsr: float | None,
              norm: Sequence[float] | None = None,
              curves: Sequence[tuple[Sequence[float], Sequence[float]]] | None = None,
              bias_init: str | None = None, steps: int = 1000, power: float | None = None, first_seed: int = 0,
-             trainer: str = "sb3") -> None:
-    """Store one finished run per seed; metrics not given get neutral values."""
+             trainer: str = "sb3", physics: str | None = None) -> None:
+    """Store one finished run per seed; metrics not given get neutral values. ``physics`` is stored only where
+    given (as ``taskexp train --physics mujoco`` stores it; PyBullet runs have no ``physics`` key)."""
     n = len(next(v for v in (performance, success, norm, curves) if v is not None))
     scores = np.full(n, 50.0) if performance is None else np.asarray(performance, dtype=float)
     won = [p > 40 for p in scores] if success is None else list(success)
     norms = np.full(n, 1.0) if norm is None else np.asarray(norm, dtype=float)
     for i in range(n):
         config = train_config(env, method, std, nsr, first_seed + i, steps, bias_init, power, trainer)
+        if physics is not None:
+            config["physics"] = physics
         rows: list[tuple[str, dict]] = [
             ("eval", {"mode": mode, "episodes": 10, "mean_return": 150.0 if won[i] else 10.0,
                       "performance": float(scores[i]), "success": bool(won[i]), "rms_action_norm": float(norms[i])})

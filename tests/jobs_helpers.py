@@ -116,3 +116,13 @@ if __name__ == "__main__":
 
     if sys.argv[1] == "hold-lock":
         hold_write_lock(sys.argv[2], float(sys.argv[3]), sys.argv[4])
+
+
+def rows_of(db, job_id: int) -> dict[str, list[dict]]:
+    """The result rows of job ``job_id`` of ``db`` by kind, in their stored order."""
+    job = db.job(job_id)
+    assert job is not None
+    found: dict[str, list[dict]] = {}
+    for result in job.results:
+        found.setdefault(result.kind, []).append(result.data)
+    return found

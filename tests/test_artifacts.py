@@ -16,17 +16,9 @@ from taskexp.errors import TaskexpError
 from taskexp.storage import Database
 from taskexp.storage.artifacts import BLOB, ArtifactStore, artifact_row, sha256, store_folder
 from taskexp.storage.provenance import config_key
+from jobs_helpers import rows_of
 
 RUN = ["--env", "planar-reach", "--std", "0.7", "--steps", "3000"]
-
-
-def rows_of(db: Database, job_id: int) -> dict[str, list[dict]]:
-    job = db.job(job_id)
-    assert job is not None
-    found: dict[str, list[dict]] = {}
-    for result in job.results:
-        found.setdefault(result.kind, []).append(result.data)
-    return found
 
 
 def evaluated(cli, db: str, job_id: int, *extra: str) -> dict:

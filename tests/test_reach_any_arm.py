@@ -343,3 +343,26 @@ def test_train_on_an_arm_finishes_and_stores_its_rows(cli, tmp_path, robot):
     code, out, _ = cli("train", "--env", "reach", "--robot", name, "--method", "ppo", "--steps", "2000",
                        "--no-save-policy", "--db", str(database))
     assert code in (0, None) and "reused" not in out  # (the reuse note goes to stderr)
+
+
+def test_tsb_on_an_arm_trains_and_every_reading_command_finds_its_runs(cli, tmp_path):
+    """TSB (the goal ball of the arm), then report, plot bias/curves and show on the arm's env id; runs of
+    another arm are reported apart."""
+    database = str(tmp_path / "runs.sqlite")
+    for robot, method in (("kuka-iiwa", "tsb"), ("panda", "rrl")):
+        code, _, err = cli("train", "--env", "reach", "--robot", robot, "--method", method, "--steps", "1000",
+                           "--no-save-policy", "--db", database)
+        assert code in (0, None), err
+    code, out, err = cli("report", "--table", "success", "--env", "reach", "--robot", "kuka-iiwa", "--format", "csv",
+                         "--db", database)
+    assert code in (0, None), err
+    assert "tsb:" in out and "rrl" not in out
+    code, out, err = cli("sweep", "--env", "reach", "--robot", "panda", "--method", "ppo,taas,rrl,tsb", "--std", "1",
+                         "--seeds", "2", "--steps", "1000", "--dry-run", "--db", database)
+    assert code in (0, None) and "15 jobs to run (1 of 16 stored)" in out, (out, err)
+    for argv in (("plot", "bias", "--env", "reach[kuka-iiwa]", "--seed", "0"),
+                 ("plot", "curves", "--env", "reach[panda]", "--method", "rrl"),
+                 ("show", "--env", "reach", "--robot", "kuka-iiwa", "--bias-init", "well-informed,shifted")):
+        target = tmp_path / f"{argv[1]}.png"
+        code, _, err = cli(*argv, "--out", str(target), *(("--db", database) if argv[0] == "plot" else ()))
+        assert code in (0, None) and target.stat().st_size > 0, err

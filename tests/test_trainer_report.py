@@ -9,7 +9,7 @@ import pytest
 import scipy.stats
 
 from claims_helpers import add_runs, spread, successes
-from taskexp.reporting.trainers import trainer_report
+from taskexp.reporting.comparison import TRAINERS, comparison_report, comparison_selections
 from taskexp.storage import Database
 
 ENV = "planar-reach"
@@ -38,7 +38,7 @@ def _records(report) -> dict[tuple, dict]:
 
 
 def test_verdicts_per_cell_and_metric_with_the_right_tests(two_trainer_dbs):
-    report = trainer_report(two_trainer_dbs, ENV)
+    report = comparison_report(TRAINERS, two_trainer_dbs, ENV)
     records = _records(report)
     assert {key[:2] for key in records} == {("taas", 1.0), ("ppo", 1.0), ("taas", 0.3)}  # 0.5: batched only
     same = records[("taas", 1.0, "trainers:performance")]
@@ -81,10 +81,10 @@ def test_cli_reads_several_databases_and_draws_the_curves(cli, two_trainer_dbs, 
 def test_curves_come_only_from_each_runs_own_database(two_trainer_dbs):
     """Job ids are per database: the sb3 runs' curves must not be looked up in the batched database."""
     from taskexp.reporting.runs import selection_curves
-    from taskexp.reporting.trainers import trainer_selections
 
     reference_db, tested_db = two_trainer_dbs
-    reference, tested, _ = trainer_selections(two_trainer_dbs, ENV)
+    pairing = comparison_selections(TRAINERS, two_trainer_dbs, ENV)
+    reference, tested = pairing.reference, pairing.tested
     assert selection_curves(tested_db, reference, "train_curve").empty  # the same job ids exist there
     assert selection_curves(reference_db, tested, "train_curve").empty
     own = selection_curves(reference_db, reference, "train_curve")

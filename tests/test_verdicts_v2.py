@@ -136,7 +136,9 @@ def _check_latex(text: str) -> None:
     assert body.count("{") == body.count("}")
     assert body.count("$") % 2 == 0
     assert not re.search(r"(?<!\\)[%_#]", text.replace(r"\\", ""))
-    columns = re.search(r"\\begin\{tabular\}\{(l+)\}", text).group(1)
+    match = re.search(r"\\begin\{tabular\}\{(l+)\}", text)
+    assert match is not None, "no tabular"
+    columns = match.group(1)
     rows = [line for line in text.splitlines() if line.endswith(r"\\")]
     assert rows and all(re.sub(r"\\&", "", row).count("&") == len(columns) - 1 for row in rows)
 
@@ -170,8 +172,8 @@ def _curve_db(path: Path, stds: list[float], nsrs: list[float], points: int = 3)
     steps = np.arange(points) * 3000.0
     for std in stds:
         for nsr in nsrs:
-            add_runs(db, "planar-reach", "taas", std, nsr, performance=spread(50.0, 5, 1.0),
-                     curves=[(steps, np.linspace(0, 80, points))] * 5)
+            add_runs(db, "planar-reach", "taas", std, nsr, performance=list(spread(50.0, 5, 1.0)),
+                     curves=[(steps.tolist(), np.linspace(0, 80, points).tolist())] * 5)
     return db.url
 
 

@@ -87,6 +87,30 @@ SavePolicyOption = typer.Option(
     help="Store each run's final policy in the artifact store beside the database (docs/runs-and-sweeps.md); "
          "not part of the run's configuration or key.")
 
+TensorBoardOption = typer.Option(
+    None, "--tensorboard", show_default=False, metavar="DIR",
+    help="Write each run's TensorBoard event log below DIR, in DIR/<env>/<cell>/seed<N> (SB3's scalar names, x = "
+         "environment steps; docs/runs-and-sweeps.md § TensorBoard); a stored run that is reused writes none. Not "
+         "part of the run's configuration or key.")
+
+
+def check_tensorboard(directory: str | None) -> str | None:
+    """``--tensorboard DIR`` as an absolute path, refused (before anything runs) where it names a file or the
+    ``tensorboard`` package is not installed."""
+    import importlib.util
+    from pathlib import Path
+
+    from taskexp.errors import TaskexpError
+
+    if directory is None:
+        return None
+    path = Path(directory).expanduser().absolute()
+    if path.exists() and not path.is_dir():
+        raise TaskexpError(f"--tensorboard {directory}: exists and is not a directory")
+    if importlib.util.find_spec("tensorboard") is None:
+        raise TaskexpError("--tensorboard needs the tensorboard package (pip install tensorboard)")
+    return str(path)
+
 
 def check_policy_store(database, save_policy: bool) -> None:
     """Refuse (before anything runs) to train into a database without an artifact store, unless told not to save."""

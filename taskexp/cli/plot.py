@@ -218,29 +218,38 @@ def _seeds(text: str) -> list[int]:
     return [int(value) for value in values]
 
 
-@app.command("trainers")
-def trainers(
-    out: str = OutOption,
-    env: str = EnvOption,
-    metric: str = typer.Option("performance", help="Curve metric: performance (discounted) or mean_return."),
-    curve: str = typer.Option("train_curve", help="train_curve (training episodes of every update) or curve "
-                                                  "(periodic evaluation)."),
-    steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
-    db: list[str] | None = DbsOption,
-) -> None:
-    """Learning curves of the batched trainer overlaid on the SB3 reference's, one panel per cell with runs of both."""
-    from taskexp.reporting.runs import CURVE_KINDS
-    from taskexp.reporting.trainers import plot_trainer_curves
+def _comparison_command(table: str):
+    """``plot trainers`` / ``plot physics``: both sides' curves of :data:`taskexp.reporting.comparison.COMPARISONS`."""
 
-    out = check.output_file("out", out)
-    if metric not in ("performance", "mean_return"):
-        raise TaskexpError(f"--metric must be performance or mean_return, got {metric!r}")
-    if curve not in CURVE_KINDS:
-        raise TaskexpError(f"--curve must be one of {', '.join(CURVE_KINDS)}, got {curve!r}")
-    if steps is not None:
-        check.whole("steps", steps, 1, 10**9)
-    plot_trainer_curves(open_databases(db), env, out, metric, curve, steps)
-    typer.echo(f"wrote {out}")
+    def command(
+        out: str = OutOption,
+        env: str = EnvOption,
+        metric: str = typer.Option("performance", help="Curve metric: performance (discounted) or mean_return."),
+        curve: str = typer.Option("train_curve", help="train_curve (training episodes of every update) or curve "
+                                                      "(periodic evaluation)."),
+        steps: int | None = typer.Option(None, help="Only runs of this many training steps.", show_default=False),
+        db: list[str] | None = DbsOption,
+    ) -> None:
+        from taskexp.reporting.comparison import COMPARISONS, plot_comparison_curves
+        from taskexp.reporting.runs import CURVE_KINDS
+
+        out = check.output_file("out", out)
+        if metric not in ("performance", "mean_return"):
+            raise TaskexpError(f"--metric must be performance or mean_return, got {metric!r}")
+        if curve not in CURVE_KINDS:
+            raise TaskexpError(f"--curve must be one of {', '.join(CURVE_KINDS)}, got {curve!r}")
+        if steps is not None:
+            check.whole("steps", steps, 1, 10**9)
+        plot_comparison_curves(COMPARISONS[table], open_databases(db), env, out, metric, curve, steps)
+        typer.echo(f"wrote {out}")
+
+    return command
+
+
+app.command("trainers", help="Learning curves of the batched trainer overlaid on the SB3 reference's, one panel per "
+            "cell with runs of both.")(_comparison_command("trainers"))
+app.command("physics", help="Learning curves of the MuJoCo runs overlaid on the PyBullet runs', one panel per cell "
+            "with runs of both engines (docs/tiago.md, MuJoCo backend).")(_comparison_command("physics"))
 
 
 @app.command("bias")

@@ -9,15 +9,19 @@ from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
-TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims", "trainers")
+TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims", "trainers", "physics")
+MULTI_DB_TABLES = ("claims", "trainers", "physics")
 DbsOption = typer.Option(None, "--db", show_default=False,
-                         help=DB_HELP + " --table claims and --table trainers read several: "
+                         help=DB_HELP + " --table claims, trainers and physics read several: "
                          "--db a.sqlite --db b.sqlite.")
 
 
 @app.callback(invoke_without_command=True)
 def report(
-    table: str = typer.Option("entropy", help=f"Which report: {', '.join(TABLES)}."),
+    table: str = typer.Option("entropy", help=(
+        f"Which report: {', '.join(TABLES)} (trainers: batched against SB3 runs; physics: MuJoCo against PyBullet "
+        "runs, per cell with runs of both)."
+        )),
     env: str | None = typer.Option(None, help=(
         "Environment (required for learning tables and claims; filters the entropy table)."
         ), show_default=False),
@@ -58,8 +62,8 @@ def report(
     from taskexp.reporting.render import render_report
 
     _check(table, fmt, compare, eval_mode, steps, power)
-    if db and len(db) > 1 and table not in ("claims", "trainers"):
-        raise TaskexpError("only --table claims and --table trainers read several databases; give one --db")
+    if db and len(db) > 1 and table not in MULTI_DB_TABLES:
+        raise TaskexpError("only --table claims, trainers and physics read several databases; give one --db")
     if env is not None or robot is not None:
         from taskexp.envs import env_id
 
@@ -110,10 +114,12 @@ def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, f
         from taskexp.reporting.claims import claims_report
 
         return claims_report(env, databases, mode, **filters)
-    if table == "trainers":
-        from taskexp.reporting.trainers import trainer_report
+    if table in ("trainers", "physics"):
+        from taskexp.reporting.comparison import COMPARISONS, comparison_report
 
-        return trainer_report(databases, env, mode, filters["steps"])
+        comparison = COMPARISONS[table]  # its field tells the sides apart: no filter by it (--trainer)
+        return comparison_report(comparison, databases, env, mode,
+                                 **{k: v for k, v in filters.items() if k != comparison.field})
     from taskexp.reporting.runs import load_selection
 
     selection = load_selection(databases[0], env, mode, **filters)

@@ -17,7 +17,9 @@ from taskexp.cli.common import (
     RobotOption,
     SavePolicyOption,
     TrainerOption,
+    TensorBoardOption,
     check_policy_store,
+    check_tensorboard,
     stderr_console,
 )
 from taskexp.errors import TaskexpError
@@ -75,6 +77,7 @@ def sweep(
     db: str | None = DbOption,
     dry_run: bool = typer.Option(False, "--dry-run", help="Only print how many jobs would run."),
     save_policy: bool = SavePolicyOption,
+    tensorboard: str | None = TensorBoardOption,
 ) -> None:
     """Train every (method, Std, option values, seed) of the grid; finished jobs are kept, the rest run (again).
 
@@ -93,6 +96,7 @@ def sweep(
     if seeds <= 0 or seeds > MAX_GRID_RUNS:
         raise TaskexpError(f"--seeds must be a count in [1, {MAX_GRID_RUNS:,}], got {seeds}")
     executor_spec = ExecutorSpec(executor, workers, scheduler, connect_timeout)
+    tensorboard = check_tensorboard(tensorboard)
     methods = parse_methods(method)
     if nsr is None and any("nsr" in m.options for m in methods):
         nsr = THESIS_NSRS
@@ -121,7 +125,7 @@ def sweep(
             plan = Plan(total=len(configs), done=0, todo=[(-1, config) for config in job_configs])
         typer.echo(f"{len(plan.todo)} jobs to run ({plan.done} of {plan.total} stored)")
         return
-    runner = executor_spec.build()  # before opening the database: an unreachable scheduler creates nothing
+    runner = executor_spec.build(tensorboard)  # before opening the database: an unreachable scheduler creates nothing
     try:
         database = Database(db)
         check_policy_store(database, save_policy)

@@ -21,7 +21,9 @@ from taskexp.cli.common import (
     RobotOption,
     SavePolicyOption,
     TrainerOption,
+    TensorBoardOption,
     check_policy_store,
+    check_tensorboard,
     stderr_console,
 )
 
@@ -52,6 +54,7 @@ def train(
     db: str | None = DbOption,
     force: bool = typer.Option(False, "--force", help="Train again even if this run is stored (the old one is kept)."),
     save_policy: bool = SavePolicyOption,
+    tensorboard: str | None = TensorBoardOption,
 ) -> None:
     """Train one agent, evaluate it (stochastic and deterministic) and store everything."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -68,13 +71,15 @@ def train(
                        sde_sample_freq=sde_sample_freq,
                        advantage_normalisation=advantage_normalisation, trainer=trainer, physics=physics,
                        robot=robot, ee_link=ee_link)
+    tensorboard = check_tensorboard(tensorboard)
     database = Database(db)
     check_policy_store(database, save_policy)
     with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
                   TimeRemainingColumn(), console=stderr_console(), transient=True) as progress:
         task = progress.add_task("train", total=steps)
         rows, reused = run_cached(database, config.to_config(),
-                                  lambda: run_job(config.to_config(), lambda s: progress.update(task, completed=s)),
+                                  lambda: run_job(config.to_config(), lambda s: progress.update(task, completed=s),
+                                                  tensorboard),
                                   seed=seed, force=force, artifacts=save_policy)
     for kind, data in rows:
         if kind == "eval":

@@ -47,13 +47,15 @@ class SchedulerLost(TaskexpError):
     """The Dask scheduler went away while jobs were running."""
 
 
-def dask_task(members: list[Member], sweep: str, expected: dict[str, str | None]) -> list[JobOutcome]:
+def dask_task(members: list[Member], sweep: str, expected: dict[str, str | None],
+              tensorboard: str | None = None) -> list[JobOutcome]:
     """Worker side of a task: one torch thread, progress as worker events on :data:`PROGRESS_TOPIC`.
 
     :param members: ``(job_id, config)`` pairs, run by :func:`run_task`.
     :param sweep: the submitting executor's id, sent with every progress event.
     :param expected: the coordinator's :func:`provenance`; a worker that differs fails the jobs
         instead of running them (the coordinator stamps its own versions on every stored result).
+    :param tensorboard: directory of the TensorBoard event logs, on the worker's machine.
     """
     from distributed import get_worker
 
@@ -66,7 +68,7 @@ def dask_task(members: list[Member], sweep: str, expected: dict[str, str | None]
     def report(job_id: int, steps: int) -> None:
         worker.log_event(PROGRESS_TOPIC, [sweep, job_id, int(steps)])
 
-    return run_task(members, report)
+    return run_task(members, report, tensorboard)
 
 
 def provenance() -> dict[str, str | None]:
@@ -122,7 +124,7 @@ class DaskJobExecutor(Executor):
     """
 
     def __init__(self, scheduler: str | None = None, workers: int = 2, connect_timeout: float = 10.0,
-                 allowed_failures: int | None = None):
+                 allowed_failures: int | None = None, tensorboard: str | None = None):
         import dask
         from distributed import Client, LocalCluster
 
@@ -134,6 +136,7 @@ class DaskJobExecutor(Executor):
         self._closed = False
         self._capacity_checked = 0.0
         self._provenance = provenance()
+        self.tensorboard = tensorboard  # where the workers write TensorBoard event logs (their file systems)
         # Dask logs a lost connection as tracebacks; the sweep reports it as one line instead.
         self._quiet = ExitStack()
         self._quiet.enter_context(_quiet_dask_logs())
@@ -168,7 +171,7 @@ class DaskJobExecutor(Executor):
         job_ids = [job_id for job_id, _ in members]
         if self._client.status in ("closing", "closed"):
             raise self._lost()
-        future = self._client.submit(dask_task, members, self._sweep, self._provenance,
+        future = self._client.submit(dask_task, members, self._sweep, self._provenance, self.tensorboard,
                                      key=f"taskexp-job-{job_ids[0]}-{uuid.uuid4().hex}", pure=False)
         self._futures[future] = job_ids
         future.add_done_callback(lambda _: self._finished.set())

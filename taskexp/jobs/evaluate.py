@@ -61,15 +61,22 @@ class EvaluationRequest:
                                                           "wall_s": time.perf_counter() - started})]
 
 
-def stored_policy(db: Database, job_id: int) -> tuple[Job, dict, bytes]:
-    """A finished training job, its ``policy`` row and the policy's bytes (checksum verified)."""
+def finished_training_job(db: Database, job_id: int, lacking: str) -> Job:
+    """Job ``job_id`` of ``db`` if it is a finished training run, else a one-line :class:`TaskexpError`
+    (``lacking``: what an unfinished job does not have, for the message)."""
     job = db.job(job_id)
     if job is None:
         raise TaskexpError(f"no job {job_id} in {db.url}")
     if job.kind != "train":
         raise TaskexpError(f"job {job_id} is not a training run (it is a job of kind {job.kind})")
     if job.status != "done":
-        raise TaskexpError(f"job {job_id} is {job.status}, not done: it has no final policy")
+        raise TaskexpError(f"job {job_id} is {job.status}, not done: it has no {lacking}")
+    return job
+
+
+def stored_policy(db: Database, job_id: int) -> tuple[Job, dict, bytes]:
+    """A finished training job, its ``policy`` row and the policy's bytes (checksum verified)."""
+    job = finished_training_job(db, job_id, "final policy")
     rows = [result.data for result in job.results if result.kind == POLICY]
     if not rows:
         raise TaskexpError(f"job {job_id} has no stored policy (it was trained before policies were stored, or with "

@@ -42,12 +42,16 @@ class JobOutcome:
     error: str | None = None
 
 
-def run_job(config: dict, progress: Callable[[int], None] | None = None) -> ResultRows:
+def run_job(config: dict, progress: Callable[[int], None] | None = None,
+            tensorboard: str | None = None) -> ResultRows:
     """Run one job configuration in this process, dispatching on ``config["kind"]``.
 
-    ``train`` runs the configuration's trainer (:func:`taskexp.trainers.train`), whose rows end with the final
+    ``train`` runs the configuration's trainer (:func:`taskexp.trainers.train`), whose rows carry the final
     policy's bytes (the coordinating process stores or drops them: ``--no-save-policy`` is its choice, not part
-    of the configuration); ``call`` runs the function named by
+    of the configuration) and end with a ``provenance`` row, this machine's
+    (:func:`~taskexp.storage.provenance.machine_provenance`, folded into the job's ``versions`` by
+    :meth:`Database.finish_job`); ``tensorboard`` (a directory, like ``--no-save-policy`` no part of the
+    configuration) makes the trainer write the run's TensorBoard event log there; ``call`` runs the function named by
     ``config["target"]`` (``"module:function"``, called as ``function(config, progress)``),
     which lets other job kinds (and the tests) use the same executors.
     """
@@ -55,7 +59,8 @@ def run_job(config: dict, progress: Callable[[int], None] | None = None) -> Resu
         from taskexp.agents.config import RunConfig
         from taskexp.trainers import train
 
-        return train(RunConfig.from_config(config), progress, save_policy=True)
+        rows = train(RunConfig.from_config(config), progress, save_policy=True, tensorboard=tensorboard)
+        return [*rows, machine_row()]
     if config["kind"] == "call":
         return _function(config["target"])(config, progress)
     raise TaskexpError(f"unknown job kind {config['kind']!r}")
@@ -68,7 +73,15 @@ def _function(target: str) -> Callable:
     return getattr(importlib.import_module(module), function)
 
 
-def run_group(configs: list[dict], progress: Callable[[int], None] | None = None) -> list[ResultRows]:
+def machine_row() -> tuple[str, dict]:
+    """The ``provenance`` row of a training job run in this process (after training: the torch threads it used)."""
+    from taskexp.storage.provenance import PROVENANCE, machine_provenance
+
+    return PROVENANCE, machine_provenance()
+
+
+def run_group(configs: list[dict], progress: Callable[[int], None] | None = None,
+              tensorboard: str | None = None) -> list[ResultRows]:
     """Run several jobs as one task (e.g. lock-step training); one list of rows per configuration.
 
     ``train`` jobs go to ``taskexp.trainers.batched.train_group(configs, progress)``; ``call``
@@ -83,14 +96,17 @@ def run_group(configs: list[dict], progress: Callable[[int], None] | None = None
                                f"(taskexp.trainers.batched.train_group), which is not available: {exc}") from None
         from taskexp.agents.config import RunConfig
 
-        return train_group([RunConfig.from_config(config) for config in configs], progress, save_policy=True)
+        groups = train_group([RunConfig.from_config(config) for config in configs], progress, save_policy=True,
+                             tensorboard=tensorboard)
+        return [[*rows, machine_row()] for rows in groups]
     if kinds == {"call"} and len({config.get("group_target") for config in configs}) == 1 and configs[0].get(
             "group_target"):
         return _function(configs[0]["group_target"])(configs, progress)
     raise TaskexpError(f"jobs of kind {', '.join(sorted(kinds))} cannot run as one task of {len(configs)}")
 
 
-def run_task(members: list[Member], report: ReportFn | None = None) -> list[JobOutcome]:
+def run_task(members: list[Member], report: ReportFn | None = None,
+             tensorboard: str | None = None) -> list[JobOutcome]:
     """Run one task in this process; one outcome per member.
 
     A task of one runs :func:`run_job`; a task of several runs :func:`run_group` (its members
@@ -98,18 +114,19 @@ def run_task(members: list[Member], report: ReportFn | None = None) -> list[JobO
 
     :param members: ``(job_id, config)`` pairs; a single job is a task of one.
     :param report: called as ``report(job_id, steps)`` with each job's progress.
+    :param tensorboard: directory of the training jobs' TensorBoard event logs (:func:`run_job`), or ``None``.
     """
     ids = [job_id for job_id, _ in members]
     try:
         if len(members) == 1:
             progress = None if report is None else partial(report, ids[0])
-            return [JobOutcome(ids[0], rows=run_job(members[0][1], progress))]
+            return [JobOutcome(ids[0], rows=run_job(members[0][1], progress, tensorboard))]
 
         def progress_all(steps: int) -> None:
             for job_id in ids:
                 report(job_id, steps)  # type: ignore[misc]  # only passed on when report is given
 
-        rows = run_group([config for _, config in members], None if report is None else progress_all)
+        rows = run_group([config for _, config in members], None if report is None else progress_all, tensorboard)
         if len(rows) != len(members):
             raise TaskexpError(f"a task of {len(members)} jobs returned {len(rows)} results")
         return [JobOutcome(job_id, rows=job_rows) for job_id, job_rows in zip(ids, rows, strict=True)]
@@ -142,12 +159,13 @@ class Executor(ABC):
 class InlineExecutor(Executor):
     """Runs each task synchronously in the calling process (tests, debugging, ``--workers 0``)."""
 
-    def __init__(self):
+    def __init__(self, tensorboard: str | None = None):
         self._done: list[JobOutcome] = []
         self._steps: dict[int, int] = {}
+        self.tensorboard = tensorboard  # directory of the TensorBoard event logs (run_job), or None
 
     def submit(self, members: list[Member]) -> None:
-        self._done += run_task(members, self._steps.__setitem__)
+        self._done += run_task(members, self._steps.__setitem__, self.tensorboard)
 
     def wait(self, timeout: float) -> Iterator[JobOutcome]:
         done, self._done = self._done, []
@@ -185,8 +203,8 @@ def _report_to_queue(job_id: int, steps: int) -> None:
         _progress_queue.put((job_id, steps))
 
 
-def _worker_run(members: list[Member]) -> list[JobOutcome]:
-    return run_task(members, _report_to_queue)
+def _worker_run(members: list[Member], tensorboard: str | None = None) -> list[JobOutcome]:
+    return run_task(members, _report_to_queue, tensorboard)
 
 
 def _describe(exc: BaseException) -> str:
@@ -202,8 +220,9 @@ class ProcessPoolJobExecutor(Executor):
     memory) fails only the task it was running; that worker is replaced for the next task.
     """
 
-    def __init__(self, workers: int = 2):
+    def __init__(self, workers: int = 2, tensorboard: str | None = None):
         self.capacity = workers
+        self.tensorboard = tensorboard  # directory of the TensorBoard event logs (run_job), or None
         self._context = multiprocessing.get_context("spawn")
         self._queue = self._context.Queue()
         self._pools = [self._new_pool() for _ in range(workers)]
@@ -218,10 +237,10 @@ class ProcessPoolJobExecutor(Executor):
         busy = {slot for _, slot in self._futures.values()}
         slot = next(i for i in range(self.capacity) if i not in busy)
         try:
-            future = self._pools[slot].submit(_worker_run, members)
+            future = self._pools[slot].submit(_worker_run, members, self.tensorboard)
         except BrokenProcessPool:
             self._pools[slot] = self._new_pool()
-            future = self._pools[slot].submit(_worker_run, members)
+            future = self._pools[slot].submit(_worker_run, members, self.tensorboard)
         self._futures[future] = ([job_id for job_id, _ in members], slot)
 
     def wait(self, timeout: float) -> Iterator[JobOutcome]:

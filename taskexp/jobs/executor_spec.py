@@ -46,16 +46,17 @@ class ExecutorSpec:
         if not (math.isfinite(self.connect_timeout) and self.connect_timeout > 0):
             raise ConfigError("connect_timeout", f"must be a positive number of seconds, got {self.connect_timeout:g}")
 
-    def build(self) -> Executor:
-        """Start the executor (for Dask: connect to the scheduler, or start the local cluster)."""
+    def build(self, tensorboard: str | None = None) -> Executor:
+        """Start the executor (for Dask: connect to the scheduler, or start the local cluster); ``tensorboard``:
+        the directory where its workers write the TensorBoard event logs of training jobs."""
         workers = DEFAULT_WORKERS if self.workers is None else self.workers
         if self.kind == "dask":
             from taskexp.jobs.dask_executor import DaskJobExecutor
 
-            return DaskJobExecutor(self.scheduler, workers, self.connect_timeout)
+            return DaskJobExecutor(self.scheduler, workers, self.connect_timeout, tensorboard=tensorboard)
         from taskexp.jobs.executor import InlineExecutor, ProcessPoolJobExecutor
 
-        return ProcessPoolJobExecutor(workers) if workers > 0 else InlineExecutor()
+        return ProcessPoolJobExecutor(workers, tensorboard) if workers > 0 else InlineExecutor(tensorboard)
 
 
 def _check_address(address: str) -> None:

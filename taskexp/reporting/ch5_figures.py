@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -62,8 +62,8 @@ def stored_bias_row(db: Database, env: str, seed: int, bias_init: str = "well-in
         raise TaskexpError(f"TSB ({bias_init}) runs of {env} with seed {seed} at Stds "
                            f"{', '.join(f'{s:g}' for s in sorted(chosen['std']))}; choose one with --std")
     job_id = int(chosen["job_id"].iloc[0])
-    found = [result.data for job, result in db.latest_results("train", "bias", env=env, method="tsb", seed=seed)
-             if job.id == job_id]
+    found = [result.data for job, result in db.latest_results("train", "bias", method="tsb", seed=seed)
+             if job.id == job_id]  # (the job id decides: an arm's runs have env reach, their env id reach[...])
     if not found:
         raise TaskexpError(f"the TSB run of {env} with seed {seed} (job {job_id}) stored no bias row")
     return found[0], selection.notes
@@ -258,26 +258,6 @@ def plot_bias_initialisation(priors: Sequence[BiasPrior], region: GoalRegion, im
 #: The end-effector trace drawn over a scene picture: a thick line in a colour that no part of the
 #: scene has (TIAGo is grey and white, the shelf brown, the goal red), with a dark edge.
 TRACE_COLOR = "#ff00ff"
-
-
-def trace_positions(gym_id: str, seed: int, steps: int, policy, physics: str | None = None) -> np.ndarray:
-    """End-effector positions ``(k, 3)`` of ``steps`` steps of ``policy`` from the reset of ``gym_id`` with
-    ``seed`` (the rollout :func:`taskexp.envs.tiago.pictures.scene_picture` draws)."""
-    import gymnasium as gym
-
-    options: dict[str, Any] = {} if physics is None else {"physics": physics}
-    env = gym.make(gym_id, **options)
-    try:
-        observation, info = env.reset(seed=seed)
-        positions = [info["ee_position"]]
-        for _ in range(steps):
-            observation, _, terminated, truncated, info = env.step(policy(observation, env.action_space))
-            positions.append(info["ee_position"])
-            if terminated or truncated:
-                break
-        return np.array(positions, dtype=float)
-    finally:
-        env.close()
 
 
 def plot_scene_trace(image: np.ndarray, camera: tuple, positions: np.ndarray, out: str | Path,

@@ -211,13 +211,11 @@ class ScenePictureRequest(FigureRequest):
 
         act = random_policy(self.seed) if self.policy == "random" else saved_policy(self.policy)
         steps = cast(int, self.steps) if self.trace else 0
-        image, camera = scene_picture(get_env_spec(self.env).gym_id, self.seed, self.width, self.height, steps, act,
-                                      show_goal=not self.bias_inits, physics=self.physics)
+        image, camera, positions = scene_picture(get_env_spec(self.env).gym_id, self.seed, self.width, self.height,
+                                                 steps, act, show_goal=not self.bias_inits, physics=self.physics)
         if not self.bias_inits and self.trace:  # the path as a thick line with a legend over the picture
-            from taskexp.reporting.ch5_figures import plot_scene_trace, trace_positions
+            from taskexp.reporting.ch5_figures import plot_scene_trace
 
-            again = random_policy(self.seed) if self.policy == "random" else saved_policy(self.policy)
-            positions = trace_positions(get_env_spec(self.env).gym_id, self.seed, steps, again, self.physics)
             plot_scene_trace(image, camera, positions, self.out,
                              title=f"{self.env}: end-effector trace of the {self.policy} policy, seed {self.seed}",
                              label=f"end-effector trace, {'random' if self.policy == 'random' else 'saved'} policy")

@@ -60,7 +60,7 @@ from taskexp.storage.lease import LEASE_SECONDS, Owner, owner_gone
 from taskexp.storage.migrations import (Inspection, connect_read_only, inspect_file, merge_curve_rows, migrated_copy,
                                         read_only_uri, recovered_copy, upgrade_in_place)
 from taskexp.storage.models import APPLICATION_ID, SCHEMA_VERSION, Base, Job, Meta, Result
-from taskexp.storage.provenance import config_key, git_commit, package_versions
+from taskexp.storage.provenance import PROVENANCE, config_key, git_commit, package_versions
 
 DEFAULT_PATH = Path("results") / "taskexp.sqlite"
 ENV_VAR = "TASKEXP_DB"
@@ -546,14 +546,19 @@ class Database:
         Per-point ``curve`` rows are merged into one row of arrays. Rows that carry an artifact's bytes
         (a trained policy, :data:`~taskexp.storage.artifacts.BLOB`) have them written to :attr:`artifacts`
         first and are stored without them; ``artifacts=False`` (``--no-save-policy``) drops such rows, as
-        does a database without a store (with a warning). A job that is already done is refused
-        (:class:`JobStateError`) and nothing is appended.
+        does a database without a store (with a warning). A ``provenance`` row (the machine that ran the job,
+        :data:`~taskexp.storage.provenance.PROVENANCE`) is no result: it goes to ``versions["machine"]``. A job
+        that is already done is refused (:class:`JobStateError`) and nothing is appended.
         """
-        rows = self._store_artifacts(merge_curve_rows(results), artifacts)
+        machine = next((data for kind, data in results if kind == PROVENANCE), None)
+        rows = self._store_artifacts(merge_curve_rows([row for row in results if row[0] != PROVENANCE]), artifacts)
 
         def work(session: Session) -> None:
-            done = _changed(session, update(Job).where(Job.id == job_id, Job.status != "done")
-                            .values(status="done", finished_at=now(), error=None))
+            values: dict = {"status": "done", "finished_at": now(), "error": None}
+            if machine is not None:
+                stored = session.get(Job, job_id)
+                values["versions"] = {**((stored.versions or {}) if stored is not None else {}), "machine": machine}
+            done = _changed(session, update(Job).where(Job.id == job_id, Job.status != "done").values(**values))
             if done != 1:
                 raise self._not_changed(session, job_id, "its new results were not stored")
             session.add_all(Result(job_id=job_id, kind=kind, data=data) for kind, data in rows)

@@ -45,17 +45,19 @@ def curve_row(points: list[dict], **extra) -> dict:
     return {**{key: [point[key] for point in points] for key in keys}, **extra}
 
 
-def train(config, progress: ProgressFn | None = None, save_policy: bool = False) -> ResultRows:
+def train(config, progress: ProgressFn | None = None, save_policy: bool = False,
+          tensorboard: str | None = None) -> ResultRows:
     """Run ``config`` with its trainer (a batched run alone is a group of one); ``save_policy``: with a
-    last ``policy`` row carrying the final policy's bytes (:mod:`taskexp.agents.policies`)."""
+    last ``policy`` row carrying the final policy's bytes (:mod:`taskexp.agents.policies`); ``tensorboard``:
+    write the run's TensorBoard event log below that directory (:mod:`taskexp.trainers.tensorboard`)."""
     if config.trainer == "sb3":
         from taskexp.trainers.sb3 import train as train_sb3
 
-        return train_sb3(config, progress, save_policy=save_policy)
+        return train_sb3(config, progress, save_policy=save_policy, tensorboard=tensorboard)
     if config.trainer == "batched":
         from taskexp.trainers.batched import train_group
 
-        return train_group([config], progress, save_policy=save_policy)[0]
+        return train_group([config], progress, save_policy=save_policy, tensorboard=tensorboard)[0]
     from taskexp.errors import TaskexpError
 
     raise TaskexpError(f"no trainer {config.trainer!r} for single runs")

@@ -623,10 +623,12 @@ def clip_grad_norms_(parameters: Sequence[torch.Tensor], max_norm: float) -> tor
 
 
 def ppo_update(policy: BatchedPolicy, optimizer: torch.optim.Optimizer, batch: Batch, hp: PPOHyperparameters,
-               permutation: Callable[[], torch.Tensor]) -> None:
+               permutation: Callable[[], torch.Tensor], stats: dict[str, list] | None = None) -> None:
     """SB3's ``PPO.train()`` for S agents at once (no value clipping, no target KL: our settings).
 
     :param permutation: returns each agent's minibatch order for the next epoch, ``(S, N)``.
+    :param stats: if given, filled with what SB3's ``PPO.train`` logs, per minibatch and agent
+        (:func:`update_statistics` reduces it); the update itself is the same.
     """
     samples = batch.advantages.shape[1]
     parameters = policy.parameters()
@@ -635,7 +637,7 @@ def ppo_update(policy: BatchedPolicy, optimizer: torch.optim.Optimizer, batch: B
         for start in range(0, samples, hp.batch_size):
             minibatch = shuffled.slice(start, start + hp.batch_size)
             values, log_prob, entropy = policy.evaluate_actions(minibatch.obs, minibatch.actions, minibatch.features,
-                                                                entropy=hp.ent_coef != 0)
+                                                                entropy=hp.ent_coef != 0 or stats is not None)
             advantages = minibatch.advantages
             if advantages.shape[1] > 1:  # per agent and minibatch (SB3: normalize_advantage)
                 advantages = (advantages - advantages.mean(1, keepdim=True)) / (advantages.std(1, keepdim=True) + 1e-8)
@@ -644,8 +646,12 @@ def ppo_update(policy: BatchedPolicy, optimizer: torch.optim.Optimizer, batch: B
             policy_loss = -torch.min(advantages * ratio, advantages * clipped).mean(1)
             value_loss = (minibatch.returns - values).pow(2).mean(1)
             loss = policy_loss + VALUE_COEFFICIENT * value_loss
-            if entropy is not None:
+            if hp.ent_coef != 0:
+                assert entropy is not None
                 loss = loss + hp.ent_coef * -entropy.mean(1)
+            if stats is not None:
+                _record_minibatch(stats, ratio, log_prob - minibatch.old_log_probs, policy_loss, value_loss, entropy,
+                                  loss, hp.clip_range)
             optimizer.zero_grad(set_to_none=False)
             loss.sum().backward()  # agent s's parameters get exactly ∂L_s/∂θ_s
             clip_grad_norms_(parameters, hp.max_grad_norm)
@@ -753,15 +759,20 @@ class BatchedPPO:
         return Rollout(obs_buffer, actions, log_probs, values, rewards, episode_starts, env_rewards,
                        self.policy.values(self.obs), self.episode_starts)
 
-    def train(self, rollout: Rollout) -> None:
-        """GAE, then the PPO update of every agent."""
+    def train(self, rollout: Rollout, statistics: bool = False) -> list[dict[str, float]] | None:
+        """GAE, then the PPO update of every agent; ``statistics``: return each agent's ``train/*`` scalars
+        (:func:`update_statistics`, for ``--tensorboard``; the update is the same)."""
         advantages, returns = returns_and_advantages(rollout.rewards, rollout.values, rollout.episode_starts,
                                                      rollout.last_values, rollout.last_dones, self.gamma,
                                                      self.hp.gae_lambda)
         batch = Batch.from_rollout(rollout, advantages, returns, self.policy.head)
         samples = batch.advantages.shape[1]
+        stats: dict[str, list] | None = {} if statistics else None
         ppo_update(self.policy, self.optimizer, batch, self.hp,
-                   lambda: torch.stack([torch.randperm(samples, generator=g) for g in self.minibatch_streams]))
+                   lambda: torch.stack([torch.randperm(samples, generator=g) for g in self.minibatch_streams]), stats)
+        if stats is None:
+            return None
+        return update_statistics(stats, -(-samples // self.hp.batch_size), rollout.values, returns, self.policy.head)
 
     def evaluation_env(self, copies: int):
         """The environment of an evaluation with ``copies`` copies per agent (``copies ≤ E``), and its copies per agent.
@@ -836,7 +847,7 @@ class BatchedPPO:
 
 
 def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None,
-                save_policy: bool = False) -> list[ResultRows]:
+                save_policy: bool = False, tensorboard: str | None = None) -> list[ResultRows]:
     """Train the runs ``configs`` as one batched group and evaluate them.
 
     The schedule is the SB3 trainer's (:func:`taskexp.trainers.sb3.train`): ``ceil(steps / (E·T))``
@@ -847,6 +858,8 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
     :param progress: called with the environment steps every run of the group has done, after every rollout.
     :param save_policy: add to each run's rows a last ``policy`` row carrying its agent's SB3-named state dict
         (``batched-state-dict``, :mod:`taskexp.agents.policies`; stored by the coordinating process).
+    :param tensorboard: write each run's TensorBoard event log below this directory (one ``SummaryWriter`` per
+        agent, SB3's scalar names: :mod:`taskexp.trainers.tensorboard`; the same rows with or without it).
     :return: one list of result rows per config, in order: two ``eval`` rows, ``curve``,
         ``train_curve`` and ``summary`` (``trainer: "batched"``, ``group_size``; ``wall_s`` is the group's).
     """
@@ -858,11 +871,15 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
     curves: list[list[dict]] = [[] for _ in configs]
     train_curves: list[list[dict]] = [[] for _ in configs]
     discount = first.gamma ** np.arange(group.horizon)
+    from taskexp.trainers import tensorboard as tb
+
+    logs = tb.EventLogs(tensorboard, configs)
 
     def curve_point(steps: int) -> None:
         seeds = [config.seed + EVAL_SEED_OFFSET + steps for config in configs]
         for curve, result in zip(curves, group.evaluate(first.curve_episodes, False, seeds), strict=True):
             curve.append({"step": steps, **result.to_dict()})
+        logs.write(steps, [tb.eval_scalars(curve[-1], group.horizon) for curve in curves])
 
     started = time.perf_counter()
     curve_point(0)
@@ -873,17 +890,20 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
         for s, curve in enumerate(train_curves):
             curve.append({"step": (update - 1) * steps_per_update, "mean_return": float(episode_returns[s]),
                           "performance": float(episode_performance[s])})
+        logs.write(update * steps_per_update, [tb.rollout_scalars(curve[-1]["mean_return"], curve[-1]["performance"],
+                                                                  group.horizon) for curve in train_curves])
         if update % first.curve_every == 0:
             curve_point(update * steps_per_update)
         if progress:
             progress(update * steps_per_update)
-        group.train(rollout)
+        logs.write(update * steps_per_update, group.train(rollout, statistics=bool(logs)))
     wall = time.perf_counter() - started
     steps = updates * steps_per_update
     seeds = [config.seed + EVAL_SEED_OFFSET for config in configs]
     group.restart_evaluations()
     evaluations = [group.evaluate(first.eval_episodes, deterministic, seeds) for deterministic in (False, True)]
     group.close()
+    logs.close()
     if save_policy:
         from taskexp.agents.policies import batched_artifact
 
@@ -895,3 +915,37 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
              ("summary", {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "trainer": "batched",
                           "group_size": len(configs)}), *(policies[s] if save_policy else [])]
             for s in range(len(configs))]
+
+
+@torch.no_grad()
+def _record_minibatch(stats: dict[str, list], ratio: torch.Tensor, log_ratio: torch.Tensor, policy_loss: torch.Tensor,
+                      value_loss: torch.Tensor, entropy: torch.Tensor | None, loss: torch.Tensor,
+                      clip_range: float) -> None:
+    """One minibatch's SB3 ``PPO.train`` statistics, each ``(S,)``, appended to ``stats`` (``epoch_kl``: this
+    epoch's approximate KL divergences, restarted by :func:`update_statistics` at every epoch's first minibatch)."""
+    stats.setdefault("policy_gradient_loss", []).append(policy_loss.detach().numpy().copy())
+    stats.setdefault("value_loss", []).append(value_loss.detach().numpy().copy())
+    assert entropy is not None  # asked for whenever statistics are
+    stats.setdefault("entropy_loss", []).append((-entropy.detach().mean(1)).numpy().copy())
+    stats.setdefault("clip_fraction", []).append(((ratio - 1).abs() > clip_range).float().mean(1).numpy().copy())
+    stats.setdefault("approx_kl", []).append(((torch.exp(log_ratio) - 1) - log_ratio).mean(1).numpy().copy())
+    stats["loss"] = [loss.detach().numpy().copy()]
+
+
+def update_statistics(stats: dict[str, list], minibatches_per_epoch: int, values: torch.Tensor,
+                      returns: torch.Tensor, head: GaussianHead | TaskSpaceHead) -> list[dict[str, float]]:
+    """Per agent, the ``train/*`` scalars of one update as SB3's ``PPO.train`` logs them: means over every
+    minibatch (``approx_kl``: over the last epoch's), the last minibatch's ``loss``, the explained variance of
+    the rollout's values ``(T, S, E)`` for its ``returns``, and ``std`` for a Gaussian head (SB3's ``log_std``)."""
+    means = {name: np.mean(np.stack(stats[name]), 0) for name in
+             ("policy_gradient_loss", "value_loss", "entropy_loss", "clip_fraction")}
+    means["approx_kl"] = np.mean(np.stack(stats["approx_kl"][-minibatches_per_epoch:]), 0)
+    means["loss"] = stats["loss"][-1]
+    flat_values = values.movedim(1, 0).reshape(values.shape[1], -1).double()
+    flat_returns = returns.movedim(1, 0).reshape(returns.shape[1], -1).double()
+    variance = flat_returns.var(1, unbiased=False)
+    explained = 1 - (flat_returns - flat_values).var(1, unbiased=False) / variance
+    means["explained_variance"] = torch.where(variance == 0, torch.nan, explained).numpy()
+    if isinstance(head, GaussianHead):
+        means["std"] = head.log_std.detach().exp().mean((1, 2)).numpy()
+    return [{f"train/{name}": float(value[s]) for name, value in means.items()} for s in range(values.shape[1])]

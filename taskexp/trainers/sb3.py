@@ -56,12 +56,15 @@ def normalises_advantages(config: RunConfig, returns: np.ndarray) -> bool:
     return config.advantage_normalisation != "rewarded-updates" or bool(np.max(returns) > 0)
 
 
-def train(config: RunConfig, progress: ProgressFn | None = None, save_policy: bool = False) -> ResultRows:
+def train(config: RunConfig, progress: ProgressFn | None = None, save_policy: bool = False,
+          tensorboard: str | None = None) -> ResultRows:
     """Train one agent with Stable-Baselines3 and evaluate it.
 
     :param progress: called with the number of environment steps done after every rollout.
     :param save_policy: add a last ``policy`` row carrying ``model.save``'s bytes (``sb3-zip``,
         :mod:`taskexp.agents.policies`; the coordinating process stores them, :meth:`Database.finish_job`).
+    :param tensorboard: write the run's TensorBoard event log below this directory through SB3's own logger
+        (:mod:`taskexp.trainers.tensorboard`; the same rows with or without it).
     :return: result rows: two ``eval`` rows (stochastic, deterministic), one ``curve`` row
         (periodic evaluation), one ``train_curve`` row (training episodes), the method's own
         rows (:meth:`Method.result_rows`, e.g. TSB's ``bias``) and a ``summary``.
@@ -73,6 +76,7 @@ def train(config: RunConfig, progress: ProgressFn | None = None, save_policy: bo
     from taskexp.agents.environments import make_vec_env
     from taskexp.agents.evaluation import evaluate_policy
     from taskexp.methods import get_method
+    from taskexp.trainers import tensorboard as tb
 
     torch.set_num_threads(1)
     set_random_seed(config.seed)
@@ -87,6 +91,7 @@ def train(config: RunConfig, progress: ProgressFn | None = None, save_policy: bo
                                              seed=config.seed, episode_seed=eval_seed, physics=config.physics),
                                 config)
     model = build_model(config, train_env)
+    log = tb.SB3Log(tensorboard, config, model)  # dumped by LearningCurves: once per update, at its steps
     curve: list[dict] = []
     train_curve: list[dict] = []
 
@@ -95,11 +100,13 @@ def train(config: RunConfig, progress: ProgressFn | None = None, save_policy: bo
         result = evaluate_policy(model.policy, curve_env, config.curve_episodes, config.horizon, config.gamma,
                                  deterministic=False, seed=eval_seed + steps)
         curve.append({"step": steps, **result.to_dict()})
+        log.record(tb.eval_scalars(result.to_dict(), config.horizon))
 
     class LearningCurves(BaseCallback):
         """Training-episode returns of every rollout, periodic evaluations and progress reports."""
 
         def _on_rollout_start(self) -> None:
+            log.dump(self.num_timesteps, update_done=True)  # the last rollout, its update (train/*), evaluation
             self.start = self.num_timesteps
             self.t = 0
             self.returns = np.zeros(train_env.num_envs)
@@ -117,6 +124,8 @@ def train(config: RunConfig, progress: ProgressFn | None = None, save_policy: bo
                 raise TaskexpError("training-episode curve needs rollouts of exactly one episode per copy")
             train_curve.append({"step": self.start, "mean_return": float(self.returns.mean()),
                                 "performance": float(self.discounted.mean())})
+            log.record(tb.rollout_scalars(train_curve[-1]["mean_return"], train_curve[-1]["performance"],
+                                          config.horizon))
             model.normalize_advantage = normalises_advantages(config, self.returns)  # read by the next update
             updates = self.num_timesteps // (config.horizon * hp.episodes_per_update)
             if updates % config.curve_every == 0:
@@ -126,7 +135,9 @@ def train(config: RunConfig, progress: ProgressFn | None = None, save_policy: bo
 
     started = time.perf_counter()
     curve_point(0)
-    model.learn(total_timesteps=config.steps, callback=LearningCurves())
+    log.dump(0)
+    model.learn(total_timesteps=config.steps, callback=LearningCurves(), log_interval=log.log_interval)
+    log.close(model.num_timesteps)
     wall = time.perf_counter() - started
     eval_env = method.wrap_env(make_vec_env(config.env_id, min(config.eval_episodes, hp.episodes_per_update),
                                             seed=config.seed, episode_seed=eval_seed, physics=config.physics),

@@ -64,7 +64,7 @@ def saved_policy(path: str | Path) -> Policy:
 
 
 def scene_picture(gym_id: str, seed: int, width: int, height: int, steps: int = 0, policy: Policy | None = None,
-                  show_goal: bool = True, physics: str | None = None) -> tuple[np.ndarray, Camera]:
+                  show_goal: bool = True, physics: str | None = None) -> tuple[np.ndarray, Camera, np.ndarray]:
     """Reset ``gym_id`` with ``seed``, run ``steps`` steps of ``policy`` (drawing the
     end-effector trace) and render the scene, with the camera it was rendered from (to draw
     world points into the picture, e.g. TSB's initial bias distributions, thesis Fig. 5.7:
@@ -74,7 +74,8 @@ def scene_picture(gym_id: str, seed: int, width: int, height: int, steps: int = 
     :param show_goal: draw the episode's goal ball.
     :param physics: the physics engine of the trace (``None``: the environment's default, PyBullet);
         the picture is drawn by PyBullet either way.
-    :return: RGB image ``(height, width, 3)``, ``uint8``, and the camera ``(eye, target, field of view)``.
+    :return: RGB image ``(height, width, 3)``, ``uint8``, the camera ``(eye, target, field of view)`` and
+        the end-effector positions of the trace ``(steps + 1, 3)`` (the start alone without steps).
     """
     import gymnasium as gym
 
@@ -95,8 +96,9 @@ def scene_picture(gym_id: str, seed: int, width: int, height: int, steps: int = 
             positions.append(info["ee_position"])
             if terminated or truncated:
                 break
+        trace = np.array(positions, dtype=float)
         if steps:
-            scene.sim.draw_trace(np.array(positions), MAX_TRACE_SPHERES)
-        return scene.render_image(width, height, show_goal=show_goal), scene.camera
+            scene.sim.draw_trace(trace, MAX_TRACE_SPHERES)
+        return scene.render_image(width, height, show_goal=show_goal), scene.camera, trace
     finally:
         env.close()
