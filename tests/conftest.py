@@ -2,7 +2,9 @@
 
 Every test runs in its own empty working directory with ``$TASKEXP_DB`` unset, so the
 default database ``results/taskexp.sqlite`` (and any figure a test writes) lands in a
-temporary folder and never in the repository or a user's results.
+temporary folder and never in the repository or a user's results; and with ``$COLUMNS`` set to
+200, the width terminal reports have when written to a file (pytest-xdist's workers inherit
+``COLUMNS=80``, which would make the golden reports wrap; a test of the 80-column layout sets it).
 """
 
 from __future__ import annotations
@@ -17,10 +19,11 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 @pytest.fixture(autouse=True)
 def isolated_environment(tmp_path, monkeypatch):
-    """Run in ``tmp_path/work`` with ``$TASKEXP_DB`` unset."""
+    """Run in ``tmp_path/work`` with ``$TASKEXP_DB`` unset and ``$COLUMNS`` = 200."""
     work = tmp_path / "work"
     work.mkdir()
     monkeypatch.delenv("TASKEXP_DB", raising=False)
+    monkeypatch.setenv("COLUMNS", "200")
     monkeypatch.chdir(work)
     return work
 
