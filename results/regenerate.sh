@@ -14,7 +14,8 @@ if [[ ! -x "$T" ]]; then
   echo "error: $T not found or not executable; run \`make demo\` first (or set TASKEXP=path/to/taskexp)" >&2
   exit 1
 fi
-for db in planar.sqlite planar_full.sqlite planar_equivalence.sqlite entropy.sqlite tiago_reach.sqlite tiago_shelf.sqlite; do
+for db in planar.sqlite planar_full.sqlite planar_equivalence.sqlite entropy.sqlite tiago_reach.sqlite tiago_shelf.sqlite \
+          tiago_shelf_v1.sqlite; do
   if [[ ! -f "$R/$db" ]]; then
     echo "error: database $R/$db not found (run from the repository root)" >&2
     exit 1
@@ -74,6 +75,25 @@ figure results/fig5_8_bias_inits.png plot curves --env tiago-shelf --method tsb 
     --zoom 300000 --db "$R/tiago_shelf.sqlite"
 figure results/fig5_5_6_bias_seed0.png plot bias --env tiago-shelf --seed 0 --db "$R/tiago_shelf.sqlite"
 figure results/fig5_7_bias_init.png show --env tiago-shelf --bias-init well-informed,shifted,wide
+
+# Chapter 5 on the v1 shelf (TIAGo++ right arm), 3 M steps: grows as its sweep resumes (docs/reproduction_shelf.md)
+shelf_v1() {
+  printf '# TIAGo shelf v1 (thesis ch. 5): final metrics of PPO, RRL and TSB, 3 M steps per run\n\n'
+  printf 'Database `%s/tiago_shelf_v1.sqlite` (in progress: the sweep resumes); the robot and scene: `docs/tiago.md` § "The shelf (v1)"; discussion: `docs/reproduction_shelf.md`. The thesis reports no table for the shelf; its claims are in `claims_shelf_v1.md`.\n\n' "$R"
+  for mode in stochastic deterministic; do
+    for table in performance success action-norm; do
+      report --table "$table" --env tiago-shelf-v1 --eval "$mode" --format markdown --db "$R/tiago_shelf_v1.sqlite"
+      echo
+    done
+  done
+}
+write results/reproduction_shelf_v1.md shelf_v1
+write results/claims_shelf_v1.md report --table claims --env tiago-shelf-v1 --format markdown --db "$R/tiago_shelf_v1.sqlite"
+figure results/fig5_4_shelf_v1_curves.png plot curves --env tiago-shelf-v1 --method ppo,rrl,tsb --db "$R/tiago_shelf_v1.sqlite"
+figure results/fig5_5_6_bias_seed0_v1.png plot bias --env tiago-shelf-v1 --seed 0 --db "$R/tiago_shelf_v1.sqlite"
+figure results/fig5_7_bias_init_v1.png show --env tiago-shelf-v1 --bias-init well-informed,shifted,wide
+# Fig. 5.8 on v1 once the shifted and wide runs are stored:
+#   plot curves --env tiago-shelf-v1 --method tsb --bias-init well-informed,shifted,wide --zoom 300000
 
 # TIAGo reaching, Tables A.4-A.6 reduced (docs/reproduction.md)
 write results/reproduction_tiago_reach.md tables tiago-reach \

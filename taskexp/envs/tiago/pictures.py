@@ -11,6 +11,8 @@ that world points can be drawn into the picture (TSB's initial bias distribution
 
 from __future__ import annotations
 
+import warnings
+
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -83,7 +85,9 @@ def scene_picture(gym_id: str, seed: int, width: int, height: int, steps: int = 
 
     act = policy if policy is not None else random_policy(seed)
     kwargs: dict[str, Any] = {} if physics is None else {"physics": physics}
-    env = gym.make(gym_id, **kwargs)
+    with warnings.catch_warnings():  # "TiagoShelf-v0 is out of date": v0 pictures of stored runs are deliberate
+        warnings.filterwarnings("ignore", message=".*is out of date.*", category=DeprecationWarning)
+        env = gym.make(gym_id, **kwargs)
     scene = env.unwrapped
     if not isinstance(scene, TiagoEnv) or not isinstance(env.action_space, spaces.Box):
         env.close()
