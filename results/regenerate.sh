@@ -143,4 +143,9 @@ figure results/trainers_planar_curves.png plot trainers --env planar-reach \
 # ... and against the SB3 runs of the reduced reproduction (first-round code, evaluation every 5 updates)
 write results/trainers_planar_round1.md report --table trainers --env planar-reach --format markdown \
   --db "$R/planar.sqlite" --db "$R/planar_full.sqlite"
+# The results site: every table above with its verdicts, the claims, the runs behind each cell and the figures,
+# on one self-contained page (written to a temporary folder, moved into place when complete)
+"$T" site --db "$R/planar_full.sqlite" --db "$R/tiago_reach.sqlite" --db "$R/tiago_shelf.sqlite" \
+  --db "$R/entropy.sqlite" --db "$R/planar_equivalence.sqlite" --figures results --out "$TMP/site" >&2
+mkdir -p results/site && mv "$TMP/site/index.html" results/site/index.html
 echo "results/ regenerated"

@@ -15,7 +15,7 @@ from contextlib import contextmanager
 
 import typer
 
-from taskexp.cli import entropy, evaluate, export, jobs, plot, report, rerun, show, sweep, train
+from taskexp.cli import entropy, evaluate, export, jobs, plot, report, rerun, show, site, sweep, train
 from taskexp.errors import ConfigError, TaskexpError
 
 app = typer.Typer(
@@ -35,6 +35,7 @@ app.add_typer(show.app, name="show")
 app.add_typer(evaluate.app, name="evaluate")
 app.add_typer(export.app, name="export")
 app.add_typer(rerun.app, name="rerun")
+app.add_typer(site.app, name="site")
 
 
 INTERRUPTED = "interrupted; finished results are stored and the run can be resumed"

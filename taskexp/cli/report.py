@@ -28,7 +28,8 @@ def report(
     robot: str | None = RobotOption,
     ee_link: str | None = EeLinkOption,
     fmt: str = typer.Option("terminal", "--format", help=(
-        "terminal, markdown, latex, csv or json (one record per cell; fields in docs/reproduction.md)."
+        "terminal, markdown, latex, csv, json (one record per cell; fields in docs/reproduction.md) or html "
+        "(a fragment; taskexp site writes a whole page)."
         )),
     compare: str | None = typer.Option(None, help=(
         "'thesis': show the thesis' value and a verdict (agree/disagree at α = 0.05) beside each of ours (learning "

@@ -604,6 +604,8 @@ def _final_offsets(data: ClaimData, cell: Cell) -> np.ndarray:
     rows = [data.bias_rows.get(int(job_id)) for job_id in data.values(cell, "job_id")]
     offsets = [np.mean(np.asarray(row["mean"][-1], dtype=float) - np.asarray(row["goal"][-1], dtype=float), axis=0)
                for row in rows if row and row.get("step")]
+    if not offsets:  # no run with a bias row
+        return np.empty((0, 0))
     return np.array(offsets).reshape(len(offsets), -1)
 
 

@@ -125,16 +125,27 @@ class _TableBuilder:
     stat: str
     rows: list[dict] = field(default_factory=list)
     hovers: list[dict] = field(default_factory=list)
+    keys: list[dict] = field(default_factory=list)
+    marks: list[dict] = field(default_factory=list)
     records: list[dict] = field(default_factory=list)
     verdicts: list[Verdict] = field(default_factory=list)
     compared: set[tuple[float | None, float | None]] = field(default_factory=set)
+    _last_verdict: str = ""  # the verdict of the cell added last (the HTML cell's class)
 
     def add_row(self, row: dict, cells: list[tuple[str, Cell]]) -> None:
         hover = {name: "" for name in row}
+        keys: dict = {name: None for name in row}
+        marks = {name: "" for name in row}
         for name, cell in cells:
             self._add_cell(cell, row, hover, name)
+            keys[name] = cell
+            if f"{name} thesis" in row:
+                keys[f"{name} thesis"] = cell
+                marks[f"{name} thesis"] = self._last_verdict
         self.rows.append(row)
         self.hovers.append(hover)
+        self.keys.append(keys)
+        self.marks.append(marks)
 
     def _add_cell(self, cell: Cell, row: dict, hover: dict, name: str) -> None:
         values = self.selection.values(cell, METRICS[self.table])
@@ -142,6 +153,7 @@ class _TableBuilder:
         thesis, verdict, thesis_text, title = (_thesis(self.table, self.env, cell, values) if self.compare
                                                else (None, NOT_JUDGED, "–", ""))
         row[name], hover[name] = text, ""
+        self._last_verdict = verdict.verdict
         if self.compare and cell.method == THESIS_METHOD:
             row[f"{name} thesis"], hover[f"{name} thesis"] = thesis_text, title
             if thesis is not None:
@@ -194,7 +206,8 @@ def learning_report(selection: Selection, table: str, env: str, mode: str = "sto
     elif compare:
         notes.append(f"the thesis reports no {table} table for {env}: nothing to compare")
     return Report(pd.DataFrame(build.rows), build.records, table_title(table, env, mode, stat), notes,
-                  build.csv_frame(), hover=pd.DataFrame(build.hovers) if compare else None)
+                  build.csv_frame(), hover=pd.DataFrame(build.hovers) if compare else None,
+                  cells=pd.DataFrame(build.keys), verdicts=pd.DataFrame(build.marks) if compare else None)
 
 
 def table_title(table: str, env: str, mode: str, stat: str = "mean") -> str:

@@ -14,6 +14,9 @@ read, they go to standard error.
 * The terminal table fits the terminal's width (``$COLUMNS``; cells wrap); a report's
   ``footnote_columns`` (long texts such as a claim's source) become numbered footnotes there.
 * Markdown cells with a ``hover`` text get it as their title (``<span title="...">``).
+* HTML (:func:`render_html`) is a fragment: a ``<table>`` (cells with a ``hover`` text get it as their
+  ``title``; verdict cells a class ``verdict verdict-agree|differ|undecided|not-judged`` and always a title)
+  and the notes as paragraphs; ``taskexp site`` (:mod:`taskexp.reporting.site`) puts them into one page.
 """
 
 from __future__ import annotations
@@ -30,8 +33,8 @@ import pandas as pd
 
 from taskexp.errors import TaskexpError
 
-Format = Literal["terminal", "markdown", "latex", "csv", "json"]
-FORMATS = ("terminal", "markdown", "latex", "csv", "json")
+Format = Literal["terminal", "markdown", "latex", "csv", "json", "html"]
+FORMATS = ("terminal", "markdown", "latex", "csv", "json", "html")
 TABLE_FORMATS = ("terminal", "markdown", "latex", "csv")
 
 
@@ -96,6 +99,61 @@ def _latex(frame: pd.DataFrame, title: str | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+VERDICT_CLASSES = {"agree": "agree", "confirmed": "agree", "differ": "differ", "refuted": "differ",
+                   "undecided": "undecided", "not judged": "not-judged", "not enough data": "not-judged"}
+"""CSS class (``verdict-…``) of each verdict of the tables (:mod:`~taskexp.reporting.verdicts`) and of the claims
+(:mod:`~taskexp.reporting.claims`)."""
+
+
+def html_escape(text: object) -> str:
+    """``text`` safe inside an HTML element or a double-quoted attribute."""
+    return (str(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
+            .replace("'", "&#x27;"))
+
+
+def _frame_cells(frame: pd.DataFrame | None, like: pd.DataFrame, fill: object = "") -> list[list]:
+    """``frame`` aligned to ``like``'s rows and columns as a list of rows (``fill`` where absent)."""
+    if frame is None:
+        return [[fill] * len(like.columns) for _ in range(len(like))]
+    aligned = frame.reindex(columns=like.columns)
+    return [[fill if value is None or (isinstance(value, float) and math.isnan(value)) else value for value in row]
+            for row in aligned.itertuples(index=False)]
+
+
+def render_html(report: Report, links: pd.DataFrame | None = None, table_id: str | None = None) -> str:
+    """``report`` as an HTML fragment: title, table and notes. ``links``: an ``href`` per cell ("" for none),
+    same columns as the frame; a verdict cell without a hover text gets its verdict as title."""
+    frame = report.frame
+    hovers = _frame_cells(report.hover, frame)
+    verdicts = _frame_cells(report.verdicts, frame)
+    hrefs = _frame_cells(links, frame)
+    identifier = f' id="{html_escape(table_id)}"' if table_id else ""
+    out = [f'<table class="report"{identifier}>']
+    if report.title:
+        out.append(f"<caption>{html_escape(report.title)}</caption>")
+    out.append("<thead><tr>" + "".join(f"<th>{html_escape(c)}</th>" for c in frame.columns) + "</tr></thead>")
+    out.append("<tbody>")
+    for row, tips, marks, targets in zip(frame.itertuples(index=False), hovers, verdicts, hrefs, strict=True):
+        cells = []
+        for value, tip, mark, href in zip(row, tips, marks, targets, strict=True):
+            attributes = ""
+            if mark:
+                kind = VERDICT_CLASSES.get(str(mark), "not-judged")
+                attributes += f' class="verdict verdict-{kind}"'
+                tip = tip or (f"{mark}: the thesis reports no value for this cell" if str(value).startswith("–")
+                              else str(mark))
+            if tip:
+                attributes += f' title="{html_escape(tip)}"'
+            text = html_escape(value)
+            if href:
+                text = f'<a href="{html_escape(href)}">{text}</a>'
+            cells.append(f"<td{attributes}>{text}</td>")
+        out.append("<tr>" + "".join(cells) + "</tr>")
+    out.append("</tbody></table>")
+    out += [f'<p class="note">{html_escape(line)}</p>' for line in report.notes]
+    return "\n".join(out) + "\n"
+
+
 def terminal_width() -> int:
     """The terminal's width: ``$COLUMNS`` where set, else the terminal's, else 200 (output to a pipe or a
     file: the width reports always had there, so that saved reports do not wrap)."""
@@ -151,6 +209,10 @@ class Report:
     :param csv_frame: the CSV table, numbers in their own columns (default: the records flattened).
     :param hover: Markdown only: a title (hover text) per cell, same columns as ``frame`` ("" for none).
     :param footnote_columns: terminal only: columns moved out of the table into numbered footnotes.
+    :param cells: the :class:`~taskexp.reporting.methods.Cell` each table cell shows (``None`` for none), same
+        columns as ``frame``: the site links a cell to its runs (:mod:`taskexp.reporting.site`).
+    :param verdicts: HTML only: the verdict of each verdict cell (``agree``, ``confirmed``, ...; "" for none),
+        same columns as ``frame``: the cell's CSS class (:data:`VERDICT_CLASSES`).
     """
 
     frame: pd.DataFrame
@@ -160,6 +222,8 @@ class Report:
     csv_frame: pd.DataFrame | None = None
     hover: pd.DataFrame | None = None
     footnote_columns: tuple[str, ...] = ()
+    cells: pd.DataFrame | None = None
+    verdicts: pd.DataFrame | None = None
 
 
 def flatten_records(records: list[dict]) -> pd.DataFrame:
@@ -204,6 +268,8 @@ def render_report(report: Report, fmt: str) -> tuple[str, str]:
         return render(flatten_records(report.records) if report.csv_frame is None else report.csv_frame, fmt), notes
     if fmt == "latex":
         return render(report.frame, fmt, report.title), notes
+    if fmt == "html":
+        return render_html(report), ""
     if fmt == "markdown":  # one paragraph per note
         return _markdown(report.frame, report.title, report.hover) + "".join(f"\n{line}\n" for line in report.notes), ""
     return _terminal_report(report, terminal_width()), ""
