@@ -20,11 +20,11 @@ import numpy as np
 from gymnasium import spaces
 
 from taskexp.envs import PHYSICS_ENGINES
-from taskexp.envs.tiago.geometry import GoalRegion, StaticBox
+from taskexp.envs.tiago.geometry import GoalRegion, StaticBox, check_version
 from taskexp.envs.tiago.sim import CONTACT_ERP, SOLVER_ITERATIONS, Camera, PhysicsSettings, TiagoSim, drive
 from taskexp.errors import TaskexpError
 from taskexp.robots.profile import ArmProfile
-from taskexp.robots.tiago_model import TIAGO_DUAL_RIGHT, TIAGO_V0, TiagoModel
+from taskexp.robots.tiago_model import MODELS, TiagoModel
 from taskexp.robots.urdf import UrdfRobot
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -38,7 +38,7 @@ START_RANGE_FRACTION = 0.8
 
 #: The robot of each task version: v0 the single-arm TIAGo's frames, v1 the TIAGo++ right arm
 #: (the thesis' robot; docs/tiago.md).
-ROBOT_MODELS: dict[int, TiagoModel] = {0: TIAGO_V0, 1: TIAGO_DUAL_RIGHT}
+ROBOT_MODELS: dict[int, TiagoModel] = {model.version: model for model in MODELS.values()}
 
 
 def goal_distances(ee_positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -91,8 +91,7 @@ class TiagoEnv(gym.Env, ABC):
             raise TaskexpError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         if not np.isfinite(goal_radius) or goal_radius <= 0:
             raise TaskexpError(f"goal_radius must be a positive number of m, got {goal_radius!r}")
-        if version not in ROBOT_MODELS:
-            raise TaskexpError(f"unknown task version {version!r}; known: {', '.join(map(str, ROBOT_MODELS))}")
+        check_version(version)
         if physics not in PHYSICS_ENGINES:
             raise TaskexpError(f"physics must be one of {', '.join(PHYSICS_ENGINES)}, got {physics!r}")
         frequency = self.default_physics_frequency if physics_frequency is None else physics_frequency

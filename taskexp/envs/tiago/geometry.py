@@ -121,7 +121,7 @@ REACH_GOAL_REGION_V1 = Ball((0.47, -0.45, 0.81), 0.2)
 def reach_goal_region(version: int) -> Ball:
     """The goal region of TIAGo reaching version ``version`` (``taskexp/TiagoReach-v<version>``);
     every point of each is reachable collision-free by its robot (tested)."""
-    return (REACH_GOAL_REGION, REACH_GOAL_REGION_V1)[_check_version(version)]
+    return (REACH_GOAL_REGION, REACH_GOAL_REGION_V1)[check_version(version)]
 
 
 @dataclass(frozen=True)
@@ -228,7 +228,8 @@ SHELF_V1 = ShelfGeometry(front_x=0.35, depth=0.30, y_range=(-0.85, -0.05), board
 VERSIONS = (0, 1)
 
 
-def _check_version(version: int) -> int:
+def check_version(version: int) -> int:
+    """``version`` if it names a TIAGo task version (:data:`VERSIONS`), else a one-line :class:`TaskexpError`."""
     if version not in VERSIONS:
         raise TaskexpError(f"unknown TIAGo task version {version!r}; known: {', '.join(map(str, VERSIONS))}")
     return version
@@ -236,4 +237,4 @@ def _check_version(version: int) -> int:
 
 def shelf_geometry(version: int) -> ShelfGeometry:
     """The shelf of TIAGo shelf version ``version`` (``taskexp/TiagoShelf-v<version>``)."""
-    return (SHELF_V0, SHELF_V1)[_check_version(version)]
+    return (SHELF_V0, SHELF_V1)[check_version(version)]
