@@ -8,11 +8,12 @@ from the same URDF (``robot.urdf``, i.e. ``taskexp/data/tiago.urdf``) and the sa
 :class:`StaticBox` obstacles through ``mujoco.MjSpec``. The constructor mirrors TiagoSim's.
 
 Wiring (issue 17): ``TiagoEnv(physics="mujoco")`` builds this simulator and drives with this
-module's :func:`drive` (``TiagoEnv.drive``, also used by ``TiagoVecEnv``); runs select it with
-``RunConfig.physics`` / ``--physics mujoco`` (docs/tiago.md, "MuJoCo backend"). Not carried over:
+module's :func:`drive` (``TiagoEnv.drive``, also used by ``TiagoVecEnv``, which takes the
+end-effector positions from :func:`end_effectors`); runs select it with ``RunConfig.physics`` /
+``--physics mujoco`` (docs/tiago.md, "MuJoCo backend"). Not carried over:
 
 * The PyBullet-only settings (``solver_iterations``, ``contact_erp``) have no meaning here;
-  ``physics_frequency`` of a PyBullet :class:`PhysicsSettings` is not taken over (4 substeps, below).
+  ``physics_frequency`` of a PyBullet :class:`PhysicsSettings` is not taken over (substeps, below).
 * ``TiagoSim.client_id`` (used by two PyBullet-specific tests) has no counterpart.
 * Start sampling uses true distances (below), so starts can differ from PyBullet's for the same seed.
 
@@ -28,54 +29,68 @@ Model (``build_spec``; every figure measured on this machine with mujoco 4.2.0, 
   parent–child pair plus ``SELF_COLLISION_EXCLUDED_PAIRS`` is an explicit exclude (MuJoCo's filter
   would keep arm_1 vs torso_lift_link, whose weld parent is the world). Fixed links never collide
   with each other, the floor or obstacles (MuJoCo skips geoms welded to the same body, the world).
-  The floor is TiagoSim's box (top face z = 0); obstacles are static world geoms named as the boxes.
+  The floor is the plane of TiagoSim's floor box top (z = 0: the same contacts above it, 0.5–0.7 µs
+  per physics step cheaper); obstacles are static world geoms named as the boxes.
 * Gravity 0; friction 0.25 (Bullet multiplies two 0.5 defaults, MuJoCo takes the larger value).
 
-The servo (:class:`MujocoPhysicsSettings` defaults), as PyBullet's ``preset_velocities`` servo:
+The native servo (``servo="native"``, the default; :class:`BatchLockstep`):
+
+* A velocity servo that MuJoCo solves itself: joint damping ``D`` = :data:`SERVO_DAMPING` on every
+  arm joint and the force ``D·u`` as ``qfrc_applied``, i.e. ``D·(u − q̇)``, integrated by MuJoCo 4's
+  ``discrete`` integrator, which solves the constraints in the metric ``M + h·D``: contacts and
+  joint limits are computed *against* the servo (``implicitfast`` and ``Euler`` add ``h·D`` after the
+  constraint solve, so a stiff servo overrides contacts; velocity actuators with kv ≥ 5,000 went
+  unstable under ``discrete``, joint damping of any size does not). In free space q̇ = u after every
+  physics step within ``|c|/D`` (c the bias forces): Δq = Δt·u within 5.3e-6 rad over 500 steps. No
+  preset, no feed-forward, no Python between substeps: one ``mujoco.batch.Batch.step`` per control
+  step for all worlds, which also computes the position stage at the new state (the end-effector
+  sites; the next step starts from it). The servo force is not bounded (PyBullet's 500 N·m): what
+  stops the arm are constraints.
+* Joint limits: before the control step each target is clipped to ``[(lower − q)/Δt, (upper − q)/Δt]``
+  (free motion reaches a limit at most at the step's end: the same end point as the python servo's
+  per-substep clip), MuJoCo's limit rows are as stiff as the contacts, and a joint found outside its
+  range after the step is put on the limit with zero velocity.
+* Contacts: solref time constant :data:`RIGID_TIMECONST` (refsafe off; under ``discrete`` the rigid
+  limit: a violation is removed in one step), damping ratio 1, solimp (0.99, 0.9999, 1 mm).
+* Physics steps per control step (:data:`SUBSTEPS_FREE`, :data:`SUBSTEPS_OBSTACLES`): penetration is
+  about one physics step's travel of a surface point not yet in contact. Reaching 1 (25 Hz): sustained
+  torso push 9.8 / 12.5 mm against PyBullet's 14.6 / 15.8 mm; at 2 substeps 0 / 6.4 mm, with
+  PyBullet's speed ratio of the batched rollout down from 4.4–8.5× to 4.25× (separate runs). Shelf 4
+  (400 Hz): board push touching without penetration / 1.3 mm against PyBullet's 0.97 / 3.03 mm (at 1
+  and 2 substeps about 2.9 / 5.5 and 1.5 / 2.8 mm, measured while tuning). MuJoCo's speculative
+  contacts (``speculative``) changed none of these figures (they act only on geoms that move farther
+  than their own size, not on a sliding contact) and cost 35 % of a physics step: off.
+* Full-speed bang-bang commands (every joint at its limit velocity, random signs, held 1 s; 8 episodes
+  of 8 s): reaching at 1 substep 12.8 % of steps in contact, mean penetration 6.9 mm, 95th percentile
+  23.8 mm, deepest 34.5 mm, against PyBullet's 13.4 %, 0.53 mm, 1.1 mm, 19.4 mm (PyBullet's solver has
+  speculative contact margins; at 2 substeps MuJoCo's are 3.8 / 11.3 / 13.6 mm); shelf deepest 2.4
+  against 3.9 mm. Nothing passes through: the column is 23 cm, the base 54 cm thick.
+
+The python servo (``servo="python"``, kept for comparison and for ``preset_velocities=False``;
+:class:`Lockstep`): PyBullet's ``preset_velocities`` servo by hand, 4 substeps (reaching 100 Hz,
+shelf 400 Hz), integrator Euler, velocity actuators (kv 50, ±500 N·m), solref one physics step:
 
 * Before every physics step the joint velocities are set to the clipped targets (the preset), and
   the bias (Coriolis/centrifugal) forces at that state are fed forward as ``qfrc_applied``
-  (``mj_step1`` / ``mj_step2``): what the 500 N·m motor spends holding the velocity in free space
-  (a few N·m). Free-space motion is then exactly Δq = Δt·u (measured 1.6e-14 rad over 500 steps).
-  Without the feed-forward the preset drifts by up to 1.3e-2 rad per episode (kv = 5).
-* The velocity actuators (kv = :data:`DEFAULT_KV`, force range ±``motor_force`` = 500 N·m) produce
-  no force at the start of a preset step; they matter only with ``preset_velocities=False``.
-* Integrator ``Euler`` (semi-implicit), not ``implicitfast``: with the preset the actuator force is
-  zero, so nothing is stiff and explicit Euler is stable (the anchor's instability came from kv
-  forces). ``implicitfast`` adds h·kv to the mass matrix *after* the constraint solver, so the servo
-  overrides contacts: sustained pushes (below) sank 9.3 / 3.5–6.1 mm (kv 50), 26 / 11–14 mm
-  (kv 500) and 86–95 mm with tunnelling (kv 5000) at 200 Hz (reaching / shelf), against 8.4 /
-  1.3–3.1 mm with Euler. Servo mode without preset (implicitfast, kv 500) tracks to 1.2 mm.
-* Physics rate 4 × the control rate (:data:`SUBSTEPS`): reaching 100 Hz, shelf 400 Hz. Without
-  speculative contacts the penetration is about one substep's travel: the shelf at 200 Hz sank
-  1.27 mm at 0.3 m/s (PyBullet 0.97 mm), at 400 Hz 0.64 mm; reaching at 100 Hz 14.1 mm (PyBullet
-  14.6–15.8 mm; 200 Hz: 8.4 mm at twice the cost).
-* Contacts: solref time constant one physics step (MuJoCo's "refsafe" clamp to two steps off;
-  with two steps the torso push sank 21.6 instead of 8.4 mm at 200 Hz), damping ratio 1, solimp
-  (0.99, 0.9999, 1 mm): close to PyBullet's hard contacts with ERP 0.9.
-* Joint limits as TiagoSim: before every substep each target is clipped to
-  ``[(lower − q)·f, (upper − q)·f]``, a joint found outside afterwards is put on the limit with
-  zero velocity (MuJoCo's own soft limits stay on, as PyBullet's do).
-* Determinism: warm-starting is off and ``restore`` is ``mj_resetData``, so the state (q, q̇) fixes
-  the step: the same start and commands give bit-identical trajectories, alone or in lock-step.
+  (``mj_step1`` / ``mj_step2``): free-space motion is exactly Δq = Δt·u (1.6e-14 rad over 500 steps).
+* Targets clipped before every substep to ``[(lower − q)·f, (upper − q)·f]``; sustained pushes:
+  torso 14.1 / 14.1 mm, shelf board 0.64 / 1.50 / 1.50 mm (0.3 / 1 / 3 m/s).
+* Cost: two MuJoCo calls and four array copies per world and substep from Python.
 
-Measured against TiagoSim (tests/test_mujoco_sim.py; the push measures as benchmarks/bench_tiago.py):
+Both servos, measured against TiagoSim (tests/test_mujoco_sim.py; the pushes as benchmarks/bench_tiago.py):
 
 * free space, 500 steps of smooth random commands from mid-range: end-effector ≤ 0.46 mm (25 Hz)
-  and ≤ 0.31 mm (100 Hz), joints ≤ 1.1e-3 / 0.9e-3 rad; the whole difference is PyBullet's own
+  and ≤ 0.31 mm (100 Hz), joints ≤ 1.11e-3 / 0.88e-3 rad; the whole difference is PyBullet's own
   drift from Δq = Δt·u;
-* sustained push, deepest penetration (MuJoCo vs PyBullet): torso column at 0.3 / 1 m/s 14.1 /
-  14.1 vs 14.6 / 15.8 mm; shelf board at 0.3 / 1 / 3 m/s 0.64 / 1.50 / 1.50 vs 0.97 / 3.03 / 3.03
-  mm; the end-effector never reaches the far side of the board or the inside of the column;
+* the end-effector never reaches the far side of a board or the inside of the column;
 * ``robot_contacts(d)`` reports every pair within ``d`` (MuJoCo's collision pass with a temporary
-  margin), with TiagoSim's names; PyBullet's ``getContactPoints`` returns positive distances only
-  within ≈ 3 mm, so with the 1 cm start clearance MuJoCo rejects more draws (of 300 draws from the
-  central 80 % with the shelf, 48 accepted by PyBullet only; 38 of them keep arm_1's housing 3 mm
-  above the column top, a gap that no motion of the arm changes);
-* speed (benchmarks/bench_mujoco.py): before :class:`Lockstep`, one world 1.9× (reaching) and
-  1.7× (shelf) PyBullet's env steps/s, ten worlds 1.25× and 1.4×; with it (one NumPy operation per
-  substep over all worlds) 40 worlds 2.2×, TiagoVecEnv of 10/20/40 copies 1.4/2.0/2.2× per CPU-second
-  (loaded machine, docs/tiago.md). MuJoCo's own 4 substeps (5.5–7 µs each) now bound it.
+  margin, speculative contacts off), with TiagoSim's names; PyBullet's ``getContactPoints`` returns
+  positive distances only within ≈ 3 mm, so with the 1 cm start clearance MuJoCo rejects more draws
+  (of 300 draws from the central 80 % with the shelf, 48 accepted by PyBullet only; 38 of them keep
+  arm_1's housing 3 mm above the column top, a gap that no motion of the arm changes);
+* determinism: warm-starting is off and ``restore`` is ``mj_resetData``, so the state (q, q̇) fixes
+  the step: the same start and commands give bit-identical trajectories, alone or in lock-step;
+* speed: benchmarks/bench_mujoco.py and docs/tiago.md ("MuJoCo backend", "Speed").
 """
 
 from __future__ import annotations
@@ -104,20 +119,48 @@ from taskexp.robots.profile import ArmProfile
 from taskexp.robots.tiago_model import SELF_COLLISION_EXCLUDED_PAIRS, TIAGO_V0, TiagoModel
 from taskexp.robots.urdf import TIAGO_EE_LINK, UrdfRobot
 
-#: Physics steps per control step when the simulator is given PyBullet's :class:`PhysicsSettings`
-#: or none: 4 (reaching 100 Hz, shelf 400 Hz; see the module docstring for the measurements).
+#: The two servos (:attr:`MujocoPhysicsSettings.servo`). ``native``: a velocity servo that MuJoCo
+#: solves itself (joint damping of gain :data:`SERVO_DAMPING` towards the target, in the ``discrete``
+#: integrator's metric, so contacts and limits are solved against it), one C call per control step
+#: for all worlds (:class:`BatchLockstep`). ``python``: the preset/feed-forward hook between
+#: ``mj_step1`` and ``mj_step2`` of every substep (:class:`Lockstep`; the backend before issue 17's
+#: speed work, kept for comparison).
+SERVOS = ("native", "python")
+
+#: Physics steps per control step of the native servo when the simulator is given PyBullet's
+#: :class:`PhysicsSettings` or none: 1 in a world without obstacles (reaching: 25 Hz; the torso column,
+#: base and floor are at least 20 cm thick) and 4 with obstacles (the shelf's 2 cm boards: 400 Hz).
+#: Penetration is about one physics step's travel (module docstring).
+SUBSTEPS_FREE = 1
+SUBSTEPS_OBSTACLES = 4
+
+#: Physics steps per control step of the python servo (reaching 100 Hz, shelf 400 Hz).
 SUBSTEPS = 4
 
-#: Velocity-actuator gain kv (N·m·s/rad) of every arm joint.
+#: Gain of the native servo, N·m·s/rad: the joint damping ``D`` whose force ``D·(u − q̇)`` pulls each
+#: joint velocity to its target ``u``. After one physics step q̇ = u within about ``|c|/D`` (``c`` the
+#: bias forces, a few N·m): 5e-6 rad of drift over 500 free-space steps (measured).
+SERVO_DAMPING = 1e5
+
+#: Velocity-actuator gain kv (N·m·s/rad) of every arm joint (python servo).
 DEFAULT_KV = 50.0
 
 #: Contact solref (time constant in s, damping ratio); a time constant of ``None`` means one
-#: physics step (with MuJoCo's "refsafe" clamp to two steps disabled).
+#: physics step for the python servo and :data:`RIGID_TIMECONST` for the native one (MuJoCo's
+#: "refsafe" clamp disabled either way).
 DEFAULT_TIMECONST: float | None = None
 DEFAULT_DAMPRATIO = 1.0
 
+#: Contact and joint-limit time constant of the native servo, s: under the ``discrete`` integrator
+#: a time constant far below the step approaches a rigid constraint (violation removed in one step).
+RIGID_TIMECONST = 1e-6
+
 #: Contact solimp (dmin, dmax, width, midpoint, power).
 DEFAULT_SOLIMP = (0.99, 0.9999, 0.001, 0.5, 2.0)
+
+#: Threads of the native servo's :class:`mujoco.batch.Batch` (1: the caller's only; the figures of
+#: issue 17 are per CPU-second, which threads do not raise).
+THREADS = 1
 
 #: Sliding friction of every geom. PyBullet's default lateral friction is 0.5 per body and
 #: Bullet multiplies the two (0.25); MuJoCo takes the larger of the two geoms' values.
@@ -135,52 +178,97 @@ class MujocoPhysicsSettings:
     """How MuJoCo integrates a TIAGo world.
 
     :param frequency: physics rate in Hz; a whole multiple of the control rate.
-    :param kv: velocity-actuator gain of every arm joint, N·m·s/rad.
-    :param motor_force: actuator force range ``±motor_force`` N·m.
-    :param preset_velocities: set the joint velocities to the (clipped) targets before every
-        physics step, as :class:`~taskexp.envs.tiago.sim.PhysicsSettings` does for PyBullet.
-    :param timeconst: contact solref time constant in s (``None``: one physics step).
+    :param servo: ``native`` (joint-damping servo solved by MuJoCo, one C call per control step) or
+        ``python`` (preset and feed-forward before every substep); see :data:`SERVOS`.
+    :param damping: gain of the native servo (joint damping), N·m·s/rad.
+    :param kv: velocity-actuator gain of every arm joint (python servo), N·m·s/rad.
+    :param motor_force: actuator force range ``±motor_force`` N·m (python servo; the native servo's
+        force is not bounded, contacts and limits are constraints solved against it).
+    :param preset_velocities: python servo: set the joint velocities to the (clipped) targets before
+        every physics step, as :class:`~taskexp.envs.tiago.sim.PhysicsSettings` does for PyBullet.
+    :param timeconst: contact solref time constant in s (``None``: one physics step for the python
+        servo, :data:`RIGID_TIMECONST` for the native one).
     :param dampratio: contact solref damping ratio.
     :param solimp: contact solimp.
-    :param integrator: MuJoCo integrator name (``implicitfast``, ``Euler``, ``implicit``, ``RK4``).
+    :param integrator: MuJoCo integrator name (``discrete``, ``Euler``, ``implicitfast``, ``implicit``,
+        ``RK4``); ``None``: ``discrete`` for the native servo (the only one that solves the servo's
+        damping together with the constraints), ``Euler`` for the python servo.
+    :param bias_compensation: python servo: feed the bias forces forward as ``qfrc_applied``.
+    :param speculative: MuJoCo's speculative contacts (contacts before impact for geoms that move
+        farther than their own size within a step).
     """
 
     frequency: float
+    servo: str = "native"
+    damping: float = SERVO_DAMPING
     kv: float = DEFAULT_KV
     motor_force: float = MOTOR_FORCE
     preset_velocities: bool = True
     timeconst: float | None = DEFAULT_TIMECONST
     dampratio: float = DEFAULT_DAMPRATIO
     solimp: tuple[float, float, float, float, float] = DEFAULT_SOLIMP
-    integrator: str = "Euler"
+    integrator: str | None = None
     bias_compensation: bool = True
+    speculative: bool = False
 
     def __post_init__(self):
-        for name in ("frequency", "kv", "motor_force", "dampratio"):
+        if self.servo not in SERVOS:
+            raise TaskexpError(f"servo must be one of {', '.join(SERVOS)}, got {self.servo!r}")
+        for name in ("frequency", "damping", "kv", "motor_force", "dampratio"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise TaskexpError(f"{name} must be a positive number, got {value!r}")
         if self.timeconst is not None and (not np.isfinite(self.timeconst) or self.timeconst <= 0):
             raise TaskexpError(f"timeconst must be a positive number of s or None, got {self.timeconst!r}")
-        if self.integrator not in INTEGRATORS:
+        if self.integrator is not None and self.integrator not in INTEGRATORS:
             raise TaskexpError(f"integrator must be one of {sorted(INTEGRATORS)}, got {self.integrator!r}")
+        if self.servo == "native" and self.integrator not in (None, "discrete"):
+            raise TaskexpError("the native servo needs the discrete integrator (the others solve the "
+                               f"constraints without the servo's damping), got {self.integrator!r}")
+
+    @property
+    def integrator_name(self) -> str:
+        """The integrator used (``integrator``, or the servo's default)."""
+        if self.integrator is not None:
+            return self.integrator
+        return "discrete" if self.servo == "native" else "Euler"
+
+    def contact_timeconst(self) -> float:
+        """The contact and limit solref time constant in s (``timeconst`` resolved)."""
+        if self.timeconst is not None:
+            return self.timeconst
+        return RIGID_TIMECONST if self.servo == "native" else 1.0 / self.frequency
 
     def substeps(self, control_frequency: float) -> int:
         """Physics steps per control step; an error unless the rates divide."""
         return PhysicsSettings(self.frequency).substeps(control_frequency)
 
     @classmethod
-    def from_pybullet(cls, physics: PhysicsSettings, control_frequency: float) -> MujocoPhysicsSettings:
-        """The MuJoCo counterpart of PyBullet settings: the same motor force and preset, the physics
-        rate :data:`SUBSTEPS` times the control rate (PyBullet's own rate is not taken over: one
-        40 ms MuJoCo step per reaching control step lets contacts sink centimetres deep)."""
-        return cls(frequency=SUBSTEPS * float(control_frequency), motor_force=physics.motor_force,
-                   preset_velocities=physics.preset_velocities)
+    def from_pybullet(cls, physics: PhysicsSettings, control_frequency: float,
+                      obstacles: bool = False) -> MujocoPhysicsSettings:
+        """The MuJoCo counterpart of PyBullet settings (PyBullet's own rate is not taken over).
+
+        With ``preset_velocities`` (PyBullet's default: every physics step starts at the target
+        velocity) the native servo, which reaches the target within each step, at
+        :data:`SUBSTEPS_FREE` or, in a world with ``obstacles``, :data:`SUBSTEPS_OBSTACLES` physics
+        steps per control step; without it the python servo with carried-over velocities and the
+        actuators' force range, at :data:`SUBSTEPS`.
+
+        :param physics: PyBullet's settings (``motor_force``, ``preset_velocities`` are used).
+        :param control_frequency: control rate in Hz.
+        :param obstacles: whether the world has obstacles besides the robot and the floor.
+        """
+        if physics.preset_velocities:
+            substeps = SUBSTEPS_OBSTACLES if obstacles else SUBSTEPS_FREE
+            return cls(frequency=substeps * float(control_frequency), motor_force=physics.motor_force)
+        return cls(frequency=SUBSTEPS * float(control_frequency), servo="python", motor_force=physics.motor_force,
+                   preset_velocities=False)
 
 
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtIntegrator.mjINT_RK4,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+               "discrete": mujoco.mjtIntegrator.mjINT_DISCRETE}
 
 
 def _urdf_for_mujoco(path: Path) -> str:
@@ -208,19 +296,26 @@ def build_spec(robot: UrdfRobot, physics: MujocoPhysicsSettings, obstacles: Sequ
     spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(Path(str(robot.urdf))))
     spec.option.timestep = 1.0 / physics.frequency
     spec.option.gravity = [0.0, 0.0, 0.0]
-    spec.option.integrator = INTEGRATORS[physics.integrator]
+    spec.option.integrator = INTEGRATORS[physics.integrator_name]
     # One source of truth for the self-collision filter: the explicit excludes below (PyBullet's
     # parent–child rule), not MuJoCo's own parent filter (which spares arm_1 vs the fixed torso).
     disable = mujoco.mjtDisableBit.mjDSBL_FILTERPARENT | mujoco.mjtDisableBit.mjDSBL_WARMSTART
     if physics.timeconst is None:
         disable |= mujoco.mjtDisableBit.mjDSBL_REFSAFE
     spec.option.disableflags |= int(disable)
-    for box in (FLOOR, *obstacles):
+    if physics.speculative:
+        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
+    # The floor as the plane of its box's top face (z = 0): the same contacts for everything above it
+    # within ±3 m, and 0.5–0.7 µs per physics step cheaper than a box (measured).
+    top = FLOOR.centre + [0.0, 0.0, FLOOR.half_extents[2]]
+    spec.worldbody.add_geom(name=FLOOR.name, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[*FLOOR.half_extents[:2], 0.1],
+                            pos=list(top), rgba=list(FLOOR.rgba))
+    for box in obstacles:
         spec.worldbody.add_geom(name=box.name, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(box.half_extents),
                                 pos=list(box.centre), rgba=list(box.rgba))
-    timeconst = 1.0 / physics.frequency if physics.timeconst is None else physics.timeconst
+    solref = [physics.contact_timeconst(), physics.dampratio]
     for geom in spec.geoms:
-        geom.solref = [timeconst, physics.dampratio]
+        geom.solref = solref
         geom.solimp = list(physics.solimp)
         geom.friction = [FRICTION, 0.0, 0.0]
         geom.condim = 3
@@ -229,6 +324,13 @@ def build_spec(robot: UrdfRobot, physics: MujocoPhysicsSettings, obstacles: Sequ
         spec.add_exclude(bodyname1=parent, bodyname2=child)
     for first, second in excluded_pairs:
         spec.add_exclude(bodyname1=first, bodyname2=second)
+    if physics.servo == "native":
+        for name in robot.joint_names:  # the servo: D·(u − q̇) with D·u as qfrc_applied (BatchLockstep)
+            joint = spec.joint(name)
+            joint.damping = [physics.damping, 0.0, 0.0]
+            joint.solref_limit = solref  # limits as stiff as contacts (the servo is in the solver's metric)
+            joint.solimp_limit = list(physics.solimp)
+        return spec
     for name in robot.joint_names:
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         actuator.set_to_velocity(kv=physics.kv)
@@ -256,9 +358,9 @@ class MujocoTiagoSim:
                  obstacles: Sequence[StaticBox] = (), marker_radius: float = 0.1,
                  model: TiagoModel | ArmProfile = TIAGO_V0):
         if physics is None:
-            physics = MujocoPhysicsSettings.from_pybullet(PhysicsSettings(control_frequency), control_frequency)
-        elif isinstance(physics, PhysicsSettings):
-            physics = MujocoPhysicsSettings.from_pybullet(physics, control_frequency)
+            physics = PhysicsSettings(control_frequency)
+        if isinstance(physics, PhysicsSettings):
+            physics = MujocoPhysicsSettings.from_pybullet(physics, control_frequency, bool(obstacles))
         self.robot = robot
         self.physics: MujocoPhysicsSettings = physics
         self.control_frequency = float(control_frequency)
@@ -274,14 +376,21 @@ class MujocoTiagoSim:
                                self.profile.ee_link)
         self.model: mujoco.MjModel = self.spec.compile()
         self.data: mujoco.MjData = mujoco.MjData(self.model)
-        order = [(self.model.joint(name).qposadr[0], self.model.joint(name).dofadr[0], self.model.actuator(name).id)
-                 for name in robot.joint_names]
+        order = [(self.model.joint(name).qposadr[0], self.model.joint(name).dofadr[0],
+                  mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)) for name in robot.joint_names]
         sizes = (self.model.nq, self.model.nv, self.model.nu)
-        if sizes != (robot.n,) * 3 or order != [(i, i, i) for i in range(robot.n)]:
+        actuators = robot.n if physics.servo == "python" else 0
+        if sizes != (robot.n, robot.n, actuators) or order != [(i, i, i if actuators else -1) for i in range(robot.n)]:
             raise TaskexpError(f"{robot.urdf}: MuJoCo's joints must be the {robot.n} arm joints in order "
                                "(movable joints off the arm chain are not supported)")
         self._ee_site = self.model.site(EE_SITE).id
-        self._lockstep: Lockstep | None = None  # drive()'s arrays for the worlds last driven with this one first
+        self._lockstep: Lockstep | BatchLockstep | None = None  # drive()'s state for the worlds last driven
+        # with this one first. Native servo: after a drive the state lives in row `_row` of the batch of
+        # `_owner` (a BatchLockstep), newer than `data` until pulled (`_pull`); a change of `data` here
+        # marks the row stale in the owner (`_changed`), which overwrites it before its next step.
+        self._owner: BatchLockstep | None = None
+        self._row = 0
+        self._synced = -1  # the owner's generation at which `data` and the row last agreed
         self._static_names = {self.model.geom(box.name).id: box.name for box in (FLOOR, *self.obstacles)}
         self._fresh = False  # whether positions-dependent quantities (site, geoms) match qpos
         self._picture_sim: TiagoSim | None = None
@@ -301,29 +410,54 @@ class MujocoTiagoSim:
     def restore(self) -> None:
         """Back to the freshly built world: zero angles and velocities, idle motors."""
         mujoco.mj_resetData(self.model, self.data)
+        self._changed()
+
+    def _pull(self) -> None:
+        """Bring the state a BatchLockstep drove since into ``data`` (native servo)."""
+        owner = self._owner
+        if owner is not None and self._synced != owner.generation and self._row not in owner.stale:
+            owner.copy_out(self._row, self.data)
+            self._synced = owner.generation
+            self._fresh = False
+
+    def _changed(self) -> None:
+        """``data`` was written here: the batch row (if any) is out of date."""
         self._fresh = False
+        if self._owner is not None:
+            self._owner.stale.add(self._row)
 
     # ---- state -----------------------------------------------------------------------
 
     def set_motors(self, velocities: Sequence[float] | np.ndarray) -> None:
-        """Velocity targets of the arm actuators (rad/s)."""
-        self.data.ctrl[:] = np.asarray(velocities, dtype=float)
+        """Velocity targets of the servo (rad/s): the actuators' ``ctrl`` (python servo) or the
+        damping servo's force ``D·u`` (native)."""
+        self._pull()
+        velocities = np.asarray(velocities, dtype=float)
+        if self.physics.servo == "native":
+            self.data.qfrc_applied[:] = self.physics.damping * velocities
+        else:
+            self.data.ctrl[:] = velocities
+        self._changed()
 
     def joint_angles(self) -> np.ndarray:
         """Current arm joint angles in rad, shape ``(7,)``."""
+        self._pull()
         return self.data.qpos.copy()
 
     def joint_velocities(self) -> np.ndarray:
         """Current arm joint velocities in rad/s, shape ``(7,)``."""
+        self._pull()
         return self.data.qvel.copy()
 
     def set_joint_angles(self, q: Sequence[float] | np.ndarray) -> None:
         """Teleport the arm to ``q`` with zero velocity."""
+        self._pull()
         self.data.qpos[:] = np.asarray(q, dtype=float).reshape(self.robot.n)
         self.data.qvel[:] = 0.0
-        self._fresh = False
+        self._changed()
 
     def _kinematics(self) -> None:
+        self._pull()
         if not self._fresh:
             mujoco.mj_kinematics(self.model, self.data)
             self._fresh = True
@@ -345,12 +479,14 @@ class MujocoTiagoSim:
         self._kinematics()
         margin = max(float(max_distance), 0.0)
         model, data = self.model, self.data
-        saved = model.geom_margin.copy()
+        saved, flags = model.geom_margin.copy(), model.opt.enableflags
         model.geom_margin[:] = margin / 2  # MuJoCo adds both geoms' margins
+        model.opt.enableflags = flags & ~int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)  # true distances only
         try:
             mujoco.mj_collision(model, data)
         finally:
             model.geom_margin[:] = saved
+            model.opt.enableflags = flags
         contacts = []
         for index in range(data.ncon):
             contact = data.contact[index]
@@ -434,7 +570,7 @@ class MujocoTiagoSim:
             mujoco.mj_step2(self.model, data)
         else:
             mujoco.mj_step(self.model, data)
-        self._fresh = False
+        self._changed()
 
     def _positions(self) -> np.ndarray:
         return self.data.qpos
@@ -442,29 +578,143 @@ class MujocoTiagoSim:
     def _put_on_limit(self, joint: int, angle: float) -> None:
         self.data.qpos[joint] = angle
         self.data.qvel[joint] = 0.0
-        self._fresh = False
+        self._changed()
 
 
 def drive(sims: Sequence[MujocoTiagoSim], commands: np.ndarray) -> np.ndarray:
     """Track joint-velocity commands for one control step in every world, in lock-step: the
-    semantics of :func:`taskexp.envs.tiago.sim.drive` (commands clipped to the action limits;
-    before each physics substep the targets clipped so that the substep cannot carry a joint past
-    a limit; a joint that overran its limit anyway put back onto it with zero velocity). All
-    worlds must share robot, physics settings and control rate (the caller's duty).
+    semantics of :func:`taskexp.envs.tiago.sim.drive` (commands clipped to the action limits, then
+    so that the motion cannot carry a joint past a limit; a joint that overran its limit anyway put
+    back onto it with zero velocity). All worlds must share robot, physics settings and control rate
+    (the caller's duty).
 
-    The worlds of one call are stepped by a :class:`Lockstep` kept on the first world (built on the
-    first call with these worlds, reused while the same worlds come in the same order): the
-    clipping and clamping are one NumPy operation per substep over all worlds, into preallocated
-    arrays, and each world's substep is two MuJoCo calls and four array copies.
+    The worlds of one call are stepped by a :class:`BatchLockstep` (native servo) or a
+    :class:`Lockstep` (python servo) kept on the first world: built on the first call with these
+    worlds, reused while the same worlds come in the same order.
 
+    :param sims: the worlds.
+    :param commands: joint-velocity commands, shape ``(len(sims), 7)``.
     :return: joint angles after the control step, shape ``(len(sims), 7)``.
     """
     first = sims[0]
     key = tuple(map(id, sims))
     lockstep = first._lockstep
     if lockstep is None or lockstep.key != key:
-        lockstep = first._lockstep = Lockstep(sims)
+        lockstep = first._lockstep = (BatchLockstep if first.physics.servo == "native" else Lockstep)(sims)
     return lockstep.step(commands)
+
+
+def end_effectors(sims: Sequence[MujocoTiagoSim], q: np.ndarray) -> np.ndarray:
+    """End-effector positions of the worlds right after :func:`drive` returned ``q`` for them, shape
+    ``(len(sims), 3)``: MuJoCo's site positions, computed by the native servo's batch at the new state
+    (equal to the URDF kinematics within 1e-6 m, tested), else the URDF kinematics of ``q``.
+
+    :param sims: the worlds of the last :func:`drive` call.
+    :param q: the joint angles that call returned.
+    """
+    lockstep = sims[0]._lockstep
+    if isinstance(lockstep, BatchLockstep) and not lockstep.stale and lockstep.key == tuple(map(id, sims)):
+        return lockstep.site_xpos[:, lockstep.ee_site].copy()
+    return sims[0].robot.fk(q)
+
+
+class BatchLockstep:
+    """Worlds of the native servo, stepped by one :class:`mujoco.batch.Batch` call per control step.
+
+    One persistent batch (one MjData per world, a copy of the first world's model) holds the worlds'
+    states while they are driven; each :class:`MujocoTiagoSim` copies its row back into its own
+    ``data`` when it is next used on its own (:meth:`MujocoTiagoSim._pull`), and a world changed on
+    its own (reset, teleport) or driven by another lockstep since has its row overwritten before the
+    next step (:attr:`stale`). A control step is: the commands clipped to the action limits and to
+    ``[(lower − q)/Δt, (upper − q)/Δt]`` (one NumPy operation each over all worlds), the servo force
+    ``D·u`` written into the batch's ``qfrc_applied`` rows, one ``Batch.step`` of ``substeps``
+    physics steps that also computes the position and velocity stages at the new state (so the
+    end-effector sites are current and the next step starts from them), and joints outside their
+    range put back onto the limit with zero velocity.
+
+    :param sims: the worlds (one robot, physics settings and control rate).
+    :param threads: threads of the batch (:data:`THREADS`).
+    """
+
+    def __init__(self, sims: Sequence[MujocoTiagoSim], threads: int = THREADS):
+        from mujoco.batch import Batch  # type: ignore[import-untyped]
+
+        first = sims[0]
+        self.sims = tuple(sims)
+        self.key = tuple(map(id, sims))
+        #: Steps taken (a world's ``data`` is older than its row while its ``_synced`` differs).
+        self.generation = 0
+        #: Rows whose world changed on its own or joined another lockstep since (overwritten before a step).
+        self.stale: set[int] = set(range(len(self.sims)))
+        self.batch = Batch(first.model, len(self.sims), nthread=threads, persistent=True)
+        self.qpos, self.qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
+        self.time, self.qfrc_applied = self.batch.bind("time"), self.batch.bind("qfrc_applied")
+        self.site_xpos = self.batch.bind("site_xpos")
+        self.ee_site = first._ee_site
+        self.substeps = first.substeps
+        rate = first.control_frequency
+        self.damping = first.physics.damping
+        self.lower, self.upper, self.limits = first.lower, first.upper, first.action_limits
+        self.rate, self.lower_rate, self.upper_rate = rate, first.lower * rate, first.upper * rate
+        n, count = first.robot.n, len(self.sims)
+        self.commands, self.q_rate, self.low, self.high = (np.zeros((count, n)) for _ in range(4))
+        self.below, self.above = np.empty((count, n), dtype=bool), np.empty((count, n), dtype=bool)
+
+    def copy_out(self, row: int, data: mujoco.MjData) -> None:
+        """The state of ``row`` (time, joint angles and velocities, servo force) into ``data``.
+
+        :param row: the world's row.
+        :param data: its MjData.
+        """
+        data.time = float(self.time[row])
+        data.qpos[:] = self.qpos[row]
+        data.qvel[:] = self.qvel[row]
+        data.qfrc_applied[:] = self.qfrc_applied[row]
+
+    def _refresh_rows(self) -> None:
+        """Overwrite the stale rows from their worlds' ``data`` and take the worlds (back)."""
+        rows = sorted(self.stale)
+        for row in rows:
+            sim = self.sims[row]
+            sim._pull()  # newer state from a lockstep that took it since
+            if sim._owner is not None and sim._owner is not self:
+                sim._owner.stale.add(sim._row)
+            data = sim.data
+            self.time[row] = data.time
+            self.qpos[row] = data.qpos
+            self.qvel[row] = data.qvel
+            sim._owner, sim._row, sim._synced = self, row, self.generation
+        self.stale.clear()
+        self.batch.forward(rows, stage=mujoco.mjtStage.mjSTAGE_VEL)
+
+    def step(self, commands: np.ndarray) -> np.ndarray:
+        """One control step of every world (:func:`drive`); the joint angles afterwards, a new array.
+
+        :param commands: joint-velocity commands, shape ``(len(sims), 7)``.
+        """
+        if self.stale:
+            self._refresh_rows()
+        u, q, low, high = self.commands, self.qpos, self.low, self.high
+        np.clip(np.asarray(commands, dtype=float).reshape(u.shape), -self.limits, self.limits, out=u)
+        np.multiply(q, self.rate, out=self.q_rate)  # at most onto a limit within the control step
+        np.subtract(self.lower_rate, self.q_rate, out=low)
+        np.subtract(self.upper_rate, self.q_rate, out=high)
+        np.clip(u, low, high, out=u)
+        np.multiply(u, self.damping, out=self.qfrc_applied)
+        self.batch.step(nstep=self.substeps, stage=mujoco.mjtStage.mjSTAGE_VEL)
+        self.generation += 1
+        if np.less(q, self.lower, out=self.below).any() | np.greater(q, self.upper, out=self.above).any():
+            self._onto_limits()
+        return q.copy()
+
+    def _onto_limits(self) -> None:
+        """Put joints that lie outside their range back onto the limit (zero velocity)."""
+        outside = self.below | self.above
+        rows = np.flatnonzero(outside.any(axis=1))
+        q, qvel = self.qpos, self.qvel
+        q[rows] = np.clip(q[rows], self.lower, self.upper)
+        qvel[rows] = np.where(outside[rows], 0.0, qvel[rows])
+        self.batch.forward(rows, stage=mujoco.mjtStage.mjSTAGE_VEL)
 
 
 class Lockstep:

@@ -13,7 +13,9 @@ a ``DummyVecEnv``: the same observations, rewards, dones and info keys for the s
 (``TimeLimit.truncated`` on every step, ``terminal_observation`` on the last one), with the
 same auto-reset through ``envs[i].reset()``, so the task's episode semantics hold unchanged
 (tested). The end-effector position in ``info`` comes from the URDF kinematics instead of
-PyBullet's link state; both agree to ~1e-15 m (tested).
+PyBullet's link state (both agree to ~1e-15 m, tested); on MuJoCo from the sites that the native
+servo's batch computes at the new state (:func:`taskexp.envs.tiago.mujoco_sim.end_effectors`; equal
+to the URDF kinematics within 1e-6 m, tested).
 """
 
 from __future__ import annotations
@@ -51,6 +53,11 @@ class TiagoVecEnv(VecEnv):
         self.envs = envs
         self.sims = [env.sim for env in envs]
         self._drive = first.drive  # the backend's lock-step drive (PyBullet or MuJoCo)
+        self._end_effectors = self._urdf_end_effectors
+        if first.physics == "mujoco":  # MuJoCo's sites, computed by the drive at the new state
+            from taskexp.envs.tiago.mujoco_sim import end_effectors
+
+            self._end_effectors = end_effectors
         self.robot = first.robot
         self.goal_radius = first.goal_radius
         self.horizon = int(horizon)
@@ -88,7 +95,7 @@ class TiagoVecEnv(VecEnv):
             raise TaskexpError("TiagoVecEnv.step_wait() called without step_async()")
         q = self._drive(self.sims, self._actions)
         self._actions = None
-        ee_positions = self.robot.fk(q)
+        ee_positions = self._end_effectors(self.sims, q)
         distances = goal_distances(ee_positions, self.goals)
         inside = distances <= self.goal_radius
         observations = self.envs[0].observe(q, self.goals)
@@ -105,6 +112,14 @@ class TiagoVecEnv(VecEnv):
             self.goals[index] = self.envs[index].goal
             self.elapsed_steps[index] = 0
         return observations, inside.astype(np.float32), dones, infos
+
+    def _urdf_end_effectors(self, sims: Sequence[Any], q: np.ndarray) -> np.ndarray:
+        """End-effector positions of joint angles ``q`` from the URDF kinematics (``sims`` unused).
+
+        :param sims: the simulated worlds (the signature of :func:`~taskexp.envs.tiago.mujoco_sim.end_effectors`).
+        :param q: joint angles, shape ``(N, 7)``.
+        """
+        return self.robot.fk(q)
 
     def close(self) -> None:
         for env in self.envs:
