@@ -223,3 +223,18 @@ def test_job_keys_of_old_runs_do_not_change_and_beta_is_stored_only_for_colored(
     assert RunConfig.from_config(pink.to_config()) == pink
     gsde = RunConfig("planar-reach", "gsde", 0.3, 24, 500_000, sde_sample_freq=0)
     assert gsde.sde_sample_freq == -1 and RunConfig.from_config(gsde.to_config()) == gsde
+
+
+@pytest.mark.parametrize("length", [8, 9, 300])
+@pytest.mark.parametrize("beta", [0.0, 1.0, 2.0])
+def test_the_variance_correction_is_the_generators_own_variance(beta, length):
+    """colorednoise 2.2.0's raw output has marginal variance :func:`_variance_factor` (not 1): the factor the
+    sequences are divided by. 20,000 sequences: the sample variance at one step has a standard error of
+    v·√(2/N) ≈ 0.01·v, so 5 of them separate 1.09 (pink, T = 300) from 1."""
+    import colorednoise
+
+    from taskexp.exploration.colored import _variance_factor
+
+    raw = colorednoise.powerlaw_psd_gaussian(beta, (20_000, length), random_state=np.random.default_rng(12))
+    factor = _variance_factor(beta, length)
+    assert raw[:, length // 2].var() == pytest.approx(factor, abs=5 * factor * np.sqrt(2 / 20_000))

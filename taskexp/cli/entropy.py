@@ -15,6 +15,12 @@ from taskexp.errors import ConfigError, TaskexpError
 #: Smallest ``--std`` of ``--nsr`` without ``--norm``: below it E‖u‖² = n·σ_old² underflows to 0.
 MIN_STD = 1e-150
 
+#: Each measured method and the option that lists its values (the joint baseline comes with jacobian and colored).
+METHOD_OPTIONS = {"jacobian": "power", "taas": "nsr", "colored": "beta"}
+
+#: The exponents ``--method colored`` measures without ``--beta``: white, pink, red.
+DEFAULT_BETAS = "0,1,2"
+
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 
@@ -35,8 +41,16 @@ def entropy(
     nsr: str | None = typer.Option(None, help=(
         "Measure TAAS (p = 0) at these Null Space Reductions in percent, e.g. 0,50,90,99.9,100 (Fig. 4.8)."
         ), show_default=False),
+    beta: str | None = typer.Option(None, help=(
+        "Measure colored noise (the colored method's: per step joint noise, spectrum 1/f^β over each episode) at "
+        f"these exponents in [0, 2] (default with --method colored: {DEFAULT_BETAS}); the joint baseline is added."
+        ), show_default=False),
+    method: str | None = typer.Option(None, help=(
+        "jacobian (--power), taas (--nsr) or colored (--beta); default: the one whose values are given, else jacobian."
+        ), show_default=False),
     std: float = typer.Option(1.0, help=(
-        "Baseline joint std σ_old for --nsr (thesis: 1.0); sets E‖u‖² = n·σ_old² unless --norm is given."
+        "Baseline joint std σ_old for --nsr (thesis: 1.0), per-step std σ for --beta; sets E‖u‖² = n·σ² unless "
+        "--norm is given."
         )),
     scope: str = typer.Option("local", help=(
         "local: one step from each configuration; global: random-policy rollouts with a histogram estimate."
@@ -46,7 +60,7 @@ def entropy(
         "Actions per configuration (local, default 100) or trajectories per start (global, default 3)."
         ), show_default=False),
     horizon: int | None = typer.Option(None, help=(
-        "Steps per trajectory for --scope global (default: the env's horizon)."
+        "Steps per trajectory for --scope global, and the episode length of colored noise (default: the env's horizon)."
         ), show_default=False),
     bins: int = typer.Option(400, help=(
         "Histogram cells over the workspace for --scope global (400 → 20×20 in the plane)."
@@ -64,7 +78,7 @@ def entropy(
         "Measure again even if an identical measurement is stored (the old one is kept)."
         )),
 ) -> None:
-    """Measure task-space entropy of joint-space noise, Jacobian methods of power p, or TAAS with NSR.
+    """Measure task-space entropy of joint-space noise, Jacobian methods of power p, TAAS with NSR, or colored noise.
 
     Every row is stored in the results database; identical measurements are reused. Pure kinematics (the
     robot's URDF forward kinematics and Jacobians): no physics engine is involved, so there is no --physics.
@@ -73,15 +87,14 @@ def entropy(
     from taskexp.envs import env_id, get_env_spec
     from taskexp.exploration.measure import MAX_NORM, robot_for_env
     from taskexp.exploration.noise import NORM_SCALINGS
-    from taskexp.jobs.entropy import nsr_specs, power_specs, run_entropy
-    from taskexp.reporting.entropy_table import entropy_frame
+    from taskexp.jobs.entropy import colored_specs, nsr_specs, power_specs, run_entropy
+    from taskexp.reporting.entropy_table import CONFIG_FIELDS, entropy_frame
     from taskexp.reporting.render import render
     from taskexp.storage import Database
 
     env = env_id(env, robot_name, ee_link)  # reach[panda]: stored as the measurement's env
     env_spec = get_env_spec(env)
-    if power is not None and nsr is not None:
-        raise TaskexpError("give either --power or --nsr, not both")
+    method = _chosen_method(method, {"power": power, "nsr": nsr, "beta": beta})
     if norm_scaling not in NORM_SCALINGS:
         raise TaskexpError(f"--norm-scaling must be one of {', '.join(NORM_SCALINGS)}, got {norm_scaling!r}")
     check.number("step", step, positive=True)
@@ -89,14 +102,18 @@ def entropy(
     check.number("std", std, high=math.sqrt(MAX_NORM / robot.n), positive=True)  # E‖u‖² = n·σ_old² ≤ MAX_NORM
     if samples is None:
         samples = 100 if scope == "local" else 3
-    rollout = {"horizon": env_spec.horizon if horizon is None else horizon, "bins": bins} if scope == "global" else {}
+    length = env_spec.horizon if horizon is None else horizon
+    rollout = {"horizon": length, "bins": bins} if scope == "global" else {}
     # (an option given as "" is an empty list, an error, never the default)
-    if nsr is not None:
-        if norm is None and robot.n * std**2 == 0:  # (the norm is derived from --std: name --std, not --norm)
-            raise ConfigError("std", f"must be at least {MIN_STD:g}: E‖u‖² = n·σ_old² = {robot.n}·({std:g})² "
-                                     f"underflows to 0, got {std:g}")
-        norms = [robot.n * std**2] if norm is None else parse_values(norm, step, "norm")
-        specs = nsr_specs(env, parse_values(nsr, step, "nsr"), norms, scope, configs, samples, seed, **rollout)
+    if method == "taas":
+        if nsr is None:
+            raise TaskexpError("--method taas needs --nsr (Null Space Reductions in percent, e.g. 0,50,90)")
+        specs = nsr_specs(env, parse_values(nsr, step, "nsr"), _std_norms(norm, std, robot.n, step), scope, configs,
+                          samples, seed, **rollout)
+    elif method == "colored":
+        betas = parse_values(DEFAULT_BETAS if beta is None else beta, step, "beta")
+        specs = colored_specs(env, betas, _std_norms(norm, std, robot.n, step), scope, configs, samples, seed,
+                              length, bins if scope == "global" else None)
     else:
         norms = [0.5] if norm is None else parse_values(norm, step, "norm")
         powers = parse_values("-1..2" if power is None else power, step, "power")
@@ -111,12 +128,42 @@ def entropy(
     reused = sum(r for _, _, r in results)
     if json_output:
         # strict JSON: values that are not finite are null (EntropyRow), never NaN or Infinity
-        typer.echo(json.dumps([{**row.to_dict(), "norm_scaling": spec.norm_scaling} for spec, row, _ in results],
+        typer.echo(json.dumps([{**row.to_dict(), "norm_scaling": spec.norm_scaling,
+                                **({} if spec.beta is None else {"beta": spec.beta})} for spec, row, _ in results],
                               indent=2, allow_nan=False))
     else:
-        records = [{**row.to_dict(), **{k: asdict(spec)[k] for k in ("env", "configs", "samples", "seed",
-                                                                     "norm_scaling")}}
-                   for spec, row, _ in results]
+        records = [{**row.to_dict(), **{k: asdict(spec)[k] for k in CONFIG_FIELDS}} for spec, row, _ in results]
         typer.echo(render(entropy_frame(records, "terminal"), "terminal",
                           title=f"Task-space entropy (nats), {env}, {scope}"), nl=False)
     typer.echo(f"{len(results)} rows: {len(results) - reused} measured, {reused} reused from {database.url}", err=True)
+
+
+def _chosen_method(method: str | None, values: dict[str, str | None]) -> str:
+    """The method measured: ``--method`` or, without it, the one whose values option is given (else jacobian).
+
+    :param values: the values options (``power``, ``nsr``, ``beta``) as given (``None``: not given).
+    :raises TaskexpError: for two values options, an unknown method or one that does not take the option given.
+    """
+    given = [name for name, value in values.items() if value is not None]
+    if len(given) > 1:
+        raise TaskexpError(f"give either --{given[0]} or --{given[1]}, not both")
+    if method is None:
+        return next((m for m, option in METHOD_OPTIONS.items() if option in given), "jacobian")
+    if method not in METHOD_OPTIONS:
+        raise TaskexpError(f"--method must be one of {', '.join(METHOD_OPTIONS)}, got {method!r}")
+    if given and given[0] != METHOD_OPTIONS[method]:
+        raise TaskexpError(f"--{given[0]} does not apply to --method {method} (it takes --{METHOD_OPTIONS[method]})")
+    return method
+
+
+def _std_norms(norm: str | None, std: float, n: int, step: float) -> list[float]:
+    """``--norm``'s values, or ``E‖u‖² = n·σ²`` of ``--std`` (``--nsr``, ``--beta``).
+
+    :raises ConfigError: naming ``--std`` where ``n·σ²`` underflows to 0 (the norm is derived from it).
+    """
+    if norm is not None:
+        return parse_values(norm, step, "norm")
+    if n * std**2 == 0:
+        raise ConfigError("std", f"must be at least {MIN_STD:g}: E‖u‖² = n·σ² = {n}·({std:g})² underflows to 0, "
+                                 f"got {std:g}")
+    return [n * std**2]

@@ -12,6 +12,10 @@ Norm scaling of the Jacobian methods (``EntropySpec.norm_scaling``): ``mean`` (d
 one σ_v per method so that ``E‖u‖²`` is the requested value on average over the C
 configurations (local: the measured ones; global: the C start configurations); ``per-config``
 makes it exact at every configuration (and, globally, at every step).
+
+Colored noise (``colored``, docs/entropy.md § "Colored noise"): per step the law of ``joint`` at the same σ;
+``horizon`` is the length of its episodes (locally: the sequences whose first step is measured; globally: the
+rollouts, each joint driven by one sequence of the rollout's length).
 """
 
 from __future__ import annotations
@@ -25,16 +29,17 @@ import numpy as np
 
 from taskexp import validation as check
 from taskexp.errors import ConfigError
+from taskexp.exploration.colored import ColoredActionNoise
 from taskexp.exploration.gaussian import fitted_gaussian_entropy, gaussian_entropy_of_covariance, histogram_entropy
+from taskexp.exploration.limits import BETA, NSR, POWER
 from taskexp.exploration.noise import NORM_SCALINGS, ActionNoise, JointSpaceNoise, TaskSpaceNoise
 from taskexp.robots import Robot
 from taskexp.stats import mean_and_ci95
 
-SAMPLING_METHODS = ("joint", "jacobian", "taas")
+SAMPLING_METHODS = ("joint", "jacobian", "taas", "colored")
 SCOPES = ("local", "global")
-MAX_ABS_POWER = 20.0
-"""Largest |p| measured: beyond it ``s_i^{2p}`` leaves the floating-point range at the singular-value
-floor 1e-6 (``2·20·ln 1e6 ≈ 553 < 709``), and the rows would be NaN."""
+MAX_ABS_POWER = POWER.high
+"""Largest |p| measured: :data:`taskexp.exploration.limits.POWER` (learning's limit too)."""
 MAX_NORM = 1e6
 """Largest ``E‖u‖²`` measured: far beyond the action limits of every robot (where all actions are clipped),
 and small enough that the variances derived from it stay finite."""
@@ -52,8 +57,10 @@ class EntropySpec:
     :param env: environment name (its robot is measured); with a robot its :func:`taskexp.envs.env_id`
         (``reach[panda]``, ``reach[/abs/arm.urdf]``; docs/arms.md).
     :param method: ``joint`` (isotropic joint noise), ``jacobian`` (method of power p on
-        isotropic task noise) or ``taas`` (p = 0 with Null Space Reduction, eq. 4.5).
-    :param power: p for ``jacobian`` (|p| ≤ 20) and ``taas`` (default 0), ``None`` for ``joint``.
+        isotropic task noise), ``taas`` (p = 0 with Null Space Reduction, eq. 4.5) or ``colored``
+        (joint noise correlated over each episode with spectrum 1/f^β, the ``colored`` learning method's).
+    :param power: p for ``jacobian`` (|p| ≤ 20, :data:`~taskexp.exploration.limits.POWER`) and ``taas``
+        (default 0), ``None`` for ``joint`` and ``colored``.
     :param nsr: Null Space Reduction in percent (``taas`` only, in [0, 100]), else ``None``.
     :param scope: ``local`` (one step from each configuration) or ``global`` (rollouts).
     :param norm: requested mean squared action norm ``E‖u‖²`` before clipping, in (0, 10⁶]
@@ -62,7 +69,8 @@ class EntropySpec:
     :param samples: actions per configuration S (local: at least m + 1 for an m-dimensional task space,
         :func:`min_local_samples`) or trajectories per start (global, at least 1).
     :param seed: seed of configurations and noise, in [0, 2³² − 1] (:data:`taskexp.validation.MAX_SEED`).
-    :param horizon: steps per trajectory (global only, else ``None``).
+    :param horizon: steps per trajectory (global), the episode length of ``colored`` noise (both scopes;
+        C·S·horizon noise steps are drawn); else ``None``.
     :param bins: histogram cells over the workspace (global only, else ``None``).
     :param norm_scaling: how σ_v of a ``jacobian`` method meets ``norm``
         (:func:`taskexp.exploration.noise.task_std_for_norm`): ``mean`` (default, the thesis'
@@ -71,6 +79,8 @@ class EntropySpec:
         depend on the configuration (a value given for them is dropped).
     :param robot_sha256: SHA-256 of the URDF file of an ``env`` on a URDF path, set here (stored, so that a
         changed file is another measurement); ``None`` otherwise and then not stored.
+    :param beta: the spectral exponent β of ``colored`` (in [0, 2], :data:`~taskexp.exploration.limits.BETA`);
+        ``None`` for the other methods and then not stored (their keys are those from before it existed).
     """
 
     env: str
@@ -86,6 +96,7 @@ class EntropySpec:
     bins: int | None = None
     norm_scaling: str | None = None
     robot_sha256: str | None = None
+    beta: float | None = None
 
     def __post_init__(self):
         from taskexp.envs import get_env_spec, split_env_id
@@ -112,31 +123,40 @@ class EntropySpec:
                                          f"(entropy -inf) unless S > {low - 1}; got {self.samples}")
         check.seed(self.seed)
         draws = self.configs * self.samples
-        if self.scope == "global":
+        if self.scope == "global" or self.method == "colored":
             draws *= check.whole("horizon", self.horizon, 1, MAX_DRAWS)
+        elif self.horizon is not None:
+            raise ConfigError("horizon", "applies to the global scope and colored noise only")
+        if self.scope == "global":
             check.whole("bins", self.bins, 1, MAX_BINS)
-        elif self.horizon is not None or self.bins is not None:
-            raise ConfigError("horizon", "and bins apply to the global scope only")
+        elif self.bins is not None:
+            raise ConfigError("bins", "apply to the global scope only")
         if draws > MAX_DRAWS:
-            factors = "× configs × horizon" if self.scope == "global" else "× configs"
+            factors = "× configs × horizon" if self.horizon is not None else "× configs"
             raise ConfigError("samples", f"{factors} = {draws:,} end-effector positions, more than {MAX_DRAWS:,}")
         self._check_method_options()
 
     def _check_method_options(self) -> None:
-        if self.method == "joint" and (self.power is not None or self.nsr is not None):
-            raise ConfigError("power", "and nsr do not apply to joint-space sampling")
+        if self.method in ("joint", "colored") and (self.power is not None or self.nsr is not None):
+            raise ConfigError("power", f"and nsr do not apply to {self.method} noise")
         if self.method == "jacobian" and self.nsr is not None:
             raise ConfigError("nsr", "applies to taas only, not to a pure Jacobian method")
         if self.method == "taas":
             self._check_nsr()
-        if self.method != "joint":
-            check.number("power", self.power, -MAX_ABS_POWER, MAX_ABS_POWER)
+        if self.method in ("jacobian", "taas"):
+            object.__setattr__(self, "power", POWER.check(self.power))
+        if self.method == "colored":
+            if self.beta is None:
+                raise ConfigError("beta", "is required for colored noise")
+            object.__setattr__(self, "beta", BETA.check(self.beta))
+        elif self.beta is not None:
+            raise ConfigError("beta", f"applies to colored noise only, not to {self.method}")
         self._check_norm_scaling()
 
     def _check_nsr(self) -> None:
         if self.nsr is None:
             raise ConfigError("nsr", "is required for taas")
-        check.number("nsr", self.nsr, 0.0, 100.0)
+        object.__setattr__(self, "nsr", NSR.check(self.nsr))
         if self.power is None:
             object.__setattr__(self, "power", 0.0)
 
@@ -150,13 +170,12 @@ class EntropySpec:
                                                      f"got {self.norm_scaling!r}")
 
     def to_config(self) -> dict:
-        """The stored (and hashed) configuration. ``norm_scaling`` is left out where it does not
-        apply, so that joint and TAAS measurements keep the keys they had before it existed."""
+        """The stored (and hashed) configuration. ``norm_scaling``, ``robot_sha256`` and ``beta`` are left out
+        where they do not apply, so that the measurements stored before they existed keep their keys."""
         config = {"kind": "entropy", **asdict(self)}
-        if config["norm_scaling"] is None:
-            del config["norm_scaling"]
-        if config["robot_sha256"] is None:
-            del config["robot_sha256"]
+        for name in ("norm_scaling", "robot_sha256", "beta"):
+            if config[name] is None:
+                del config[name]
         return config
 
 
@@ -238,6 +257,8 @@ def make_noise(spec: EntropySpec, robot: Robot, jacobian: np.ndarray, reference:
     """
     if spec.method == "joint":
         return JointSpaceNoise.for_mean_squared_norm(spec.norm, robot.n)
+    if spec.method == "colored":  # (beta and horizon are set for colored noise: EntropySpec.__post_init__)
+        return ColoredActionNoise(float(np.sqrt(spec.norm / robot.n)), cast(float, spec.beta), cast(int, spec.horizon))
     # (power and norm_scaling are set for a Jacobian method, nsr for TAAS: EntropySpec.__post_init__)
     if spec.method == "jacobian":
         return TaskSpaceNoise.for_mean_squared_norm(jacobian, cast(float, spec.power), spec.norm,
@@ -277,27 +298,69 @@ def measure_global(spec: EntropySpec, robot: Robot) -> EntropyRow:
     For each start, the end-effector positions after every step of its trajectories are
     binned on a regular grid of about ``bins`` cells over the robot's workspace box and the
     Shannon entropy of the occupancy is taken (:func:`histogram_entropy`); the row reports
-    the mean over starts with a 95 % t-interval. There is no closed form (``analytic`` None).
+    the mean over starts with a 95 % t-interval. There is no closed form of it (``analytic`` None), except for
+    colored noise: see :func:`episode_displacement_entropy`.
+    """
+    starts, positions, squared_norms = rollouts(spec, robot)
+    per_start = positions.transpose(1, 0, 2, 3).reshape(spec.configs, -1, robot.m)
+    low, high = robot.workspace_bounds()
+    entropy, ci95 = mean_and_ci95(histogram_entropy(per_start, low, high, cast(int, spec.bins)))
+    rms = float(np.sqrt(squared_norms.mean()))
+    analytic = None
+    if spec.method == "colored":
+        jacobian = robot.jacobian(starts)
+        noise = cast(ColoredActionNoise, make_noise(spec, robot, jacobian))
+        analytic = float(np.mean(episode_displacement_entropy(noise, robot, jacobian)))
+    return EntropyRow(spec.method, spec.power, spec.nsr, spec.scope, spec.norm, rms, entropy, ci95, analytic)
+
+
+def rollouts(spec: EntropySpec, robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The random-policy rollouts of a global measurement (or of a ``colored`` spec of either scope).
+
+    ``samples`` trajectories of ``horizon`` steps from each of C starts; the noise is re-drawn at the current
+    configuration every step, except colored noise, whose episodes are drawn whole (one sequence per joint
+    and trajectory) and stepped through; actions are clipped to the action limits.
+
+    :return: ``(starts (C, n), positions (horizon, C, S, m) after every step, squared action norms
+        (horizon, C, S) after clipping)``.
     """
     starts = robot.sample_configurations(np.random.default_rng(spec.seed), spec.configs)
     noise_rng = np.random.default_rng([spec.seed, 1])
     reference = robot.jacobian(starts)  # fixes σ_v under mean scaling
-    horizon, bins = cast(int, spec.horizon), cast(int, spec.bins)  # (set for the global scope)
-    q = np.repeat(starts[:, None, :], spec.samples, axis=1)  # (C, T, n)
+    horizon = cast(int, spec.horizon)  # (set for the global scope and colored noise)
+    q = np.repeat(starts[:, None, :], spec.samples, axis=1)  # (C, S, n)
+    episodes = None
+    if spec.method == "colored":
+        episodes = cast(ColoredActionNoise, make_noise(spec, robot, reference)).episodes(q.shape[:2], robot.n,
+                                                                                          noise_rng)
     positions = np.empty((horizon, *q.shape[:2], robot.m))
     squared_norms = np.empty((horizon, *q.shape[:2]))
     for t in range(horizon):
-        jacobian = robot.jacobian(q)
-        actions = make_noise(spec, robot, jacobian, reference).sample(jacobian, noise_rng, 1)[..., 0, :]
+        if episodes is not None:
+            actions = episodes[:, :, t]
+        else:
+            jacobian = robot.jacobian(q)
+            actions = make_noise(spec, robot, jacobian, reference).sample(jacobian, noise_rng, 1)[..., 0, :]
         actions = np.clip(actions, -robot.action_limits, robot.action_limits)
         squared_norms[t] = np.sum(actions**2, axis=-1)
         q = robot.step(q, actions)
         positions[t] = robot.fk(q)
-    per_start = positions.transpose(1, 0, 2, 3).reshape(spec.configs, -1, robot.m)
-    low, high = robot.workspace_bounds()
-    entropy, ci95 = mean_and_ci95(histogram_entropy(per_start, low, high, bins))
-    rms = float(np.sqrt(squared_norms.mean()))
-    return EntropyRow(spec.method, spec.power, spec.nsr, spec.scope, spec.norm, rms, entropy, ci95, None)
+    return starts, positions, squared_norms
+
+
+def episode_displacement_entropy(noise: ColoredActionNoise, robot: Robot, jacobian: np.ndarray) -> np.ndarray:
+    """Closed-form entropy of the linearised end-effector displacement over one episode of colored noise.
+
+    Without clipping and to first order in the step, ``x_T − x_0 ≈ Δt J(q_0) Σ_t u_t`` with
+    ``Σ_t u_t ~ N(0, σ² V_β(T) I_n)`` (:func:`~taskexp.exploration.colored.summed_variance`), so
+    ``H = H(N(0, Δt² σ² V_β(T) J Jᵀ))``, nats; ``V_0(T) = T`` (white noise) and ``V_β(T)`` grows with β, so
+    ``H`` grows with β by ``(m/2) log(V_β(T) / T)`` over white noise.
+
+    :param jacobian: ``J(q_0)`` at the starts, ``(..., m, n)``.
+    :return: one entropy per start, ``(...)``.
+    """
+    covariance = robot.control_dt**2 * jacobian @ noise.summed_covariance(robot.n) @ jacobian.swapaxes(-1, -2)
+    return gaussian_entropy_of_covariance(covariance)
 
 
 def measure(spec: EntropySpec, robot: Robot) -> EntropyRow:

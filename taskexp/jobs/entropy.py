@@ -35,6 +35,23 @@ def nsr_specs(env: str, nsrs: Iterable[float], norms: Iterable[float], scope: st
             for norm in norms for nsr in nsrs]
 
 
+def colored_specs(env: str, betas: Iterable[float], norms: Iterable[float], scope: str, configs: int, samples: int,
+                  seed: int, horizon: int, bins: int | None = None) -> list[EntropySpec]:
+    """Joint-space baseline plus colored noise of each exponent β, for every norm (docs/entropy.md § "Colored noise").
+
+    :param horizon: the episode length of the colored noise (both scopes) and, globally, of the rollouts; the
+        local joint baseline has none.
+    :param bins: histogram cells (global scope only).
+    """
+    baseline_horizon = horizon if scope == "global" else None
+    specs = []
+    for norm in norms:
+        specs.append(EntropySpec(env, "joint", None, None, scope, norm, configs, samples, seed, baseline_horizon, bins))
+        specs += [EntropySpec(env, "colored", None, None, scope, norm, configs, samples, seed, horizon, bins,
+                              beta=float(beta)) for beta in betas]
+    return specs
+
+
 def run_entropy(db: Database, specs: list[EntropySpec], force: bool = False,
                 on_row: Callable[[EntropySpec, bool], None] | None = None
                 ) -> list[tuple[EntropySpec, EntropyRow, bool]]:

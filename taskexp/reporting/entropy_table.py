@@ -10,7 +10,12 @@ import pandas as pd
 from taskexp.reporting.render import Report
 from taskexp.storage import Database
 
-CONFIG_FIELDS = ("env", "configs", "samples", "seed", "norm_scaling")
+CONFIG_FIELDS = ("env", "configs", "samples", "seed", "norm_scaling", "beta")
+"""The configuration fields a record carries beside its :class:`~taskexp.exploration.measure.EntropyRow`
+(``beta``: colored noise only, ``None`` elsewhere)."""
+
+#: Row order of the methods within a (scope, scaling, norm) block.
+METHOD_ORDER = {"joint": 0, "jacobian": 1, "taas": 2, "colored": 3}
 
 
 def _num(value, digits=3) -> str:
@@ -25,19 +30,25 @@ def _optional(value) -> str:
 
 def _sorted(records: list[dict]) -> pd.DataFrame:
     frame = pd.DataFrame(records)
-    if "norm_scaling" not in frame:
-        frame["norm_scaling"] = None
-    frame["_order"] = frame["method"].map({"joint": 0, "jacobian": 1, "taas": 2})
+    for name in ("norm_scaling", "beta"):
+        if name not in frame:
+            frame[name] = None
+    frame["_order"] = frame["method"].map(METHOD_ORDER)
     frame["_scaling"] = frame["norm_scaling"].fillna("")
-    frame = frame.sort_values(["env", "scope", "_scaling", "norm", "_order", "power", "nsr"], na_position="first")
-    return frame.drop(columns=["_order", "_scaling"]).reset_index(drop=True)
+    frame = frame.sort_values(["env", "scope", "_scaling", "norm", "_order", "power", "nsr", "beta"],
+                              na_position="first")
+    frame = frame.drop(columns=["_order", "_scaling"]).reset_index(drop=True)
+    if frame["beta"].isna().all():  # (no colored rows: the table of every report before colored noise)
+        frame = frame.drop(columns=["beta"])
+    return frame
 
 
 def entropy_frame(records: list[dict], fmt: str) -> pd.DataFrame:
     """Table of entropy records (EntropyRow dicts with :data:`CONFIG_FIELDS` added).
 
     CSV gets raw numbers; the other formats get ``value (± ci95)`` cells. ``scaling`` is the
-    norm scaling of a Jacobian method (``–`` for joint and TAAS rows, which have none).
+    norm scaling of a Jacobian method (``–`` for joint and TAAS rows, which have none); a ``β`` column
+    (after ``NSR %``) appears where colored-noise rows are among the records.
     """
     if not records:
         return pd.DataFrame(columns=["env", "scope", "method", "power", "NSR %", "scaling", "E‖u‖²", "RMS ‖u‖",
@@ -45,7 +56,7 @@ def entropy_frame(records: list[dict], fmt: str) -> pd.DataFrame:
     frame = _sorted(records)
     if fmt == "csv":
         return frame
-    return pd.DataFrame({
+    table = pd.DataFrame({
         "env": frame["env"],
         "scope": frame["scope"],
         "method": frame["method"],
@@ -55,11 +66,13 @@ def entropy_frame(records: list[dict], fmt: str) -> pd.DataFrame:
         "E‖u‖²": [f"{v:g}" for v in frame["norm"]],
         "RMS ‖u‖": [_num(v) for v in frame["rms_action_norm"]],
         "entropy": [f"{_num(e)} (± {_num(c)})" for e, c in zip(frame["entropy"], frame["ci95"], strict=True)],
-        "closed form": [_num(row["analytic"]) + (LINEARISED_MARK if _linearisation_differs(row) else "")
-                        for row in frame.to_dict("records")],
+        "closed form": [_num(row["analytic"]) + _closed_form_mark(row) for row in frame.to_dict("records")],
         "C × S": [f"{c} × {s}" for c, s in zip(frame["configs"], frame["samples"], strict=True)],
         "seed": frame["seed"],
     }).reset_index(drop=True)
+    if "beta" in frame:
+        table.insert(table.columns.get_loc("NSR %") + 1, "β", [_optional(b) for b in frame["beta"]])
+    return table
 
 
 LINEARISED_MARK = " †"
@@ -67,6 +80,21 @@ LINEARISED_NOTE = ("† closed form: the entropy of the linearised step, H(N(0, 
                    "(docs/entropy.md); a linearisation, not the measured entropy. Marked where p ≥ 1 and it lies "
                    "outside the measurement's 95 % interval: there the step is far from linear (large joint steps "
                    "near singular configurations, clipped actions), and the measured column is the one to read.")
+
+
+DISPLACEMENT_MARK = " ‡"
+DISPLACEMENT_NOTE = ("‡ closed form of a global colored-noise row: the differential entropy of the linearised "
+                     "end-effector displacement over one episode, H(N(0, Δt² σ² V_β(T) J Jᵀ)) with V_β(T) the variance "
+                     "of an episode's summed noise (T for white noise, growing with β), mean over the starts "
+                     "(docs/entropy.md § \"Colored noise\"). Another quantity than the measured column, the "
+                     "discrete entropy of the histogram (at most log of the cells): compare it across β, not with "
+                     "the measurement.")
+
+
+def _closed_form_mark(row: dict) -> str:
+    if row.get("method") == "colored" and row.get("scope") == "global":
+        return DISPLACEMENT_MARK
+    return LINEARISED_MARK if _linearisation_differs(row) else ""
 
 
 def _linearisation_differs(row: dict) -> bool:
@@ -85,21 +113,24 @@ def entropy_records(records: list[dict]) -> list[dict]:
     ``analytic``, ``samples``, ``seed``)."""
     out = []
     for r in _sorted(records).to_dict("records"):
+        beta = r.get("beta")
         clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
         out.append({"table": "entropy", "env": clean["env"], "method": clean["method"], "std": None,
                     "nsr": clean["nsr"], "ours": {"mean": clean["entropy"], "ci95": clean["ci95"],
                                                   "n": clean["configs"]},
                     "thesis": None, "statistic": None, "p_value": None, "verdict": "not judged",
                     **{k: clean[k] for k in ("power", "scope", "norm", "norm_scaling", "rms_action_norm",
-                                             "analytic", "samples", "seed")}})
+                                             "analytic", "samples", "seed")},
+                    **({} if beta is None or pd.isna(beta) else {"beta": float(beta)})})
     return out
 
 
 def entropy_report(records: list[dict]) -> Report:
     frame = entropy_frame(records, "terminal")
-    marked = bool(len(frame)) and frame["closed form"].str.endswith(LINEARISED_MARK).any()
-    return Report(frame, entropy_records(records), "Task-space entropy (nats)",
-                  notes=[LINEARISED_NOTE] if marked else [], csv_frame=entropy_frame(records, "csv"))
+    notes = [note for mark, note in ((LINEARISED_MARK, LINEARISED_NOTE), (DISPLACEMENT_MARK, DISPLACEMENT_NOTE))
+             if len(frame) and frame["closed form"].str.endswith(mark).any()]
+    return Report(frame, entropy_records(records), "Task-space entropy (nats)", notes=notes,
+                  csv_frame=entropy_frame(records, "csv"))
 
 
 def one_series(records: list[dict]) -> list[dict]:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from functools import partial
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import torch
@@ -44,7 +44,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from taskexp.errors import TaskexpError
-from taskexp.exploration.noise import nsr_standard_deviations
+from taskexp.exploration.noise import TaskSpaceNoise, nsr_standard_deviations
 from taskexp.robots import Robot, load
 from taskexp.taas.distribution import TaskSpaceGaussian
 
@@ -261,7 +261,8 @@ class TAASPolicy(UniformInitPolicy):
         """The one place the TAAS distribution is built from (observation, actor latent)."""
         mean_actions = self.action_net(latent_pi)
         jacobian = self.jacobian_at_mean(obs, mean_actions)
-        return TaskSpaceGaussian(mean_actions, jacobian, self.task_std, self.null_std, self.power)
+        noise = TaskSpaceNoise(self.power, self.task_std, self.null_std)
+        return cast(TaskSpaceGaussian, noise.distribution(mean_actions, jacobian))
 
     def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):
         raise NotImplementedError("TAAS needs the observation for the Jacobian: use _distribution(obs, latent_pi)")
