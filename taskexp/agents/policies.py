@@ -18,13 +18,16 @@ Two formats (the ``format`` of a run's ``policy`` row, :mod:`taskexp.storage.art
 :func:`~taskexp.agents.evaluation.evaluate_policy` on the SB3 trainer's evaluation copies, a batched
 one with the batched trainer's evaluation (a group of one, its own noise streams), so that with the
 run's settings (``eval_episodes``, seed ``seed + EVAL_SEED_OFFSET``) it gives the stored ``eval``
-numbers exactly (a batched run trained in a group of several agents: to float rounding).
+numbers exactly (a batched run trained in a group of several agents: to float rounding). Its ``observe``
+wraps the task's vector environment the evaluation runs on (inside any method wrapper): ``taskexp show
+--job`` records the episode it renders there (:mod:`taskexp.reporting.episodes`).
 """
 
 from __future__ import annotations
 
 import io
 import warnings
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from taskexp.errors import TaskexpError
@@ -32,9 +35,13 @@ from taskexp.storage.artifacts import artifact_row
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
+    from stable_baselines3.common.vec_env import VecEnv
 
     from taskexp.agents.config import RunConfig
     from taskexp.agents.evaluation import Evaluation
+
+#: Wraps the task's vector environment of an evaluation (``observe`` of :func:`evaluate_stored`).
+Observer = Callable[["VecEnv"], "VecEnv"]
 
 SB3_ZIP = "sb3-zip"
 BATCHED_STATE_DICT = "batched-state-dict"
@@ -75,16 +82,19 @@ def read_state_dict(blob: bytes) -> dict[str, torch.Tensor]:
     return state
 
 
-def evaluation_env(config: RunConfig, episodes: int, seed: int):
+def evaluation_env(config: RunConfig, episodes: int, seed: int, observe: Observer | None = None):
     """The SB3 trainer's final-evaluation copies: ``min(episodes, E)`` copies of the run's trial (reaching),
-    episodes drawn from ``seed`` (shelf), wrapped by the method (:func:`taskexp.trainers.sb3.train`)."""
+    episodes drawn from ``seed`` (shelf), wrapped by the method (:func:`taskexp.trainers.sb3.train`).
+
+    :param observe: wraps the task's copies before the method does (:func:`evaluate_stored`).
+    """
     from taskexp.agents.environments import make_vec_env
     from taskexp.methods import get_method
 
     copies = min(episodes, config.hyperparameters.episodes_per_update)
     physics = {"physics": config.physics} if config.physics is not None else {}
-    return get_method(config.method).wrap_env(make_vec_env(config.env_id, copies, seed=config.seed, episode_seed=seed,
-                                                           **physics), config)
+    env = make_vec_env(config.env_id, copies, seed=config.seed, episode_seed=seed, **physics)
+    return get_method(config.method).wrap_env(env if observe is None else observe(env), config)
 
 
 def load_sb3_model(config: RunConfig, blob: bytes, format: str, env=None) -> Any:
@@ -118,11 +128,13 @@ def load_policy(config: RunConfig, blob: bytes, format: str):
 
 
 def evaluate_stored(config: RunConfig, blob: bytes, format: str, episodes: int, deterministic: bool,
-                    seed: int) -> Evaluation:
+                    seed: int, observe: Observer | None = None) -> Evaluation:
     """Evaluate a stored policy of run ``config`` as its trainer's final evaluation does.
 
     :param seed: the evaluation seed: actions are sampled from it and, where every episode draws a new goal
         (shelf), the evaluation copies' episodes too (the trainers use ``config.seed + EVAL_SEED_OFFSET``).
+    :param observe: wraps the task's vector environment the evaluation steps (a transparent
+        ``VecEnvWrapper``, e.g. one recording its first copy); ``None``: the environment as it is.
 
     As in the trainers, a deterministic evaluation follows a stochastic one on the same copies; where
     episodes differ (shelf), that stochastic one is run first (and discarded) so the copies face the
@@ -135,11 +147,11 @@ def evaluate_stored(config: RunConfig, blob: bytes, format: str, episodes: int, 
     torch.set_num_threads(1)  # as the trainers: other thread counts sum matrix products in another order
     modes = [False, True] if deterministic and get_env_spec(config.env).new_goal_each_episode else [deterministic]
     if format == BATCHED_STATE_DICT:
-        return _evaluate_batched(config, read_state_dict(blob), episodes, modes, seed)
+        return _evaluate_batched(config, read_state_dict(blob), episodes, modes, seed, observe)
     from taskexp.agents.evaluation import evaluate_policy
     from taskexp.methods import get_method
 
-    env = evaluation_env(config, episodes, seed)
+    env = evaluation_env(config, episodes, seed, observe)
     try:
         model = load_sb3_model(config, blob, format, env)
         method = get_method(config.method)
@@ -152,8 +164,10 @@ def evaluate_stored(config: RunConfig, blob: bytes, format: str, episodes: int, 
     return result
 
 
-def _evaluate_batched(config: RunConfig, state: dict, episodes: int, modes: list[bool], seed: int) -> Evaluation:
-    """The batched trainer's final evaluation of one agent holding ``state`` (a group of one)."""
+def _evaluate_batched(config: RunConfig, state: dict, episodes: int, modes: list[bool], seed: int,
+                      observe: Observer | None = None) -> Evaluation:
+    """The batched trainer's final evaluation of one agent holding ``state`` (a group of one), on its
+    evaluation environment wrapped by ``observe``."""
     from taskexp.trainers import EVAL_SEED_OFFSET
     from taskexp.trainers.batched import BatchedPPO
 
@@ -164,9 +178,16 @@ def _evaluate_batched(config: RunConfig, state: dict, episodes: int, modes: list
         except (KeyError, RuntimeError) as exc:
             raise TaskexpError(f"the stored policy does not fit the run's {config.method} policy: "
                                f"{' '.join(str(exc).split())[:300]}") from None
+        copies = min(episodes, group.copies)
         if group.own_evaluation_episodes and seed != config.seed + EVAL_SEED_OFFSET:
-            copies = min(episodes, group.copies)  # the copies evaluation_env would build, from this seed
+            # the copies evaluation_env would build, from this seed
             group.eval_envs[copies] = group._make_env(group.seeds, copies, [seed])
+        if observe is not None:
+            env, _ = group.evaluation_env(copies)
+            if env is group.env:  # reaching: the training copies serve
+                group.env = observe(env)
+            else:
+                group.eval_envs[copies] = observe(env)
         for mode in modes:
             result = group.evaluate(episodes, mode, [seed])[0]
     finally:

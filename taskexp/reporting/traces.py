@@ -50,8 +50,9 @@ def nsr_traces(robot: Robot, start: np.ndarray, nsrs: Sequence[float], steps: in
     return traces
 
 
-def _arm_points(robot: Robot, q: np.ndarray) -> np.ndarray | None:
-    """Joint origins and end-effector of the arm at ``q`` (for drawing), if the robot tells them."""
+def arm_points(robot: Robot, q: np.ndarray) -> np.ndarray | None:
+    """Joint origins and end-effector of the arm at ``q`` (for drawing: ``(points, m)``), if the robot tells them
+    (:mod:`taskexp.reporting.episodes` draws the planar arm of every frame with it)."""
     if hasattr(robot, "frames"):
         frames = robot.frames(q)
         return np.vstack([frames.joint_positions, frames.ee_position[None]])
@@ -69,7 +70,7 @@ def plot_nsr_traces(robot: Robot, start: np.ndarray, traces: np.ndarray, nsrs: S
     projections = [(0, 1, "x [m]", "y [m]", "top view (x-y)"), (0, 2, "x [m]", "z [m]", "side view (x-z)")] \
         if spatial else [(0, 1, "x", "y", None)]
     fig, axes = plt.subplots(1, len(projections), figsize=(5.2 * len(projections), 4.8), squeeze=False)
-    arm = _arm_points(robot, start)
+    arm = arm_points(robot, start)
     colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, max(len(nsrs), 2)))
     for ax, (i, j, xlabel, ylabel, subtitle) in zip(axes[0], projections, strict=True):
         if arm is not None:
