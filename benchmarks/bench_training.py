@@ -31,9 +31,17 @@ too, so the same file measures an older checkout (``PYTHONPATH=<old tree> python
 benchmarks/bench_training.py --section tiago``; checkouts without a batched TIAGo trainer skip
 that part). Targets: reach ≥ 4× and shelf ≥ 2× the ratios of the starting commit.
 
+``batched-planar`` (issue 17): the batched trainer's cost of TAAS against PPO on planar reaching, two
+groups of ``--group`` agents (default 25, the sweep's cap) built as the sweep builds them (Std 1; TAAS
+NSR 50 %, p = 0), one untimed update each, then ``--updates`` updates each, alternating PPO and TAAS so
+that load changes hit both alike. Per method the CPU seconds of rollouts and updates (the process's
+CPU time: the figure other processes on a shared machine disturb least) and the ratio TAAS / PPO of the
+CPU time per environment step. Target: at most 1.5×.
+
 Run::
 
-    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago] [--steps 60000] [--updates 3] [--group S]
+    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago|batched-planar] [--steps 60000]
+        [--updates 3] [--group S]
 """
 
 from __future__ import annotations
@@ -156,11 +164,17 @@ def tiago_model(env: str, method: str) -> tuple[PPO, int]:
     return model, config.horizon * hp.episodes_per_update
 
 
+def has_batched_trainer() -> bool:
+    """Whether this checkout has the batched trainer (a module or, since issue 18, a package)."""
+    trainers = Path(taskexp.__file__).parent / "trainers"
+    return (trainers / "batched.py").is_file() or (trainers / "batched" / "__init__.py").is_file()
+
+
 def batched_group(env: str, method: str, size: int | None):
     """A batched-trainer group for ``env`` and ``method`` (seeds 0…S−1, Std 1, NSR 50 %), or ``None``
     where this checkout's batched trainer does not run the task."""
     # This checkout's only (an editable install elsewhere could supply a missing module).
-    if not (Path(taskexp.__file__).parent / "trainers" / "batched.py").is_file():
+    if not has_batched_trainer():
         return None
     try:
         from taskexp.trainers.batched import BatchedPPO, get_group_env, group_size, tune_malloc
@@ -203,6 +217,38 @@ def measure_batched(env: str, method: str, size: int | None, updates: int):
     return agents, mib, rates
 
 
+def batched_planar_section(updates: int, size: int) -> None:
+    """The batched trainer's TAAS / PPO cost on planar reaching, measured in one run (module docstring)."""
+    print(f"uptime before: {uptime()}")
+    groups = {method: batched_group("planar-reach", method, size) for method in ("ppo", "taas")}
+    if None in groups.values():
+        print("this checkout has no batched planar trainer")
+        return
+    seconds = {method: [0.0, 0.0] for method in groups}  # CPU s of (rollouts, updates)
+    for group in groups.values():  # warm-up
+        group.train(group.collect_rollout())
+    for _ in range(updates):
+        for method, group in groups.items():
+            start = time.process_time()
+            rollout = group.collect_rollout()
+            middle = time.process_time()
+            group.train(rollout)
+            seconds[method][0] += middle - start
+            seconds[method][1] += time.process_time() - middle
+    print(f"uptime after:  {uptime()}")
+    some = next(iter(groups.values()))
+    steps = updates * some.agents * some.copies * some.horizon
+    print(f"batched trainer, planar-reach, S = {some.agents}, {updates} updates of {steps // updates:,} steps each:")
+    for method, (rollout, update) in seconds.items():
+        print(f"  {method:>4}: rollouts {rollout:6.2f} CPU s + updates {update:6.2f} CPU s = "
+              f"{steps / (rollout + update):9,.0f} steps per CPU s")
+    (ppo_rollout, ppo_update), (taas_rollout, taas_update) = seconds["ppo"], seconds["taas"]
+    print(f"TAAS cost / PPO cost: {(taas_rollout + taas_update) / (ppo_rollout + ppo_update):5.2f}x (target <= 1.5x); "
+          f"rollouts {taas_rollout / ppo_rollout:5.2f}x, updates {taas_update / ppo_update:5.2f}x")
+    for group in groups.values():
+        group.close()
+
+
 def in_fresh_process(function, *args):
     """``function(*args)`` in a spawned process of its own (its CPU time is that process's)."""
     import multiprocessing
@@ -228,7 +274,7 @@ def tiago_section(updates: int, reference_steps: int, group: int | None) -> None
     print(f"uptime before: {uptime()}")
     reference = [timed_learn(stock_model(EPISODES), reference_steps, HORIZON * EPISODES)]
     rates, memory = {}, {}
-    has_batched = (Path(taskexp.__file__).parent / "trainers" / "batched.py").is_file()
+    has_batched = has_batched_trainer()
     for env in ("tiago-reach", "tiago-shelf"):
         for method in ("ppo", "taas"):
             model, rollout = tiago_model(env, method)
@@ -257,16 +303,18 @@ def tiago_section(updates: int, reference_steps: int, group: int | None) -> None
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--section", choices=("planar", "tiago"), default="planar")
+    parser.add_argument("--section", choices=("planar", "tiago", "batched-planar"), default="planar")
     parser.add_argument("--steps", type=int, default=60_000, help="timed training steps per planar agent")
     parser.add_argument("--updates", type=int, default=3, help="timed updates per TIAGo agent (after one warm-up)")
     parser.add_argument("--group", type=int, default=None,
-                        help="agents per batched TIAGo group (default: the sweep's cap for the task)")
+                        help="agents per batched group (default: the sweep's cap for the task)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
     if args.section == "planar":
         planar_section(args.steps)
+    elif args.section == "batched-planar":
+        batched_planar_section(args.updates, args.group or 25)
     else:
         tiago_section(args.updates, reference_steps=30_000, group=args.group)
 

@@ -27,6 +27,7 @@ from taskexp.kinematics.batch_last import ChainJacobian, jacobi_esvd
 from taskexp.kinematics.jacobian_methods import esvd
 from taskexp.kinematics.two_row_svd import two_row_esvd
 from taskexp.methods import get_method
+from taskexp.methods.ppo_objective import ppo_loss
 from taskexp.robots.planar import PlanarArm
 from taskexp.robots.urdf import franka_panda, kuka_iiwa, tiago
 from taskexp.taas.distribution import TaskSpaceGaussian
@@ -225,6 +226,69 @@ def test_truncated_last_step_bootstraps_with_the_value_of_the_terminal_observati
     with torch.no_grad():
         expected = env_rewards[-1] + 0.99 * group.policy.values(terminal)
     assert torch.allclose(rollout.rewards[-1], expected, atol=1e-5)
+
+
+# ---- the shared PPO loss ---------------------------------------------------------------------------
+
+
+def _loss_inputs(agents: int, samples: int, seed: int = 0) -> dict[str, torch.Tensor]:
+    generator = torch.Generator().manual_seed(seed)
+    draw = lambda: torch.randn(agents, samples, generator=generator, dtype=torch.float64)  # noqa: E731
+    return dict(log_prob=(0.3 * draw()).requires_grad_(), old_log_prob=0.3 * draw(), advantages=draw(),
+                values=draw().requires_grad_(), returns=draw(), entropy=draw().requires_grad_())
+
+
+@pytest.mark.parametrize("ent_coef", [0.0, 0.004])
+def test_ppo_loss_of_each_agent_is_sb3s_loss_of_its_minibatch(ent_coef):
+    """SB3's ``PPO.train`` written out per agent (normalised advantages, ``F.mse_loss``, its order of terms):
+    the batched loss ``(S,)`` is each agent's, and so are the gradients of the summed loss."""
+    inputs = _loss_inputs(agents=3, samples=50)
+    terms = ppo_loss(clip_range=0.2, vf_coef=0.5, ent_coef=ent_coef, **inputs)
+    assert terms.loss.shape == (3,)
+    terms.loss.sum().backward()
+    for s in range(3):
+        agent = {name: tensor[s].detach().clone().requires_grad_(tensor.requires_grad)
+                 for name, tensor in inputs.items()}
+        advantages = (agent["advantages"] - agent["advantages"].mean()) / (agent["advantages"].std() + 1e-8)
+        ratio = torch.exp(agent["log_prob"] - agent["old_log_prob"])
+        policy_loss = -torch.min(advantages * ratio, advantages * torch.clamp(ratio, 0.8, 1.2)).mean()
+        value_loss = torch.nn.functional.mse_loss(agent["returns"], agent["values"])
+        loss = policy_loss + ent_coef * -agent["entropy"].mean() + 0.5 * value_loss
+        loss.backward()
+        torch.testing.assert_close(terms.loss[s], loss, rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(terms.policy_loss[s], policy_loss, rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(terms.value_loss[s], value_loss, rtol=1e-12, atol=1e-12)
+        for name in ("log_prob", "values", "entropy")[:3 if ent_coef else 2]:
+            torch.testing.assert_close(inputs[name].grad[s], agent[name].grad, rtol=1e-12, atol=1e-15)
+    # the entropy is reported either way, and enters the loss only with a coefficient
+    torch.testing.assert_close(terms.entropy_loss, -inputs["entropy"].detach().mean(1))
+    assert (inputs["entropy"].grad is None) == (ent_coef == 0)
+
+
+def test_ppo_loss_with_a_bias_ratio_of_one_is_plain_ppo_to_the_bit():
+    """TSB's surrogate with ρ^φ ≡ 1 is PPO's: the one loss serves both, the clipped ratio is ρ's."""
+    inputs = _loss_inputs(agents=2, samples=40, seed=1)
+    plain = ppo_loss(clip_range=0.1, vf_coef=0.5, **inputs)
+    biased = ppo_loss(clip_range=0.1, vf_coef=0.5, bias_ratio=torch.ones(2, 40, dtype=torch.float64), **inputs)
+    assert torch.equal(plain.loss, biased.loss) and torch.equal(plain.ratio, biased.ratio)
+    tilted = ppo_loss(clip_range=0.1, vf_coef=0.5, bias_ratio=torch.full((2, 40), 1.5, dtype=torch.float64), **inputs)
+    assert not torch.allclose(tilted.policy_loss, plain.policy_loss)
+    assert torch.equal(tilted.value_loss, plain.value_loss)
+
+
+def test_the_batched_package_keeps_the_modules_names():
+    """``taskexp.trainers.batched`` is a package (issue 18); what the one module offered is importable from it,
+    and the PPO core is the module that holds rollout, GAE and update."""
+    import taskexp.trainers.batched as batched
+    from taskexp.trainers.batched import ppo
+
+    for name in ("train_group", "plan_groups", "group_key", "group_size", "check_group", "get_group_env",
+                 "BatchedPPO", "BatchedPolicy", "GaussianHead", "TaskSpaceHead", "task_kinematics", "Batch",
+                 "Rollout", "ppo_update", "returns_and_advantages", "make_optimizer", "tune_malloc",
+                 "update_statistics", "agent_generator", "GROUP_SIZE", "PYBULLET_WORLD_MIB"):
+        assert name in batched.__all__ and hasattr(batched, name), name
+    assert batched.collect_rollout is ppo.collect_rollout and batched.ppo_update is ppo.ppo_update
+    assert ppo.ppo_loss is ppo_loss
 
 
 # ---- one update against SB3's PPO.train() -----------------------------------------------------------

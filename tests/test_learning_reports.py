@@ -181,5 +181,5 @@ def test_bias_initialisations_sort_in_the_thesis_order():
     from taskexp.reporting.methods import Cell
     from taskexp.reporting.runs import cell_order
 
-    cells = [Cell("tsb", 1.0, None, name) for name in ("wide", "shifted", "well-informed")] + [Cell("ppo", 1.0, None)]
+    cells = [Cell.of("tsb", 1.0, bias_init=name) for name in ("wide", "shifted", "well-informed")] + [Cell("ppo", 1.0)]
     assert [c.bias_init for c in sorted(cells, key=cell_order)] == [None, "well-informed", "shifted", "wide"]

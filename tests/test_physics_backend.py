@@ -194,5 +194,5 @@ def test_reports_keep_mujoco_runs_apart():
     pybullet, mujoco = Cell("ppo", 1.0), Cell("ppo", 1.0, physics="mujoco")
     assert pybullet != mujoco
     assert mujoco.label == "PPO [mujoco], Std 1" and mujoco.column == "PPO [mujoco]"
-    assert Cell("taas", 1.0, 50.0, physics="mujoco").column == "50 % [mujoco]"
+    assert Cell.of("taas", 1.0, physics="mujoco", nsr=50.0).column == "50 % [mujoco]"
     assert pybullet.label == "PPO, Std 1" and pybullet.column == "PPO"

@@ -58,7 +58,7 @@ def test_train_command_stores_and_reuses_a_run(cli, tmp_db):
     (["--std", "nan"], "--std must be a positive finite number"),
     (["--nsr", "120"], "--nsr must be a percentage in [0, 100]"),
     (["--method", "ppo", "--nsr", "50"], "--nsr does not apply to method ppo (only to taas)"),
-    (["--power", "inf"], "--power must be a finite number"),
+    (["--power", "inf"], "--power must be a number in [-20, 20]"),
     (["--steps", "0"], "--steps must be a whole number"),
     (["--seed", "-1"], "--seed must be a whole number"),
     (["--seed", "99999999999999999999"], "--seed must be a whole number"),

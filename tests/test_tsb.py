@@ -203,6 +203,33 @@ def test_stored_log_phi_old_is_the_rollout_policys_and_first_ratios_are_one():
     assert seen == {0, 1, 2, 3}
 
 
+def test_tsb_update_is_the_shared_ppo_loss_with_each_episodes_bias_ratio(monkeypatch):
+    """TSB's update optimises :func:`~taskexp.methods.ppo_objective.ppo_loss` (the batched trainer's) with the
+    bias ratio of each sample's episode, ε = the model's clip range, and the local policy's entropy."""
+    import taskexp.methods.tsb_sb3 as tsb_sb3
+
+    calls, shared = [], tsb_sb3.ppo_loss
+
+    def recording(*args, **kwargs):
+        terms = shared(*args, **kwargs)
+        calls.append((args, kwargs, terms))
+        return terms
+
+    monkeypatch.setattr(tsb_sb3, "ppo_loss", recording)
+    env = planar_tsb_env(copies=4)
+    model = tsb_model(env)
+    model.learn(1200)  # one rollout of 4 × 300 steps, then the update
+    minibatches = model.n_epochs * (1200 // model.batch_size)
+    assert len(calls) == minibatches
+    for args, kwargs, terms in calls:
+        assert kwargs["bias_ratio"] is not None and kwargs["bias_ratio"].shape == args[0].shape
+        assert args[5] == model.clip_range(1.0) and args[6] == model.vf_coef
+        assert terms.loss.ndim == 0 and terms.entropy_loss is not None
+    # the first minibatch starts from the rollout's policies: both ratios are one
+    first = calls[0][1]["bias_ratio"]
+    assert torch.equal(first, torch.ones_like(first))
+
+
 @pytest.mark.parametrize("n_steps, message", [(150, "ended inside an episode"), (450, "without a bias target")])
 def test_rollouts_must_be_one_episode_per_copy(n_steps, message):
     model = tsb_model(planar_tsb_env(copies=2), n_steps=n_steps, batch_size=n_steps)
@@ -304,7 +331,8 @@ def test_tsb_options_hyperparameters_and_environments():
     with pytest.raises(TaskexpError, match="bias_init must be one of"):
         RunConfig("planar-reach", "tsb", std=1.0, seed=0, steps=1000, bias_init="far")
     with pytest.raises(TaskexpError, match="needs the goal region of env moon"):
-        get_method("tsb").check_env(replace(get_env_spec("planar-reach"), name="moon", task="moon"))
+        get_method("tsb").check_env(replace(get_env_spec("planar-reach"), name="moon", task="moon",
+                                                   goal_region=None))
 
 
 # ----------------------------------------------------------------------------- bias initialisation

@@ -10,21 +10,17 @@ the thesis is silent the choice is marked *ours*.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
-from taskexp.agents.hyperparameters import PPOHyperparameters
-from taskexp.envs import check_physics, env_id, get_env_spec, split_env_id
+from taskexp.envs import EnvSpec, check_physics, env_id, get_env_spec, split_env_id
 from taskexp.errors import ConfigError, TaskexpError
-from taskexp.methods import get_method
-from taskexp.methods.base import OPTION_FIELDS
+from taskexp.hyperparameters import PPOHyperparameters
+from taskexp.methods import OPTION_FIELDS, Method, get_method, resolve_options
+from taskexp.trainers.registry import MINIBATCH, TRAINERS, default_trainer, get_trainer
 from taskexp.validation import whole
-from taskexp.trainers import BATCHED_ENVS
 
 EvalMode = Literal["stochastic", "deterministic"]
-
-#: Trainers that execute runs (``taskexp.trainers``).
-TRAINERS = ("sb3", "batched")
 
 #: Seeds are non-negative and below 2**31: NumPy's legacy seeding (used by SB3's
 #: ``set_random_seed``) takes at most 2**32 − 1, and derived seeds add offsets.
@@ -34,7 +30,7 @@ MAX_SEED = 2**31 - 1
 #: (every minibatch normalised); ``rewarded-updates`` normalises only in updates with at least one rewarded
 #: training episode and leaves the raw advantages elsewhere (in a sparse task an unrewarded update's
 #: advantages are value-fit noise, which normalisation scales to unit size; docs/tsb.md).
-ADVANTAGE_NORMALISATIONS = ("minibatch", "rewarded-updates")
+ADVANTAGE_NORMALISATIONS = (MINIBATCH, "rewarded-updates")
 
 #: Longest run accepted (environment steps); the thesis' longest is 3 M.
 MAX_STEPS = 10**9
@@ -55,18 +51,6 @@ KEYED_FIELDS = ("env", "method", "std", "seed", "steps", "nsr", "power", "bias_i
 MAX_STD = 1e3
 
 
-def default_trainer(env: str, method: str) -> str:
-    """The trainer a run uses unless told otherwise.
-
-    The batched trainer where it runs the environment (:data:`~taskexp.trainers.BATCHED_ENVS`:
-    a multi-trial native vector environment) and the method supports it, else
-    Stable-Baselines3 (the reference).
-    """
-    if "batched" in TRAINERS and env in BATCHED_ENVS and "batched" in get_method(method).trainers:
-        return "batched"
-    return "sb3"
-
-
 @dataclass(frozen=True)
 class RunConfig:
     """One training run.
@@ -76,6 +60,10 @@ class RunConfig:
     :param std: initial standard deviation of the policy: σ_old, the "Std" of the thesis' tables.
     :param seed: seed of the trial (reaching: goal and start), network and noise; in [0, 2**31).
     :param steps: environment steps of training (thesis: 0.5 M planar, 1 M TIAGo, 3 M shelf).
+    The method's options (:data:`~taskexp.methods.OPTION_FIELDS`) are declared by the methods
+    (:class:`~taskexp.methods.base.Option`: default, check, help); a run keeps those of its method and ``None``
+    for the others (giving one is an error):
+
     :param nsr: Null Space Reduction in percent (``taas`` only).
     :param power: Jacobian power p (``taas`` only; thesis: 0).
     :param bias_init: initial bias distribution (``tsb`` only).
@@ -87,12 +75,14 @@ class RunConfig:
     :param sde_sample_freq: ``gsde``: steps between resamplings of the exploration matrix (SB3's; -1, the
         default: once per episode).
     :param advantage_normalisation: :data:`ADVANTAGE_NORMALISATIONS` (``None``: SB3's per-minibatch
-        normalisation; ``rewarded-updates``: only in updates with a rewarded episode; SB3 trainer only).
+        normalisation; ``rewarded-updates``: only in updates with a rewarded episode; the trainers that
+        implement it, :attr:`~taskexp.trainers.registry.Trainer.advantage_normalisations`: sb3).
     :param physics: the physics engine of the environment (:attr:`EnvSpec.physics`): ``None`` is
         PyBullet (the default, every run stored before issue 17; ``"pybullet"`` is stored as ``None``),
         ``"mujoco"`` the MuJoCo backend of the TIAGo tasks (docs/tiago.md).
     :param trainer: ``sb3`` (Stable-Baselines3, the reference) or ``batched`` (all seeds of a
-        group in one network); default :func:`default_trainer`.
+        group in one network; :data:`~taskexp.trainers.registry.TRAINERS`); default
+        :func:`~taskexp.trainers.registry.default_trainer`.
     :param eval_episodes: *ours*: episodes of each final evaluation (10).
     :param curve_every: *ours*: updates between periodic evaluations of the learning curve (20;
         the free per-update training-episode curve is recorded as well).
@@ -105,8 +95,6 @@ class RunConfig:
     :param robot_sha256: SHA-256 of the URDF file of a ``robot`` path, computed here (never give it for a new
         run): stored with the run, so a changed file gives another job key, and a stored run whose file has
         changed since is refused when rebuilt (:meth:`from_config`). ``None`` for named robots.
-
-    Options a method does not use are ``None``; giving one is an error.
     """
 
     env: str
@@ -137,7 +125,7 @@ class RunConfig:
         spec = get_env_spec(self.env)
         method = get_method(self.method)
         method.check_env(spec)
-        for name, value in method.resolve_options({name: getattr(self, name) for name in OPTION_FIELDS}).items():
+        for name, value in resolve_options(method, {name: getattr(self, name) for name in OPTION_FIELDS}).items():
             object.__setattr__(self, name, value)
         if not _is_number(self.std) or self.std <= 0:
             raise ConfigError("std", f"must be a positive finite number, got {self.std!r}")
@@ -148,7 +136,7 @@ class RunConfig:
         for name, low, high in (("seed", 0, MAX_SEED), ("steps", 1, MAX_STEPS), ("eval_episodes", 1, 10**6),
                                 ("curve_every", 1, 10**6), ("curve_episodes", 1, 10**6)):
             object.__setattr__(self, name, whole(name, getattr(self, name), low, high))
-        object.__setattr__(self, "trainer", self._checked_trainer(method))
+        object.__setattr__(self, "trainer", self._checked_trainer(spec, method))
         object.__setattr__(self, "advantage_normalisation", self._checked_advantage_normalisation())
         if self.hyperparameters is None:
             object.__setattr__(self, "hyperparameters", method.hyperparameters(spec.hyperparameters))
@@ -180,26 +168,26 @@ class RunConfig:
         """The environment as the trainers build it: :attr:`env`, or ``reach[panda]`` with a robot (:func:`env_id`)."""
         return env_id(self.env, self.robot, self.ee_link)
 
-    def _checked_trainer(self, method) -> str:
+    def _checked_trainer(self, spec: EnvSpec, method: Method) -> str:
         object.__setattr__(self, "physics", check_physics(self.env_id, self.physics))
-        trainer = default_trainer(self.env, self.method) if self.trainer is None else self.trainer
-        if trainer not in TRAINERS:
-            raise ConfigError("trainer", f"must be one of {', '.join(TRAINERS)}, got {trainer!r}")
-        if trainer not in method.trainers:
-            raise TaskexpError(f"the {trainer} trainer cannot run method {self.method} "
-                               f"(it runs with: {', '.join(method.trainers)})")
-        if trainer == "batched" and self.env not in BATCHED_ENVS:
-            raise TaskexpError(f"the batched trainer runs only on {', '.join(BATCHED_ENVS)}, not {self.env}")
-        return trainer
+        trainer = get_trainer(default_trainer(self.env, self.method) if self.trainer is None else self.trainer)
+        refusal = trainer.why_not(spec, method)
+        if refusal is not None:
+            raise TaskexpError(refusal)
+        return trainer.name
 
     def _checked_advantage_normalisation(self) -> str | None:
         """The canonical value (``None`` for SB3's ``minibatch``), after :meth:`_checked_trainer`."""
         if self.advantage_normalisation not in (None, *ADVANTAGE_NORMALISATIONS):
             raise ConfigError("advantage_normalisation", f"must be one of {', '.join(ADVANTAGE_NORMALISATIONS)}, "
                                                          f"got {self.advantage_normalisation!r}")
-        value = None if self.advantage_normalisation == ADVANTAGE_NORMALISATIONS[0] else self.advantage_normalisation
-        if value is not None and self.trainer != "sb3":
-            raise TaskexpError("--advantage-normalisation rewarded-updates runs only with the sb3 trainer")
+        if self.advantage_normalisation in (None, MINIBATCH):
+            return None
+        value = self.advantage_normalisation
+        if value not in get_trainer(self.trainer).advantage_normalisations:
+            implementing = ", ".join(name for name, trainer in TRAINERS.items()
+                                     if value in trainer.advantage_normalisations)
+            raise TaskexpError(f"--advantage-normalisation {value} runs only with the {implementing} trainer")
         return value
 
     @property
@@ -230,6 +218,11 @@ class RunConfig:
         values.setdefault("trainer", "sb3")
         values["hyperparameters"] = PPOHyperparameters(**values["hyperparameters"])
         return cls(**values)
+
+
+_missing = set(OPTION_FIELDS) - {field.name for field in fields(RunConfig)}
+if _missing:  # a method declares an option no run could hold
+    raise TypeError(f"method options without a RunConfig field: {', '.join(sorted(_missing))}")
 
 
 def _is_number(value: Any) -> bool:

@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
-from typing import Literal
+import functools
+import inspect
+import typing
+from collections.abc import Callable, Iterable
+from typing import Annotated, Any, Literal, TypeVar
 
 import typer
 import typer.core
 
 from taskexp.envs import env_help
-from taskexp.methods import method_help
+from taskexp.methods import OPTIONS, Method, Option, method_help, option_users
+from taskexp.trainers.registry import trainer_help
+
+Command = TypeVar("Command", bound=Callable[..., Any])
 
 
 def _show_no_type_for_switches() -> None:
@@ -39,32 +46,11 @@ MethodsOption = typer.Option("taas", help=f"Method or comma list of methods: {me
 StepsOption = typer.Option(None, help="Environment steps of training per run (default: the thesis' length for "
                                       "the environment: 0.5 M planar, 1 M tiago-reach, 3 M tiago-shelf).",
                            show_default=False)
-BiasInitOption = typer.Option(None, "--bias-init", help="TSB: initial bias distribution (well-informed, shifted, "
-                                                        "wide; default well-informed).", show_default=False)
-ControllerGainOption = typer.Option(
-    None, "--controller-gain", show_default=False,
-    help="RRL, TSB: gain G of the base action, u = a + G·b (a deviation: the thesis has none, G = 1; default 1).")
-BiasSigmaOption = typer.Option(
-    None, "--bias-sigma", show_default=False,
-    help="TSB: reading of '2σ covers all goals': covering (2σ = the goal region's covering radius, the default) "
-         "or half-extent (2σ = half the region's largest extent, spec A5).")
-BetaOption = typer.Option(
-    None, "--beta", show_default=False,
-    help="colored: exponent β of the action noise's power spectrum 1/f^β over each episode, in [0, 2] "
-         "(0 white, 1 pink, 2 red; default 1).")
-SdeSampleFreqOption = typer.Option(
-    None, "--sde-sample-freq", show_default=False,
-    help="gsde: steps between resamplings of the exploration matrix (SB3's sde_sample_freq; default -1: once per "
-         "episode).")
 AdvantageNormalisationOption = typer.Option(
     None, "--advantage-normalisation", show_default=False,
     help="minibatch (SB3's, the default) or rewarded-updates (normalise only in updates with a rewarded "
          "episode; an ablation for sparse rewards, sb3 trainer only).")
-TrainerOption = typer.Option(None, help="sb3 (one Stable-Baselines3 PPO per run, the reference) or batched (all "
-                                        "seeds of a group in one network); default: batched where it runs the "
-                                        "environment (planar-reach, tiago-reach, tiago-shelf) and the method (ppo, "
-                                        "taas), else sb3.",
-                             show_default=False)
+TrainerOption = typer.Option(None, help=trainer_help(), show_default=False)
 
 #: The values of ``--physics`` (:data:`taskexp.envs.PHYSICS_ENGINES`; Typer shows them as choices).
 Physics = Literal["pybullet", "mujoco"]
@@ -92,6 +78,93 @@ TensorBoardOption = typer.Option(
     help="Write each run's TensorBoard event log below DIR, in DIR/<env>/<cell>/seed<N> (SB3's scalar names, x = "
          "environment steps; docs/runs-and-sweeps.md § TensorBoard); a stored run that is reused writes none. Not "
          "part of the run's configuration or key.")
+
+
+def _option_help(option: Option, sweep: bool) -> str:
+    """The CLI help of a method option: the methods that use it, its declared help, its default."""
+    users = ", ".join(method.name for method in option_users(option.name))
+    values = ("a list or range, " if option.kind is not str else "a comma list, ") if sweep else ""
+    default = option.sweep_default if sweep and option.sweep_default is not None else option.shown_default
+    return f"{users}: {option.help}; {values}default {default}."
+
+
+def _option_parameter(option: Option, sweep: bool) -> inspect.Parameter:
+    """The Typer parameter of a method option: a value of its kind (``train``) or a list of them as text (``sweep``)."""
+    kind = str if sweep else option.kind
+    info = typer.Option(option.flag, help=_option_help(option, sweep), show_default=False, metavar=option.metavar)
+    return inspect.Parameter(option.name, inspect.Parameter.KEYWORD_ONLY, default=None,
+                             annotation=Annotated[kind | None, info])
+
+
+#: Defaults of the parameters of a command that :func:`with_run_options` replaces: by one CLI option per method
+#: option, and by the options every learning run takes (:func:`_run_parameters`).
+MethodOptions: Any = object()
+RunOptions: Any = object()
+
+
+def _run_parameters() -> list[inspect.Parameter]:
+    """The CLI options of :class:`~taskexp.agents.config.RunConfig` fields that ``train`` and ``sweep`` share."""
+    shared: list[tuple[str, Any, Any]] = [("advantage_normalisation", str, AdvantageNormalisationOption),
+                                          ("trainer", str, TrainerOption), ("physics", Physics, PhysicsOption),
+                                          ("robot", str, RobotOption), ("ee_link", str, EeLinkOption)]
+    return [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=info, annotation=kind | None)
+            for name, kind, info in shared]
+
+
+def with_run_options(sweep: bool) -> Callable[[Command], Command]:
+    """Give a Typer command its CLI options of learning runs and pass their values to it as dicts (``None``: not
+    given): in place of its parameter whose default is :data:`MethodOptions`, one option per method option
+    (:data:`taskexp.methods.OPTIONS`, declared by the methods: single values of the option's kind for ``train``,
+    texts of lists for ``sweep``, :func:`sweep_option_values`); in place of the one whose default is
+    :data:`RunOptions`, the shared options of :func:`_run_parameters`."""
+
+    def decorate(command: Command) -> Command:
+        hints = typing.get_type_hints(command, include_extras=True)
+        groups = {MethodOptions: [_option_parameter(option, sweep) for option in OPTIONS.values()],
+                  RunOptions: _run_parameters()}
+        targets: dict[str, list[str]] = {}
+        parameters = []
+        for parameter in inspect.signature(command).parameters.values():
+            group = next((group for marker, group in groups.items() if parameter.default is marker), None)
+            if group is not None:
+                targets[parameter.name] = [member.name for member in group]
+                parameters += group
+            else:
+                parameters.append(parameter.replace(kind=inspect.Parameter.KEYWORD_ONLY,
+                                                    annotation=hints.get(parameter.name, parameter.annotation)))
+
+        @functools.wraps(command)
+        def with_options(**values: Any) -> Any:
+            for target, names in targets.items():
+                values[target] = {name: values.pop(name) for name in names}
+            return command(**values)
+
+        with_options.__signature__ = inspect.Signature(parameters)  # type: ignore[attr-defined]
+        with_options.__annotations__ = {parameter.name: parameter.annotation for parameter in parameters}
+        return typing.cast(Command, with_options)
+
+    return decorate
+
+
+def sweep_option_values(texts: dict[str, str | None], methods: Iterable[Method]) -> dict[str, list | None]:
+    """The values of each method option of a sweep: its comma list or range (:func:`taskexp.cli.ranges.parse_values`
+    for numbers), else its :attr:`~taskexp.methods.base.Option.sweep_default` where one of ``methods`` uses it,
+    else ``None`` (the default)."""
+    from taskexp.cli.ranges import parse_values
+
+    used = {name for method in methods for name in method.options}
+    values: dict[str, list | None] = {}
+    for name, option in OPTIONS.items():
+        text = texts.get(name)
+        if text is None and name in used:
+            text = option.sweep_default
+        if text is None:
+            values[name] = None
+        elif option.kind is str:
+            values[name] = [part.strip() for part in text.split(",")]
+        else:
+            values[name] = parse_values(text, field=name)
+    return values
 
 
 def check_tensorboard(directory: str | None) -> str | None:

@@ -2,65 +2,42 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import typer
 
 from taskexp.cli.common import (
-    AdvantageNormalisationOption,
-    BiasInitOption,
     DbOption,
     EnvOption,
+    MethodOptions,
+    RunOptions,
     MethodsOption,
-    StepsOption,
-    EeLinkOption,
-    Physics,
-    PhysicsOption,
-    RobotOption,
     SavePolicyOption,
-    TrainerOption,
+    StepsOption,
     TensorBoardOption,
     check_policy_store,
     check_tensorboard,
     stderr_console,
+    sweep_option_values,
+    with_run_options,
 )
 from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
-#: The thesis' NSR grid (Tables A.1–A.6), the default of ``--nsr``.
-THESIS_NSRS = "0,50,90,99.9,100"
-
 
 @app.callback(invoke_without_command=True)
+@with_run_options(sweep=True)
 def sweep(
     env: str = EnvOption,
     method: str = MethodsOption,
-    nsr: str | None = typer.Option(None, help=f"TAAS: Null Space Reductions in percent (list or range; default "
-                                             f"{THESIS_NSRS}).", show_default=False),
     std: str | None = typer.Option(None, show_default=False, help=(
         "Initial standard deviations (list or range; default 1.0,0.7,0.5,0.3 where the thesis tabulates a Std "
         "grid (the reaching tasks), else 1.0 (the shelf, Table A.12).")),
     seeds: int = typer.Option(25, help="Seeds 0..N-1 per cell (each seed is one trial: goal and start)."),
-    power: str | None = typer.Option(None, help="TAAS: Jacobian powers p (list or range; default 0).",
-                                     show_default=False),
-    bias_init: str | None = BiasInitOption,
-    controller_gain: str | None = typer.Option(
-        None, "--controller-gain", show_default=False,
-        help="RRL, TSB: gains G of the base action, u = a + G·b (list; a deviation: the thesis has none, G = 1)."),
-    bias_sigma: str | None = typer.Option(
-        None, "--bias-sigma", show_default=False,
-        help="TSB: readings of '2σ covers all goals' (list of covering, half-extent; default covering)."),
-    beta: str | None = typer.Option(
-        None, "--beta", show_default=False,
-        help="colored: exponents β of the noise spectrum 1/f^β (list or range in [0, 2], e.g. 0,1,2; default 1)."),
-    sde_sample_freq: str | None = typer.Option(
-        None, "--sde-sample-freq", show_default=False,
-        help="gsde: steps between resamplings of the exploration matrix (list; -1: once per episode, the default)."),
-    advantage_normalisation: str | None = AdvantageNormalisationOption,
+    method_options: dict[str, Any] = MethodOptions,  # one CLI option per method option (a list each)
     steps: int | None = StepsOption,
-    trainer: str | None = TrainerOption,
-    physics: Physics | None = PhysicsOption,
-    robot: str | None = RobotOption,
-    ee_link: str | None = EeLinkOption,
+    run_options: dict[str, Any] = RunOptions,  # --trainer, --physics, --robot, ...
     workers: int | None = typer.Option(
         None, show_default=False,
         help="Worker processes on this machine, one torch thread each (default 2); with --executor processes, "
@@ -98,25 +75,14 @@ def sweep(
     executor_spec = ExecutorSpec(executor, workers, scheduler, connect_timeout)
     tensorboard = check_tensorboard(tensorboard)
     methods = parse_methods(method)
-    if nsr is None and any("nsr" in m.options for m in methods):
-        nsr = THESIS_NSRS
-    options = {"nsr": None if nsr is None else parse_values(nsr, field="nsr"),
-               "power": None if power is None else parse_values(power, field="power"),
-               "bias_init": None if bias_init is None else [part.strip() for part in bias_init.split(",")],
-               "controller_gain": None if controller_gain is None else parse_values(controller_gain,
-                                                                                    field="controller_gain"),
-               "bias_sigma": None if bias_sigma is None else [part.strip() for part in bias_sigma.split(",")],
-               "beta": None if beta is None else parse_values(beta, field="beta"),
-               "sde_sample_freq": None if sde_sample_freq is None else parse_values(sde_sample_freq,
-                                                                                    field="sde_sample_freq")}
+    options = sweep_option_values(method_options, methods)
     steps = get_env_spec(env).steps if steps is None else steps
     if std is None:
         from taskexp.reporting.thesis import thesis_stds
 
         std = "1.0,0.7,0.5,0.3" if thesis_stds(env) else "1.0"
     configs = expand_grid(env, methods, parse_values(std, field="std"), range(seeds), steps, options,
-                          max_runs=None if yes else MAX_GRID_RUNS, trainer=trainer, physics=physics,
-                          advantage_normalisation=advantage_normalisation, robot=robot, ee_link=ee_link)
+                          max_runs=None if yes else MAX_GRID_RUNS, **run_options)
     job_configs = [c.to_config() for c in configs]
     if dry_run:  # only reads: creates and changes nothing, not even a missing database
         try:

@@ -2,55 +2,38 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import typer
 
 from taskexp.cli.common import (
-    BiasInitOption,
-    AdvantageNormalisationOption,
-    BetaOption,
-    BiasSigmaOption,
-    ControllerGainOption,
     DbOption,
     EnvOption,
     MethodOption,
-    StepsOption,
-    SdeSampleFreqOption,
-    EeLinkOption,
-    Physics,
-    PhysicsOption,
-    RobotOption,
+    MethodOptions,
+    RunOptions,
     SavePolicyOption,
-    TrainerOption,
+    StepsOption,
     TensorBoardOption,
     check_policy_store,
     check_tensorboard,
     stderr_console,
+    with_run_options,
 )
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
 
 @app.callback(invoke_without_command=True)
+@with_run_options(sweep=False)
 def train(
     env: str = EnvOption,
     method: str = MethodOption,
     std: float = typer.Option(1.0, help="Initial standard deviation σ_old (the thesis' Std)."),
-    nsr: float | None = typer.Option(None, help="TAAS: Null Space Reduction in percent (default 0).",
-                                     show_default=False),
-    power: float | None = typer.Option(None, help="TAAS: Jacobian power p (default 0, as in the thesis).",
-                                       show_default=False),
-    bias_init: str | None = BiasInitOption,
-    controller_gain: float | None = ControllerGainOption,
-    bias_sigma: str | None = BiasSigmaOption,
-    beta: float | None = BetaOption,
-    sde_sample_freq: int | None = SdeSampleFreqOption,
-    advantage_normalisation: str | None = AdvantageNormalisationOption,
+    method_options: dict[str, Any] = MethodOptions,  # one CLI option per method option
     seed: int = typer.Option(0, help="Seed of the trial (goal, initial configuration), network and noise."),
     steps: int | None = StepsOption,
-    trainer: str | None = TrainerOption,
-    physics: Physics | None = PhysicsOption,
-    robot: str | None = RobotOption,
-    ee_link: str | None = EeLinkOption,
+    run_options: dict[str, Any] = RunOptions,  # --trainer, --physics, --robot, ...
     db: str | None = DbOption,
     force: bool = typer.Option(False, "--force", help="Train again even if this run is stored (the old one is kept)."),
     save_policy: bool = SavePolicyOption,
@@ -66,11 +49,7 @@ def train(
     from taskexp.storage import Database
 
     steps = get_env_spec(env).steps if steps is None else steps
-    config = RunConfig(env, method, std, seed, steps, nsr=nsr, power=power, bias_init=bias_init,
-                       controller_gain=controller_gain, bias_sigma=bias_sigma, beta=beta,
-                       sde_sample_freq=sde_sample_freq,
-                       advantage_normalisation=advantage_normalisation, trainer=trainer, physics=physics,
-                       robot=robot, ee_link=ee_link)
+    config = RunConfig(env, method, std, seed, steps, **method_options, **run_options)
     tensorboard = check_tensorboard(tensorboard)
     database = Database(db)
     check_policy_store(database, save_policy)

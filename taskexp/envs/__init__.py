@@ -6,11 +6,16 @@ so neither PyBullet nor torch is imported until an environment is made.
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from taskexp.agents.hyperparameters import PPOHyperparameters
+from taskexp.envs.physics import DEFAULT_PHYSICS, PHYSICS_ENGINES
 from taskexp.errors import ConfigError, TaskexpError
+from taskexp.hyperparameters import PPOHyperparameters
+
+if TYPE_CHECKING:  # pragma: no cover
+    from taskexp.envs.goals import GoalRegion
 
 
 @dataclass(frozen=True)
@@ -50,6 +55,9 @@ class EnvSpec:
         (:data:`DEFAULT_PHYSICS`) first; ``()`` where it has none (planar reaching: pure kinematics).
     :param robots: whether the environment takes a robot (``--robot``, :attr:`RunConfig.robot`; docs/arms.md):
         a run names it as :func:`env_id` ``reach[panda]``, whose spec :func:`get_env_spec` derives.
+    :param goal_region: ``module:function`` of the region the goals are drawn from, ``f(spec)`` →
+        :class:`~taskexp.envs.goals.GoalRegion` (TSB's bias initialisation, :func:`goal_region`), or ``None``
+        where it is not known (then TSB cannot run the environment).
     """
 
     name: str
@@ -73,6 +81,7 @@ class EnvSpec:
     group_size: int | None = None
     physics: tuple[str, ...] = ()
     robots: bool = False
+    goal_region: str | None = None
 
     def __post_init__(self) -> None:
         if not self.task:
@@ -89,11 +98,10 @@ _REACH_PPO = PPOHyperparameters(batch_size=500)
 _SHELF_PPO = PPOHyperparameters(ent_coef=0.004, episodes_per_update=20, policy_hidden=256, batch_size=1000)
 PLANAR_VEC_ENV = "taskexp.agents.environments:planar_vec_env"
 TIAGO_VEC_ENV = "taskexp.agents.environments:tiago_task_vec_env"
+REACH_GOALS = "taskexp.envs.goals:tiago_reach_region"
+SHELF_GOALS = "taskexp.envs.goals:tiago_shelf_region"
 
-#: Physics engines of the TIAGo tasks (``--physics``): PyBullet (:class:`~taskexp.envs.tiago.sim.TiagoSim`, the
-#: default, every stored run) and MuJoCo (:class:`~taskexp.envs.tiago.mujoco_sim.MujocoTiagoSim`, docs/tiago.md).
-PHYSICS_ENGINES = ("pybullet", "mujoco")
-DEFAULT_PHYSICS = "pybullet"
+#: Physics engines of the TIAGo tasks (``--physics``; :mod:`taskexp.envs.physics`).
 _TIAGO_PHYSICS = PHYSICS_ENGINES
 
 #: The robot of the v1 TIAGo tasks: the right arm of a TIAGo++ (thesis §5.3, Tables A.9/A.11; docs/tiago.md).
@@ -105,33 +113,36 @@ ENVIRONMENTS: dict[str, EnvSpec] = {
         EnvSpec("planar-reach", "taskexp/PlanarReach-v0", "planar4", 300, 0.99, "taskexp.envs.planar:PlanarReachEnv",
                 help="planar 4-link arm, goal disc (thesis Table A.7)", steps=500_000, observation="sincos",
                 hyperparameters=PPOHyperparameters(),                                         # Table A.8
-                vec_env=PLANAR_VEC_ENV, group_size=25),
+                vec_env=PLANAR_VEC_ENV, group_size=25, goal_region="taskexp.envs.goals:planar_region"),
         # v0: the single-arm TIAGo's frames with the thesis' limits (runs stored before v1 use these names).
         EnvSpec("tiago-reach", "taskexp/TiagoReach-v0", "tiago", 500, 0.99, "taskexp.envs.tiago.reach:TiagoReachEnv",
                 help="v0: single-arm TIAGo frames reaching in PyBullet (Table A.9)", steps=1_000_000,
                 hyperparameters=_REACH_PPO, vec_env=TIAGO_VEC_ENV, scene=True, group_size=10,
-                physics=_TIAGO_PHYSICS),
+                physics=_TIAGO_PHYSICS, goal_region=REACH_GOALS),
         EnvSpec("tiago-shelf", "taskexp/TiagoShelf-v0", "tiago", 500, 0.995, "taskexp.envs.tiago.shelf:TiagoShelfEnv",
                 help="v0: single-arm TIAGo frames, 0.28 m shelf compartments (Table A.11)", steps=3_000_000,
                 goal_observed=True, new_goal_each_episode=True, hyperparameters=_SHELF_PPO, vec_env=TIAGO_VEC_ENV,
-                scene=True, robot_options=(("control_dt", 0.01),), group_size=4, physics=_TIAGO_PHYSICS),
+                scene=True, robot_options=(("control_dt", 0.01),), group_size=4, physics=_TIAGO_PHYSICS,
+                goal_region=SHELF_GOALS),
         # v1: the thesis' robot (TIAGo++ right arm) and, for the shelf, the scene of docs/tiago.md § "The shelf (v1)".
         EnvSpec("tiago-reach-v1", "taskexp/TiagoReach-v1", TIAGO_V1_ROBOT, 500, 0.99,
                 "taskexp.envs.tiago.reach:TiagoReachEnv",
                 help="TIAGo++ right arm reaching in PyBullet (Table A.9)", steps=1_000_000,
                 hyperparameters=_REACH_PPO, vec_env=TIAGO_VEC_ENV, scene=True, group_size=10,
-                task="tiago-reach", version=1, env_kwargs=(("version", 1),), physics=_TIAGO_PHYSICS),
+                task="tiago-reach", version=1, env_kwargs=(("version", 1),), physics=_TIAGO_PHYSICS,
+                goal_region=REACH_GOALS),
         EnvSpec("tiago-shelf-v1", "taskexp/TiagoShelf-v1", TIAGO_V1_ROBOT, 500, 0.995,
                 "taskexp.envs.tiago.shelf:TiagoShelfEnv",
                 help="TIAGo++ right arm reaching into a shelf, new goal every episode (Table A.11)", steps=3_000_000,
                 goal_observed=True, new_goal_each_episode=True, hyperparameters=_SHELF_PPO, vec_env=TIAGO_VEC_ENV,
                 scene=True, robot_options=(("control_dt", 0.01),), group_size=4,
-                task="tiago-shelf", version=1, env_kwargs=(("version", 1),), physics=_TIAGO_PHYSICS),
+                task="tiago-shelf", version=1, env_kwargs=(("version", 1),), physics=_TIAGO_PHYSICS,
+                goal_region=SHELF_GOALS),
         # Any serial arm (issue 20, docs/arms.md): --robot panda|kuka-iiwa|tiago|PATH.urdf.
         EnvSpec("reach", "taskexp/ArmReach-v0", "", 500, 0.99, "taskexp.envs.tiago.arm:ArmReachEnv",
                 help="any serial arm reaching (--robot panda, kuka-iiwa, tiago or a URDF; Table A.9's recipe)",
                 steps=1_000_000, hyperparameters=_REACH_PPO, vec_env=TIAGO_VEC_ENV, scene=True,
-                physics=_TIAGO_PHYSICS, robots=True),
+                physics=_TIAGO_PHYSICS, robots=True, goal_region="taskexp.envs.goals:arm_reach_region"),
     ]
 }
 
@@ -219,6 +230,27 @@ def _robot_spec(name: str) -> EnvSpec:
 def batched_env_names() -> tuple[str, ...]:
     """Environments the batched trainer runs (those with a :attr:`EnvSpec.group_size`)."""
     return tuple(name for name, spec in ENVIRONMENTS.items() if spec.group_size is not None)
+
+
+def goal_region_tasks() -> list[str]:
+    """The tasks (:attr:`EnvSpec.task`) whose goal region is known (:attr:`EnvSpec.goal_region`), in registry
+    order."""
+    return list(dict.fromkeys(spec.task for spec in ENVIRONMENTS.values() if spec.goal_region is not None))
+
+
+def goal_region(env: str) -> GoalRegion:
+    """The goal region of environment ``env`` (:attr:`EnvSpec.goal_region`; one-line error for environments
+    without one).
+
+    :param env: an environment name or :func:`env_id`.
+    """
+    spec = get_env_spec(env)
+    if spec.goal_region is None:
+        raise TaskexpError(f"no goal region known for env {env!r} (TSB runs on the tasks: "
+                           f"{', '.join(goal_region_tasks())})")
+    module, _, function = spec.goal_region.partition(":")
+    region: GoalRegion = getattr(importlib.import_module(module), function)(spec)
+    return region
 
 
 def env_names() -> list[str]:

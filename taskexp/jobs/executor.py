@@ -46,7 +46,7 @@ def run_job(config: dict, progress: Callable[[int], None] | None = None,
             tensorboard: str | None = None) -> ResultRows:
     """Run one job configuration in this process, dispatching on ``config["kind"]``.
 
-    ``train`` runs the configuration's trainer (:func:`taskexp.trainers.train`), whose rows carry the final
+    ``train`` runs the configuration's trainer (:mod:`taskexp.trainers.registry`), whose rows carry the final
     policy's bytes (the coordinating process stores or drops them: ``--no-save-policy`` is its choice, not part
     of the configuration) and end with a ``provenance`` row, this machine's
     (:func:`~taskexp.storage.provenance.machine_provenance`, folded into the job's ``versions`` by
@@ -56,10 +56,7 @@ def run_job(config: dict, progress: Callable[[int], None] | None = None,
     which lets other job kinds (and the tests) use the same executors.
     """
     if config["kind"] == "train":
-        from taskexp.agents.config import RunConfig
-        from taskexp.trainers import train
-
-        rows = train(RunConfig.from_config(config), progress, save_policy=True, tensorboard=tensorboard)
+        [rows] = _train([config], progress, tensorboard)
         return [*rows, machine_row()]
     if config["kind"] == "call":
         return _function(config["target"])(config, progress)
@@ -80,25 +77,30 @@ def machine_row() -> tuple[str, dict]:
     return PROVENANCE, machine_provenance()
 
 
+def _train(configs: list[dict], progress: Callable[[int], None] | None, tensorboard: str | None) -> list[ResultRows]:
+    """Train stored ``train`` configurations as one task on their trainer
+    (:func:`~taskexp.trainers.registry.task_trainer`), saving the final policies; the trainer is loaded before
+    the configurations are rebuilt (a missing one fails first)."""
+    from taskexp.agents.config import RunConfig
+    from taskexp.trainers.registry import task_trainer
+
+    trainer = task_trainer(configs)
+    trainer.load()
+    return trainer.run([RunConfig.from_config(config) for config in configs], progress, save_policy=True,
+                       tensorboard=tensorboard)
+
+
 def run_group(configs: list[dict], progress: Callable[[int], None] | None = None,
               tensorboard: str | None = None) -> list[ResultRows]:
     """Run several jobs as one task (e.g. lock-step training); one list of rows per configuration.
 
-    ``train`` jobs go to ``taskexp.trainers.batched.train_group(configs, progress)``; ``call``
-    jobs to the function named by their common ``config["group_target"]``, called the same way.
+    ``train`` jobs go to their trainer's :meth:`~taskexp.trainers.registry.Trainer.run` (the batched trainer:
+    ``taskexp.trainers.batched.train_group(configs, progress)``); ``call`` jobs to the function named by their
+    common ``config["group_target"]``, called the same way.
     """
     kinds = {config["kind"] for config in configs}
     if kinds == {"train"}:
-        try:
-            from taskexp.trainers.batched import train_group
-        except ImportError as exc:
-            raise TaskexpError(f"a task of {len(configs)} train jobs needs the batched trainer "
-                               f"(taskexp.trainers.batched.train_group), which is not available: {exc}") from None
-        from taskexp.agents.config import RunConfig
-
-        groups = train_group([RunConfig.from_config(config) for config in configs], progress, save_policy=True,
-                             tensorboard=tensorboard)
-        return [[*rows, machine_row()] for rows in groups]
+        return [[*rows, machine_row()] for rows in _train(configs, progress, tensorboard)]
     if kinds == {"call"} and len({config.get("group_target") for config in configs}) == 1 and configs[0].get(
             "group_target"):
         return _function(configs[0]["group_target"])(configs, progress)

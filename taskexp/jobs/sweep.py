@@ -201,14 +201,23 @@ class _SweepRun:
 
 
 def plan_tasks(todo: list[tuple[int, dict]], workers: int) -> list[list[tuple[int, dict]]]:
-    """The executor tasks of a sweep's pending jobs: jobs of the batched trainer in groups that
-    share one network (:func:`taskexp.trainers.batched.plan_groups`, sized for ``workers``), every
-    other job a task of its own, in plan order."""
-    if not any(config.get("kind") == "train" and config.get("trainer") == "batched" for _, config in todo):
-        return [[job] for job in todo]
-    from taskexp.trainers.batched import plan_groups
+    """The executor tasks of a sweep's pending jobs: the train jobs of each trainer as its
+    :meth:`~taskexp.trainers.registry.Trainer.plan` cuts them (the batched trainer's in groups that share one
+    network, sized for ``workers``), every other job a task of its own; the largest tasks first, else in
+    plan order."""
+    from taskexp.trainers.registry import get_trainer
 
-    return plan_groups(todo, workers=max(workers, 1))
+    position = {id(job): index for index, job in enumerate(todo)}
+    by_trainer: dict[str, list[tuple[int, dict]]] = {}
+    tasks: list[list[tuple[int, dict]]] = []
+    for job in todo:
+        if job[1].get("kind") == "train":
+            by_trainer.setdefault(get_trainer(job[1].get("trainer")).name, []).append(job)
+        else:
+            tasks.append([job])
+    for name, jobs in by_trainer.items():
+        tasks += get_trainer(name).plan(jobs, workers)
+    return sorted(tasks, key=lambda task: (-len(task), position[id(task[0])]))
 
 
 def _describe_config(config: dict) -> str:

@@ -1,17 +1,18 @@
 """What a learning method is to taskexp: the one place a ``--method`` name gets its meaning.
 
-A :class:`Method` names the options of :class:`~taskexp.agents.config.RunConfig` it uses
-(``nsr``, ``power``, ``bias_init``), their defaults and checks, the trainers that support it,
-and how its Stable-Baselines3 pieces are built. The built-in methods live one per module
-(:mod:`~taskexp.methods.ppo`, :mod:`~taskexp.methods.taas`, ...); :mod:`taskexp.methods`
-holds the registry.
+A :class:`Method` declares its :class:`Option` s (the fields of :class:`~taskexp.agents.config.RunConfig`
+it uses, e.g. ``nsr``, ``power``, ``bias_init``: type, default, check, CLI help, label), its action
+distribution in the batched trainer (:attr:`Method.batched_head`) and how its Stable-Baselines3
+pieces are built. Validation of a run's options, the ``train`` / ``sweep`` CLI options and run labels
+are all derived from these declarations. The built-in methods live one per module
+(:mod:`~taskexp.methods.ppo`, :mod:`~taskexp.methods.taas`, ...); :mod:`taskexp.methods` holds the registry.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar
-
-from taskexp.errors import ConfigError
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 if TYPE_CHECKING:  # pragma: no cover
     from stable_baselines3.common.vec_env import VecEnv
@@ -21,8 +22,63 @@ if TYPE_CHECKING:  # pragma: no cover
     from taskexp.envs import EnvSpec
     from taskexp.robots import Robot
 
-#: The method-specific fields of a run configuration (``None`` where a method does not use them).
-OPTION_FIELDS = ("nsr", "power", "bias_init", "controller_gain", "bias_sigma", "beta", "sde_sample_freq")
+#: The action distributions of the batched trainer (:mod:`taskexp.trainers.batched`): ``gaussian``, PPO's
+#: diagonal Gaussian; ``task-space``, TAAS' :class:`~taskexp.taas.distribution.TaskSpaceGaussian`.
+BatchedHead = Literal["gaussian", "task-space"]
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option of a method: a :class:`~taskexp.agents.config.RunConfig` field with everything else that
+    taskexp derives from it (validation, the ``train`` and ``sweep`` CLI options, run labels).
+
+    :param name: the :class:`RunConfig` field; ``--`` and the name with ``-`` for ``_`` is its CLI flag.
+    :param kind: the type of one value on the command line: ``float``, ``int`` or ``str``. ``sweep`` takes a
+        comma list (numbers: also a range, :func:`taskexp.cli.ranges.parse_values`).
+    :param default: the value of a run that does not give the option (``None``: the thesis' value, not stored).
+    :param check: the canonical value of a given value (or of the default); raises
+        :class:`~taskexp.errors.ConfigError` naming :attr:`name` for a bad one.
+    :param help: the CLI help text, without the methods that use the option and without the default.
+    :param label: the part of a run's label for a value (``"NSR 50 %"``), ``""`` for none (e.g. the default).
+    :param shown_default: how the CLI help names the default.
+    :param sweep_default: the values of a sweep that gives no value, as CLI text (``None``: the default alone).
+    :param metavar: the CLI metavar (``None``: Typer's, from :attr:`kind`).
+    :param axis: whether the option is a column axis of the learning tables (one column per value, thesis
+        Tables A.1–A.6: ``nsr``) rather than a variant of its method's column.
+    :param variant: whether runs that differ in the option are reported apart, as variants of their method's
+        column (one cell per value, ``TSB (shifted)``: ``bias_init``). Options that are neither an axis nor a
+        variant (``power``, ``controller_gain``) tell only run groups of one cell apart
+        (:mod:`taskexp.reporting.runs`).
+    """
+
+    name: str
+    kind: type
+    default: Any
+    check: Callable[[Any], Any]
+    help: str
+    label: Callable[[Any], str]
+    shown_default: str
+    sweep_default: str | None = None
+    metavar: str | None = None
+    axis: bool = False
+    variant: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind not in (float, int, str):
+            raise TypeError(f"option {self.name}: kind must be float, int or str, not {self.kind!r}")
+        if not self.name.isidentifier():
+            raise TypeError(f"option {self.name!r}: the name must be a Python identifier (a RunConfig field)")
+        if self.axis and self.variant:
+            raise TypeError(f"option {self.name}: a table axis is no variant of its method's column")
+
+    @property
+    def flag(self) -> str:
+        """The CLI flag, e.g. ``--bias-init``."""
+        return "--" + self.name.replace("_", "-")
+
+    def resolve(self, value: Any) -> Any:
+        """The canonical value of a run that gives ``value`` (``None``: not given, the default)."""
+        return self.check(self.default if value is None else value)
 
 
 class Method:
@@ -33,45 +89,46 @@ class Method:
     their own training loop, :meth:`algorithm`, :meth:`prepare_evaluation` and :meth:`result_rows`).
 
     :cvar name: the ``--method`` name.
+    :cvar label: the method in run labels and reports (``TAAS``, ``colored noise``).
     :cvar help: one line for the CLI help.
-    :cvar defaults: the options this method uses, with their default values.
-    :cvar trainers: the trainers that can run it (``sb3``, ``batched``).
-    :cvar batched_head: the batched trainer's action distribution (``gaussian``: PPO's diagonal Gaussian,
-        ``task-space``: TAAS; :class:`~taskexp.trainers.batched.BatchedPolicy`); ``None`` where
-        ``batched`` is not among the trainers.
+    :cvar declared_options: the options this method uses, in label order.
+    :cvar batched_head: the batched trainer's action distribution (:data:`BatchedHead`); ``None``: the batched
+        trainer cannot run the method (:mod:`taskexp.trainers.registry`).
     """
 
     name: ClassVar[str]
+    label: ClassVar[str]
     help: ClassVar[str]
-    defaults: ClassVar[dict[str, Any]] = {}
-    trainers: ClassVar[tuple[str, ...]] = ("sb3",)
-    batched_head: ClassVar[str | None] = None
+    declared_options: ClassVar[tuple[Option, ...]] = ()
+    batched_head: ClassVar[BatchedHead | None] = None
 
     # --------------------------------------------------------------- configuration
     @property
     def options(self) -> tuple[str, ...]:
         """Names of the run-configuration options this method uses."""
-        return tuple(self.defaults)
+        return tuple(option.name for option in self.declared_options)
 
-    def resolve_options(self, given: dict[str, Any]) -> dict[str, Any]:
-        """All of :data:`OPTION_FIELDS`: given values (``None`` = default) for this method's
-        options, ``None`` for the others; an option given that this method does not use is an error."""
-        resolved: dict[str, Any] = {}
-        for field in OPTION_FIELDS:
-            value = given.get(field)
-            if field in self.defaults:
-                resolved[field] = self.defaults[field] if value is None else value
-            elif value is not None:
-                users = ", ".join(m.name for m in _registered() if field in m.defaults) or "no method"
-                raise ConfigError(field, f"does not apply to method {self.name} (only to {users})")
-            else:
-                resolved[field] = None
-        self.check_options(resolved)
-        return resolved
+    @property
+    def defaults(self) -> dict[str, Any]:
+        """This method's options with their default values."""
+        return {option.name: option.default for option in self.declared_options}
 
-    def check_options(self, options: dict[str, Any]) -> None:
-        """Validate the values of this method's options (raise :class:`TaskexpError`); a check may
-        replace a value by its canonical form in ``options`` (e.g. the thesis' value by ``None``)."""
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """Names of this method's options that are table axes (:attr:`Option.axis`)."""
+        return tuple(option.name for option in self.declared_options if option.axis)
+
+    @property
+    def cell_options(self) -> tuple[Option, ...]:
+        """This method's options that tell its runs apart in reports, in label order: its table axes and its
+        variants (:attr:`Option.axis`, :attr:`Option.variant`)."""
+        return tuple(option for option in self.declared_options if option.axis or option.variant)
+
+    def resolve(self, given: Mapping[str, Any]) -> dict[str, Any]:
+        """This method's options for a run: the canonical given value (``None`` or missing: the default),
+        checked by the option's :attr:`Option.check`. Options of other methods are not looked at
+        (:func:`taskexp.methods.resolve_options` refuses them)."""
+        return {option.name: option.resolve(given.get(option.name)) for option in self.declared_options}
 
     def hyperparameters(self, defaults: PPOHyperparameters) -> PPOHyperparameters:
         """This method's PPO hyperparameters, given the environment's defaults (unchanged by default)."""
@@ -79,6 +136,12 @@ class Method:
 
     def check_env(self, spec: EnvSpec) -> None:
         """Raise :class:`TaskexpError` if this method cannot run on the environment ``spec``."""
+
+    def describe(self, options: Mapping[str, Any]) -> str:
+        """A short label of a configuration of this method, e.g. ``TAAS, NSR 50 %``: :attr:`label` and the
+        :attr:`Option.label` of each option (missing ones at their default)."""
+        parts = [option.label(options.get(option.name, option.default)) for option in self.declared_options]
+        return ", ".join([self.label, *(part for part in parts if part)])
 
     # --------------------------------------------------------------- SB3 building blocks
     def policy(self, config: RunConfig, robot: Robot) -> tuple[type, dict[str, Any]]:
@@ -119,15 +182,12 @@ class Method:
         return dict(net_arch=dict(pi=[hp.policy_hidden] * hp.hidden_layers, vf=[hp.value_hidden] * hp.hidden_layers),
                     activation_fn=nn.ReLU, init_uniform=hp.init_uniform)
 
-    def describe(self, options: dict[str, Any]) -> str:
-        """A short label of a configuration of this method, e.g. ``TAAS, NSR 50 %``."""
-        return self.name.upper()
+    def gaussian_policy(self, config: RunConfig) -> tuple[type, dict[str, Any]]:
+        """PPO's diagonal Gaussian with the thesis' network (:class:`~taskexp.taas.policy.UniformInitPolicy`),
+        σ initialised to the run's Std: the policy of ``ppo`` and ``gsde``."""
+        from taskexp.taas.policy import UniformInitPolicy
+
+        return UniformInitPolicy, dict(self.network(config), std=config.std)
 
     def __repr__(self) -> str:
         return f"<method {self.name}>"
-
-
-def _registered() -> list[Method]:
-    from taskexp.methods import METHODS
-
-    return list(METHODS.values())

@@ -16,25 +16,26 @@ Stable-Baselines3 trainer only. The SB3 pieces are in :mod:`taskexp.methods.colo
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
-from taskexp.methods.base import Method
+from taskexp.exploration.colored import check_beta
+from taskexp.methods.base import Method, Option
 
 #: β of ``--method colored`` without ``--beta``: pink noise.
 DEFAULT_BETA = 1.0
+
+BETA = Option("beta", float, DEFAULT_BETA, check_beta,
+              "exponent β of the action noise's power spectrum 1/f^β over each episode, in [0, 2] "
+              "(0 white, 1 pink, 2 red)", lambda beta: f"β = {beta:g}", shown_default=f"{DEFAULT_BETA:g}")
 
 
 class ColoredNoiseMethod(Method):
     """PPO with colored action noise ``u_t = μ(s_t) + σ ε_t``, ``ε`` of power spectrum ``1/f^β`` per episode."""
 
     name = "colored"
+    label = "colored noise"
     help = "PPO with colored Gaussian action noise, spectrum 1/f^β over each episode (--beta; 0 white, 1 pink, 2 red)"
-    defaults: ClassVar[dict[str, Any]] = {"beta": DEFAULT_BETA}
-
-    def check_options(self, options: dict[str, Any]) -> None:
-        from taskexp.exploration.colored import check_beta
-
-        options["beta"] = check_beta(options["beta"])
+    declared_options = (BETA,)
 
     def policy(self, config, robot) -> tuple[type, dict[str, Any]]:
         from taskexp.methods.colored_sb3 import ColoredNoisePolicy
@@ -55,6 +56,3 @@ class ColoredNoiseMethod(Method):
     def prepare_evaluation(self, vec_env, model, deterministic: bool) -> None:
         """The stochastic evaluation explores with the evaluation environment's colored noise."""
         model.policy.use_noise(None if deterministic else vec_env.colored_noise)
-
-    def describe(self, options: dict[str, Any]) -> str:
-        return f"colored noise, β = {options['beta']:g}"

@@ -21,10 +21,10 @@ the Std: it scales with the size of the hidden features. Stable-Baselines3 train
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 from taskexp.errors import ConfigError
-from taskexp.methods.base import Method
+from taskexp.methods.base import Method, Option
 
 #: SB3's default: one exploration matrix per rollout (here: per episode).
 DEFAULT_SDE_SAMPLE_FREQ = -1
@@ -42,20 +42,23 @@ def check_sde_sample_freq(value: Any) -> int:
     return -1 if int(value) <= 0 else int(value)
 
 
+SDE_SAMPLE_FREQ = Option(
+    "sde_sample_freq", int, DEFAULT_SDE_SAMPLE_FREQ, check_sde_sample_freq,
+    "steps between resamplings of the exploration matrix (SB3's sde_sample_freq)",
+    lambda freq: "" if freq == DEFAULT_SDE_SAMPLE_FREQ else f"resampled every {freq} steps",
+    shown_default=f"{DEFAULT_SDE_SAMPLE_FREQ}: once per episode")
+
+
 class GSDEMethod(Method):
     """PPO with SB3's gSDE: ``u = μ(s) + z(s)ᵀ E``, ``E ~ N(0, σ²)`` resampled every ``sde_sample_freq`` steps."""
 
     name = "gsde"
+    label = "gSDE"
     help = "PPO with generalized State-Dependent Exploration (SB3's use_sde; --sde-sample-freq, -1: once per episode)"
-    defaults: ClassVar[dict[str, Any]] = {"sde_sample_freq": DEFAULT_SDE_SAMPLE_FREQ}
-
-    def check_options(self, options: dict[str, Any]) -> None:
-        options["sde_sample_freq"] = check_sde_sample_freq(options["sde_sample_freq"])
+    declared_options = (SDE_SAMPLE_FREQ,)
 
     def policy(self, config, robot) -> tuple[type, dict[str, Any]]:
-        from taskexp.taas.policy import UniformInitPolicy
-
-        return UniformInitPolicy, dict(self.network(config), std=config.std)  # std → log_std_init = log Std
+        return self.gaussian_policy(config)  # std → log_std_init = log Std
 
     def algorithm_kwargs(self, config) -> dict[str, Any]:
         return {"use_sde": True, "sde_sample_freq": config.sde_sample_freq}
@@ -68,7 +71,3 @@ class GSDEMethod(Method):
     def prepare_evaluation(self, vec_env, model, deterministic: bool) -> None:
         """The stochastic evaluation resamples the exploration matrices as training does (module docstring)."""
         vec_env.policy = None if deterministic else model.policy
-
-    def describe(self, options: dict[str, Any]) -> str:
-        freq = options["sde_sample_freq"]
-        return "gSDE" + ("" if freq == DEFAULT_SDE_SAMPLE_FREQ else f", resampled every {freq} steps")

@@ -15,11 +15,9 @@ class PPOMethod(Method):
     """Plain PPO: ``u ~ N(μ_θ(s), diag(σ²))``, σ initialised to the run's Std."""
 
     name = "ppo"
+    label = "PPO"
     help = "PPO with SB3's diagonal Gaussian in joint space (the baseline)"
-    trainers = ("sb3", "batched")
     batched_head = "gaussian"
 
     def policy(self, config, robot) -> tuple[type, dict[str, Any]]:
-        from taskexp.taas.policy import UniformInitPolicy
-
-        return UniformInitPolicy, dict(self.network(config), std=config.std)
+        return self.gaussian_policy(config)

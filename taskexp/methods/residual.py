@@ -3,7 +3,7 @@
 * :class:`ResidualVecEnv` wraps a vectorised environment. Each copy has a task-space target
   ``x`` for its current episode (RRL: the goal; TSB: the bias sample drawn once per episode),
   and every control step the wrapper computes the bias action
-  ``b = J_0(q)† d(x, q)`` (:func:`taskexp.methods.rrl.base_action`) from the current joint
+  ``b = J_0(q)† d(x, q)`` (:func:`taskexp.methods.controller.base_action`) from the current joint
   angles, executes ``u = clip(a + b)`` and shows the policy ``[observation, b]`` (spec [T4]:
   the local policy "observes the full state and the bias").
 * :class:`ResidualPolicy` is the local (residual) policy: the thesis network and
@@ -30,7 +30,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 from torch import nn
 
 from taskexp.errors import TaskexpError
-from taskexp.methods.rrl import MAX_DIRECTION_NORM, base_action
+from taskexp.methods.controller import MAX_DIRECTION_NORM, base_action
 from taskexp.taas.policy import UniformInitPolicy, joint_angles
 
 #: Maps the contexts ``c`` (goals) of the copies starting an episode, shape ``(k, m)``, to their targets ``x``.

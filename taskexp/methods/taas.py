@@ -6,34 +6,30 @@ from eq. 4.5) and ``power`` (the Jacobian power p; the thesis' runs use p = 0).
 
 from __future__ import annotations
 
-import math
-from typing import Any, ClassVar
+from typing import Any
 
-from taskexp.errors import ConfigError
-from taskexp.methods.base import Method
+from taskexp.exploration.limits import NSR as NSR_LIMIT
+from taskexp.exploration.limits import POWER as POWER_LIMIT
+from taskexp.methods.base import Method, Option
 
-#: Largest |p| accepted: S^p of singular values floored at 1e-6 stays finite in float64 far beyond,
-#: but powers outside [−10, 10] have no use (the thesis studies −2..2) and only lose precision.
-MAX_ABS_POWER = 10.0
+#: The thesis' NSR grid (Tables A.1–A.6): what ``sweep`` runs unless ``--nsr`` says otherwise.
+THESIS_NSRS = "0,50,90,99.9,100"
+
+
+NSR = Option("nsr", float, 0.0, NSR_LIMIT.check, "Null Space Reduction in percent", lambda nsr: f"NSR {nsr:g} %",
+             shown_default="0", sweep_default=THESIS_NSRS, axis=True)
+POWER = Option("power", float, 0.0, POWER_LIMIT.check, "Jacobian power p", lambda p: f"p = {p:g}" if p else "",
+               shown_default="0, as in the thesis")
 
 
 class TAASMethod(Method):
     """TAAS: task-space noise through the Jacobian method of power p plus reduced null-space noise."""
 
     name = "taas"
+    label = "TAAS"
     help = "Task-Space-Aware Action Sampling with Null Space Reduction (--nsr, --power)"
-    defaults: ClassVar[dict[str, Any]] = {"nsr": 0.0, "power": 0.0}
-    trainers = ("sb3", "batched")
+    declared_options = (NSR, POWER)
     batched_head = "task-space"
-
-    def check_options(self, options: dict[str, Any]) -> None:
-        nsr, power = options["nsr"], options["power"]
-        if not _is_number(nsr) or not 0 <= nsr <= 100:
-            raise ConfigError("nsr", f"must be a percentage in [0, 100], got {nsr!r}")
-        if not _is_number(power) or abs(power) > MAX_ABS_POWER:
-            raise ConfigError("power", f"must be a finite number in [-{MAX_ABS_POWER:g}, {MAX_ABS_POWER:g}], "
-                                       f"got {power!r}")
-        options["nsr"], options["power"] = float(nsr), float(power)
 
     def policy(self, config, robot) -> tuple[type, dict[str, Any]]:
         from taskexp.envs import get_env_spec
@@ -42,10 +38,3 @@ class TAASMethod(Method):
         return TAASPolicy, dict(self.network(config), robot=robot, observation=get_env_spec(config.env).observation,
                                 std=config.std, nsr=config.nsr, power=config.power)
 
-    def describe(self, options: dict[str, Any]) -> str:
-        power = "" if not options.get("power") else f", p = {options['power']:g}"
-        return f"TAAS, NSR {options['nsr']:g} %{power}"
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

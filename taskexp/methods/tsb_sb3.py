@@ -10,7 +10,7 @@ the horizon with all copies starting together; :meth:`TSBPPO.collect_rollouts` c
 so the episode of a sample is its copy. At the start of each rollout ``x ~ φ_old(·|c)`` is
 drawn per copy and stored with ``c`` and ``log φ_old(x|c)`` (:class:`TSBRolloutBuffer`); every
 update step multiplies each sample's local ratio by its episode's bias ratio
-(:func:`~taskexp.methods.tsb.clipped_surrogate`). θ2 gets gradient only through
+(:func:`~taskexp.methods.tsb_objective.clipped_surrogate`). θ2 gets gradient only through
 ``log φ(x|c)`` (x and b are data), θ1 through ``log π(a_t|q_t, c, b_t)`` (spec §2.5).
 """
 
@@ -27,11 +27,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
-from torch.nn import functional as F
 
 from taskexp.errors import TaskexpError
+from taskexp.methods.ppo_objective import ppo_loss
 from taskexp.methods.residual import ResidualPolicy, ResidualVecEnv
-from taskexp.methods.tsb import clipped_surrogate
 
 #: Decimals of the positions stored in the ``bias`` result row (10 µm in the TIAGo tasks).
 STORED_DECIMALS = 5
@@ -225,7 +224,9 @@ class TSBPPO(PPO):
         return True
 
     def train(self) -> None:
-        """10 epochs of the TSB objective ``L^CLIP + β H(π) − c_v L^V`` over minibatches (spec [T8], A3)."""
+        """10 epochs of the TSB objective ``L^CLIP + β H(π) − c_v L^V`` over minibatches (spec [T8], A3): PPO's loss
+        (:func:`~taskexp.methods.ppo_objective.ppo_loss`, as the batched trainer's) with each sample's ratio times
+        its episode's separately clipped bias ratio."""
         policy, buffer = self.policy, self.rollout_buffer
         policy.set_training_mode(True)
         self._update_learning_rate(policy.optimizer)
@@ -237,24 +238,20 @@ class TSBPPO(PPO):
         for _ in range(self.n_epochs):
             for batch in buffer.get(self.batch_size):  # TSBRolloutBufferSamples
                 values, log_prob, entropy = policy.evaluate_actions(batch.observations, batch.actions)
-                advantages = batch.advantages
-                if self.normalize_advantage and len(advantages) > 1:
-                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-                ratio_local = torch.exp(log_prob - batch.old_log_prob)
                 bias_log_prob = policy.bias_distribution(buffer.contexts).log_prob(buffer.targets)
                 ratio_bias = torch.exp(bias_log_prob - buffer.bias_log_prob_old)[batch.episodes]
-                policy_loss = -clipped_surrogate(ratio_local, ratio_bias, advantages, clip).mean()
-                value_loss = F.mse_loss(batch.returns, values.flatten())
-                entropy_loss = -entropy.mean()  # type: ignore[union-attr]  # the local policy's only (spec A3)
-                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                # the local policy's entropy only (spec A3)
+                terms = ppo_loss(log_prob, batch.old_log_prob, batch.advantages, values.flatten(), batch.returns, clip,
+                                 self.vf_coef, entropy, self.ent_coef, self.normalize_advantage, bias_ratio=ratio_bias)
                 policy.optimizer.zero_grad()
-                loss.backward()
+                terms.loss.backward()
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
                 policy.optimizer.step()
-                log["policy"].append(policy_loss.item())
-                log["value"].append(value_loss.item())
-                log["entropy"].append(entropy_loss.item())
-                log["clipped_local"].append(((ratio_local - 1).abs() > clip).float().mean().item())
+                assert terms.entropy_loss is not None  # SB3's policies return the entropy
+                log["policy"].append(terms.policy_loss.item())
+                log["value"].append(terms.value_loss.item())
+                log["entropy"].append(terms.entropy_loss.item())
+                log["clipped_local"].append(((terms.ratio - 1).abs() > clip).float().mean().item())
                 log["clipped_bias"].append(((ratio_bias - 1).abs() > clip).float().mean().item())
             self._n_updates += 1
         for key, values_logged in log.items():

@@ -216,7 +216,7 @@ def judge_pairs(pairs: Sequence[tuple[str, Side | None, Side | None]], strict: b
 
 
 def _nsr_side(data: ClaimData, std: float, nsr: float, column: str, success: bool) -> Side | None:
-    cell = Cell("taas", std, nsr)
+    cell = Cell.of("taas", std, nsr=nsr)
     values = data.values(cell, column)
     return Side.of_runs(f"NSR {nsr:g} %", values, success) if values.size else None
 

@@ -250,8 +250,8 @@ def curve_labels(cells: list[Cell]) -> tuple[dict[Cell, str], str]:
     (``({TAAS, NSR 0 %: ..., }, "Std 1")``)."""
     shared = {name: values.pop() for name in ("std", "nsr")
               if len(values := {getattr(cell, name) for cell in cells}) == 1 and None not in values}
-    labels = {cell: replace(cell, std=None if "std" in shared else cell.std,
-                            nsr=None if "nsr" in shared else cell.nsr).label for cell in cells}
+    labels = {cell: replace(cell, std=None if "std" in shared else cell.std).with_options(
+                  **({"nsr": None} if "nsr" in shared else {})).label for cell in cells}
     texts = [f"Std {shared['std']:g}"] if "std" in shared else []
     texts += [f"NSR {shared['nsr']:g} %"] if "nsr" in shared else []
     return labels, ", ".join(texts)

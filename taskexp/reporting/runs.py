@@ -49,10 +49,6 @@ def _flat(config: dict, prefix: str = "") -> dict:
     return flat
 
 
-def _optional(value) -> float | None:
-    return None if value is None or (isinstance(value, float) and math.isnan(value)) else float(value)
-
-
 def load_runs(db: Database, env: str, mode: str = "stochastic") -> pd.DataFrame:
     """One row per finished training run of ``env`` (the newest job per configuration key; an arm's runs
     under its env id, ``reach[panda]``: :func:`run_env`).
@@ -67,8 +63,7 @@ def load_runs(db: Database, env: str, mode: str = "stochastic") -> pd.DataFrame:
         if run_env(job.config) != env or result.data.get("mode") != mode:
             continue
         config = normalised_config(job.config)
-        cell = Cell(config["method"], _optional(config.get("std")), _optional(config.get("nsr")), config["bias_init"],
-                    config.get("physics"))
+        cell = Cell.of_config(config)
         group = json.dumps({k: v for k, v in config.items() if k != "seed"}, sort_keys=True, default=str)
         records.append({"job_id": job.id, "database": db.url, "cell": cell, "group": group, "config": config,
                         **{k: config.get(k) for k in ("method", "std", "nsr", "power", "bias_init", "trainer",

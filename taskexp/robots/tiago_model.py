@@ -105,6 +105,17 @@ DUAL_RIGHT_URDF_PATH = DATA_DIR / "tiago_dual_right.urdf"
 #: 0.89 m, the middle of the shelf heights 0.5–1.3 m (docs/tiago.md, robot v1).
 DUAL_RIGHT_TORSO_LIFT_HEIGHT = 0.175
 
+#: Goal ball of robot v0's reaching task (own choice, Table A.9 says "a spherical region in front of
+#: the robot"): centred 0.6 m ahead of the base centre, 0.25 m to the arm's (right) side,
+#: 0.85 m above the floor, radius 0.2 m. Every point is reachable collision-free (tested).
+GOAL_BALL_V0 = ((0.6, -0.25, 0.85), 0.2)
+
+#: Goal ball of robot v1 (the TIAGo++ right arm): :data:`GOAL_BALL_V0` moved with the shoulder. The v0
+#: ball's centre lies (0.507, −0.264, −0.078) m from the v0 shoulder (arm_1 joint, (0.093, 0.014, 0.928));
+#: the same offset from the v1 shoulder (−0.036, −0.190, 0.893) gives (0.47, −0.45, 0.81), radius 0.2 m as
+#: before. The v0 ball itself reaches x = 0.8 m, beyond the v1 arm's 0.76 m (docs/tiago.md).
+GOAL_BALL_V1 = ((0.47, -0.45, 0.81), 0.2)
+
 
 @dataclass(frozen=True)
 class TiagoModel:
@@ -122,6 +133,8 @@ class TiagoModel:
     :param ee_link: the end-effector link.
     :param torso_lift_height: the fixed torso lift extension, m.
     :param robot_name: the URDF's ``<robot name>``.
+    :param goal_ball: ``(centre, radius)`` of the goal ball of the reaching task of its version (TIAGo reaching,
+        :func:`taskexp.envs.tiago.geometry.reach_goal_region`; ``reach`` on ``--robot tiago``), m.
     :param link_radii: capsule radius of each arm link 1–7, m.
     :param link_masses: mass of each arm link 1–7, kg (``None``: the facts' ``mass_kg``).
     """
@@ -136,6 +149,7 @@ class TiagoModel:
     ee_link: str
     torso_lift_height: float
     robot_name: str
+    goal_ball: tuple[tuple[float, float, float], float]
     link_radii: tuple[float, ...] = ARM_LINK_RADII
     link_masses: tuple[float, ...] | None = None
 
@@ -144,15 +158,13 @@ class TiagoModel:
         """This model as the simulators' :class:`~taskexp.robots.profile.ArmProfile`: its fixed links,
         excluded pairs, end-effector and joint effort (the motors' force), the robot built by
         ``taskexp.robots.load(name)``, and the thesis' goal ball of the reaching task of its version."""
-        from taskexp.envs.tiago.geometry import reach_goal_region
         from taskexp.robots.profile import ArmProfile, file_sha256
 
-        ball = reach_goal_region(self.version)
         return ArmProfile(name=self.name, urdf_path=self.urdf_path, ee_link=self.ee_link,
                           fixed_links=self.fixed_links,
                           self_collision_excluded_pairs=self.self_collision_excluded_pairs,
                           motor_force=self.joint_effort, registry_name=self.name,
-                          goal_ball=(tuple(float(v) for v in ball.centre), float(ball.radius)),  # type: ignore[arg-type]
+                          goal_ball=self.goal_ball,
                           sha256=file_sha256(self.urdf_path))
 
 
@@ -160,7 +172,7 @@ class TiagoModel:
 TIAGO_V0 = TiagoModel(name="tiago", version=0, facts_path=ARM_FACTS_PATH, urdf_path=URDF_PATH,
                       fixed_links=FIXED_LINKS, self_collision_excluded_pairs=SELF_COLLISION_EXCLUDED_PAIRS,
                       joint_effort=ARM_JOINT_EFFORT, ee_link="arm_tool_link", torso_lift_height=TORSO_LIFT_HEIGHT,
-                      robot_name="tiago_like", link_masses=ARM_LINK_MASSES)
+                      robot_name="tiago_like", goal_ball=GOAL_BALL_V0, link_masses=ARM_LINK_MASSES)
 
 #: Robot v1: the right arm of TIAGo++ on the dual-arm torso (``taskexp/data/tiago_dual_right.urdf``).
 #: Excluded pairs: overlapping in every one of 20,000 random configurations (PyBullet getClosestPoints;
@@ -170,7 +182,8 @@ TIAGO_DUAL_RIGHT = TiagoModel(name="tiago-dual-right", version=1, facts_path=DUA
                               self_collision_excluded_pairs=(("arm_1_link", "arm_3_link"),
                                                              ("arm_5_link", "arm_7_link")),
                               joint_effort=ARM_JOINT_EFFORT, ee_link="arm_tool_link",
-                              torso_lift_height=DUAL_RIGHT_TORSO_LIFT_HEIGHT, robot_name="tiago_dual_right_arm")
+                              torso_lift_height=DUAL_RIGHT_TORSO_LIFT_HEIGHT, robot_name="tiago_dual_right_arm",
+                              goal_ball=GOAL_BALL_V1)
 
 #: The models by registry name.
 MODELS: dict[str, TiagoModel] = {model.name: model for model in (TIAGO_V0, TIAGO_DUAL_RIGHT)}

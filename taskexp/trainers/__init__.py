@@ -1,4 +1,5 @@
-"""Trainers: what executes a learning run (:class:`~taskexp.agents.config.RunConfig`).
+"""Trainers: what executes a learning run (:class:`~taskexp.agents.config.RunConfig`); the registry
+(:mod:`taskexp.trainers.registry`) says which trainer runs what.
 
 * :mod:`taskexp.trainers.sb3`: one Stable-Baselines3 PPO per run, the reference.
 * :mod:`taskexp.trainers.batched`: a group of runs (seeds) as one network with a leading
@@ -23,41 +24,11 @@ coordinating process):
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
-from taskexp.envs import batched_env_names
-
-ProgressFn = Callable[[int], None]
-ResultRows = list[tuple[str, dict]]
-
-#: Evaluation sampling seed = run seed + offset (a stream of its own).
-EVAL_SEED_OFFSET = 1_000_003
+from taskexp.trainers.registry import BATCHED, train
+from taskexp.trainers.rows import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 
 #: Environments the batched trainer runs: those whose :class:`~taskexp.envs.EnvSpec` has a group size
 #: (a multi-trial vector environment, :func:`taskexp.trainers.batched.get_group_env`; no torch needed here).
-BATCHED_ENVS = batched_env_names()
+BATCHED_ENVS = BATCHED.envs()
 
-
-def curve_row(points: list[dict], **extra) -> dict:
-    """A learning curve as one row of arrays: ``{key: [point[key] for point in points]}`` for the
-    keys of the points that vary along the curve (``mode`` and ``episodes`` are dropped), plus ``extra``."""
-    keys = [key for key in (points[0] if points else {"step": 0}) if key not in ("mode", "episodes")]
-    return {**{key: [point[key] for point in points] for key in keys}, **extra}
-
-
-def train(config, progress: ProgressFn | None = None, save_policy: bool = False,
-          tensorboard: str | None = None) -> ResultRows:
-    """Run ``config`` with its trainer (a batched run alone is a group of one); ``save_policy``: with a
-    last ``policy`` row carrying the final policy's bytes (:mod:`taskexp.agents.policies`); ``tensorboard``:
-    write the run's TensorBoard event log below that directory (:mod:`taskexp.trainers.tensorboard`)."""
-    if config.trainer == "sb3":
-        from taskexp.trainers.sb3 import train as train_sb3
-
-        return train_sb3(config, progress, save_policy=save_policy, tensorboard=tensorboard)
-    if config.trainer == "batched":
-        from taskexp.trainers.batched import train_group
-
-        return train_group([config], progress, save_policy=save_policy, tensorboard=tensorboard)[0]
-    from taskexp.errors import TaskexpError
-
-    raise TaskexpError(f"no trainer {config.trainer!r} for single runs")
+__all__ = ["BATCHED_ENVS", "EVAL_SEED_OFFSET", "ProgressFn", "ResultRows", "curve_row", "train"]

@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from taskexp.envs import PHYSICS_ENGINES
+from taskexp.envs.physics import PHYSICS_ENGINES
 from taskexp.envs.tiago.geometry import GoalRegion, StaticBox, check_version
 from taskexp.envs.tiago.sim import CONTACT_ERP, SOLVER_ITERATIONS, Camera, PhysicsSettings, TiagoSim, drive
 from taskexp.errors import TaskexpError

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from taskexp.errors import TaskexpError
+from taskexp.robots.tiago_model import TIAGO_DUAL_RIGHT, TIAGO_V0
 
 
 @dataclass(frozen=True)
@@ -105,17 +106,15 @@ class BoxUnion:
 #: A goal region: anything with ``sample(rng)``, ``contains(points)`` and ``bounds``.
 GoalRegion = Ball | BoxUnion
 
-#: TIAGo reaching goal region (own choice, Table A.9 says "a spherical region in front of
-#: the robot"): centred 0.6 m ahead of the base centre, 0.25 m to the arm's (right) side,
-#: 0.85 m above the floor, radius 0.2 m. Every point is reachable collision-free (tested).
-REACH_GOAL_REGION = Ball((0.6, -0.25, 0.85), 0.2)
+#: TIAGo reaching goal region: the goal ball of robot v0 (:data:`~taskexp.robots.tiago_model.GOAL_BALL_V0`, own
+#: choice; Table A.9 says "a spherical region in front of the robot"), centred 0.6 m ahead of the base centre,
+#: 0.25 m to the arm's (right) side, 0.85 m above the floor, radius 0.2 m.
+REACH_GOAL_REGION = Ball(*TIAGO_V0.goal_ball)
 
 
-#: TIAGo reaching v1 (the TIAGo++ right arm): :data:`REACH_GOAL_REGION` moved with the shoulder. The v0
-#: ball's centre lies (0.507, −0.264, −0.078) m from the v0 shoulder (arm_1 joint, (0.093, 0.014, 0.928));
-#: the same offset from the v1 shoulder (−0.036, −0.190, 0.893) gives (0.47, −0.45, 0.81), radius 0.2 m as
-#: before. The v0 ball itself reaches x = 0.8 m, beyond the v1 arm's 0.76 m (docs/tiago.md).
-REACH_GOAL_REGION_V1 = Ball((0.47, -0.45, 0.81), 0.2)
+#: TIAGo reaching v1 (the TIAGo++ right arm): :data:`REACH_GOAL_REGION` moved with the shoulder
+#: (:data:`~taskexp.robots.tiago_model.GOAL_BALL_V1`: (0.47, −0.45, 0.81), radius 0.2 m).
+REACH_GOAL_REGION_V1 = Ball(*TIAGO_DUAL_RIGHT.goal_ball)
 
 
 def reach_goal_region(version: int) -> Ball:

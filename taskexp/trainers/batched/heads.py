@@ -1,0 +1,182 @@
+"""The action distributions of the batched trainer, one learnable set per agent (leading agent axis).
+
+* :class:`GaussianHead` (``ppo``): SB3's state-independent diagonal Gaussian.
+* :class:`TaskSpaceHead` (``taas``): :class:`~taskexp.taas.distribution.TaskSpaceGaussian` (thesis §4.5)
+  around the mean action, the Jacobian taken at ``q + Δt·μ`` without gradient; its kinematics and eSVD
+  are :func:`task_kinematics`' (closed forms for the planar arm; for TIAGo a batch-last chain Jacobian,
+  LAPACK in rollouts and a Jacobi eSVD in updates; all the same distribution as LAPACK's).
+
+A head's interface: ``parameters()``, ``noise_dim``, ``features(obs)`` (what the distribution needs from
+an observation besides μ, computed once per rollout step or update), ``distribution(features, mean,
+update)``, ``sample(distribution, noise)``, ``log_prob``, ``entropy`` and ``sb3_parameters()``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from functools import partial
+from typing import TYPE_CHECKING, cast
+
+import torch
+
+from taskexp.agents.config import RunConfig
+from taskexp.errors import TaskexpError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from taskexp.taas.policy import ObservationKind
+
+
+def _option(value: float | None) -> float:
+    """A method option the method always resolves (TAAS: ``nsr``, ``power``)."""
+    assert value is not None, "option not resolved by the method"
+    return float(value)
+
+
+class GaussianHead:
+    """``ppo``: SB3's state-independent diagonal Gaussian ``N(μ, diag(σ²))``, one learnable
+    ``log σ`` per joint and agent, initialised to ``log Std`` (thesis §3.1.4)."""
+
+    def __init__(self, configs: Sequence[RunConfig], robot):
+        stds = torch.tensor([config.std for config in configs]).log()
+        self.log_std = stds.view(-1, 1, 1).repeat(1, 1, robot.n).requires_grad_()
+        self.noise_dim = robot.n
+
+    def parameters(self) -> list[torch.Tensor]:
+        return [self.log_std]
+
+    def features(self, obs: torch.Tensor) -> torch.Tensor | None:
+        """What the distribution needs from an observation besides μ: nothing."""
+        return None
+
+    def distribution(self, features: torch.Tensor | None, mean: torch.Tensor,
+                     update: bool = False) -> torch.distributions.Normal:
+        return torch.distributions.Normal(mean, self.log_std.exp(), validate_args=False)
+
+    def sample(self, distribution: torch.distributions.Normal, noise: torch.Tensor) -> torch.Tensor:
+        """``u = μ + σ ε`` for standard-normal ``ε``."""
+        return distribution.loc + distribution.scale * noise
+
+    @staticmethod
+    def log_prob(distribution, actions: torch.Tensor) -> torch.Tensor:
+        return distribution.log_prob(actions).sum(-1)
+
+    @staticmethod
+    def entropy(distribution) -> torch.Tensor:
+        return distribution.entropy().sum(-1)
+
+    def sb3_parameters(self) -> dict[str, torch.Tensor]:
+        """SB3 state-dict name → tensor ``(S, ...)`` of this head's parameters."""
+        return {"log_std": self.log_std[:, 0, :]}
+
+
+def _lapack_esvd(jacobian: torch.Tensor, singular_floor: float, dtype: torch.dtype | None = None):
+    """:func:`~taskexp.kinematics.jacobian_methods.esvd` (LAPACK) with the results in ``dtype``."""
+    from taskexp.kinematics.jacobian_methods import esvd
+
+    return tuple(x if dtype is None else x.to(dtype) for x in esvd(jacobian, singular_floor))
+
+
+def task_kinematics(robot) -> tuple[Callable, Callable, Callable]:
+    """``(J, rollout eSVD, update eSVD)`` of a robot for TAAS: its Jacobian on float64 torch tensors
+    ``(..., n) → (..., m, n)`` and two eSVDs with the contract of
+    :func:`~taskexp.kinematics.jacobian_methods.esvd` (plus ``dtype`` of the results).
+
+    * planar task space (``m = 2``): the robot's own closed-form Jacobian and the closed-form
+      :func:`~taskexp.kinematics.two_row_svd.two_row_esvd` everywhere;
+    * a URDF chain (TIAGo, ``m = 3``): :class:`~taskexp.kinematics.batch_last.ChainJacobian`, LAPACK for a
+      rollout step's few hundred Jacobians (faster there: the Jacobi eSVD's ~400 kernels cost a fixed
+      ~3 ms) and :func:`~taskexp.kinematics.batch_last.jacobi_esvd` for an update's thousands (2–3× faster
+      than LAPACK there). Both are the same distribution (densities and entropies agree to rounding;
+      tested), so the choice depends only on the phase, never on the group.
+    """
+    from taskexp.kinematics.batch_last import ChainJacobian, jacobi_esvd
+    from taskexp.kinematics.two_row_svd import two_row_esvd
+    from taskexp.robots.urdf import UrdfRobot
+
+    if robot.m == 2:
+        return robot.jacobian, two_row_esvd, two_row_esvd
+    jacobian = ChainJacobian(robot.chain) if isinstance(robot, UrdfRobot) else robot.jacobian
+    return jacobian, _lapack_esvd, jacobi_esvd
+
+
+class TaskSpaceHead:
+    """``taas``: :class:`~taskexp.taas.distribution.TaskSpaceGaussian` (thesis §4.5) with one
+    learnable ``log σ_v`` per task axis and one ``log σ₀`` per agent (absent at 100 % NSR),
+    initialised from Std and NSR with eq. 4.5; the Jacobian is taken at ``q + Δt μ`` without
+    gradient (:meth:`~taskexp.taas.policy.TAASPolicy.jacobian_at_mean`)."""
+
+    def __init__(self, configs: Sequence[RunConfig], robot, observation: str):
+        from taskexp.exploration.noise import nsr_standard_deviations
+
+        stds = [nsr_standard_deviations(robot.n, robot.m, config.std, _option(config.nsr)) for config in configs]
+        self.robot, self.observation, self.power = robot, observation, _option(configs[0].power)
+        self.task_log_std = torch.tensor([task for task, _ in stds]).log().view(-1, 1, 1).repeat(1, 1, robot.m)
+        self.task_log_std.requires_grad_()
+        self.null_log_std = None if stds[0][1] == 0 else torch.tensor([null for _, null in stds]).log().view(-1, 1)
+        if self.null_log_std is not None:
+            self.null_log_std.requires_grad_()
+        self.null_dim = robot.n - min(robot.m, robot.n) if self.null_log_std is not None else 0
+        self.noise_dim = robot.m + self.null_dim
+        self.jacobian, self.rollout_esvd, self.update_esvd = task_kinematics(robot)
+
+    def parameters(self) -> list[torch.Tensor]:
+        return [self.task_log_std] + ([self.null_log_std] if self.null_log_std is not None else [])
+
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        """The joint angles ``q`` (float64) decoded from observations, as :meth:`TAASPolicy.jacobian_at_mean`
+        decodes them (computed once per rollout step and once per update, not per minibatch)."""
+        from taskexp.taas.policy import joint_angles
+
+        kind = cast("ObservationKind", self.observation)
+        return joint_angles(obs.detach(), self.robot.n, kind).double()
+
+    def jacobian_at_mean(self, q: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        """``J(q + Δt μ)`` in float64, without gradient (as :meth:`TAASPolicy.jacobian_at_mean`;
+        the Jacobian itself evaluated on torch tensors, :func:`task_kinematics`)."""
+        return self.jacobian(torch.from_numpy(self.robot.step(q.numpy(), mean.detach().double().numpy())))
+
+    def distribution(self, q: torch.Tensor | None, mean: torch.Tensor, update: bool = False):
+        """The TAAS distribution around ``mean``.
+
+        :param update: for a PPO update's minibatch (thousands of Jacobians at once) rather than
+            a rollout step; only chooses how the eSVD is computed (:func:`task_kinematics`).
+        """
+        from taskexp.taas.distribution import TaskSpaceGaussian
+
+        assert q is not None, "TAAS needs the joint angles (features)"
+
+        null_std = None if self.null_log_std is None else self.null_log_std.exp()
+        decomposition = self.update_esvd if update else self.rollout_esvd
+        return TaskSpaceGaussian(mean, self.jacobian_at_mean(q, mean), self.task_log_std.exp(), null_std,
+                                 self.power, decomposition=partial(decomposition, dtype=mean.dtype))
+
+    def sample(self, distribution, noise: torch.Tensor) -> torch.Tensor:
+        """``u = μ + J_p† σ_v ε_v + V R σ₀ ε₀`` for standard-normal ``ε = (ε_v, ε₀)``."""
+        m = self.robot.m
+        return distribution.transform(noise[..., :m], noise[..., m:] if self.null_dim else None)
+
+    @staticmethod
+    def log_prob(distribution, actions: torch.Tensor) -> torch.Tensor:
+        return distribution.log_prob(actions)
+
+    @staticmethod
+    def entropy(distribution) -> torch.Tensor:
+        return distribution.entropy()
+
+    def sb3_parameters(self) -> dict[str, torch.Tensor]:
+        names = {"task_log_std": self.task_log_std[:, 0, :]}
+        if self.null_log_std is not None:
+            names["null_log_std"] = self.null_log_std[:, 0]
+        return names
+
+
+def make_head(configs: Sequence[RunConfig], robot, observation: str) -> GaussianHead | TaskSpaceHead:
+    """The action distribution the group's method declares (:attr:`~taskexp.methods.base.Method.batched_head`)."""
+    from taskexp.methods import get_method
+
+    head = get_method(configs[0].method).batched_head
+    if head == "gaussian":
+        return GaussianHead(configs, robot)
+    if head == "task-space":
+        return TaskSpaceHead(configs, robot, observation)
+    raise TaskexpError(f"the batched trainer has no action distribution for method {configs[0].method}")

@@ -1,0 +1,120 @@
+"""The agents: S actor-critics (thesis Table A.8) in stacked networks with a leading agent axis."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from itertools import pairwise
+
+import numpy as np
+import torch
+
+from taskexp.agents.config import RunConfig
+from taskexp.trainers.batched.heads import GaussianHead, TaskSpaceHead, make_head
+
+#: Independent random streams of an agent, derived from its seed with ``numpy.random.SeedSequence``.
+STREAMS = {"init": 0, "noise": 1, "minibatch": 2}
+
+
+def agent_generator(seed: int, stream: str) -> torch.Generator:
+    """Agent ``seed``'s random stream ``stream`` (:data:`STREAMS`), independent of every other agent's."""
+    state = np.random.SeedSequence([seed, STREAMS[stream]]).generate_state(2, np.uint32)
+    return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
+
+
+class StackedMLP:
+    """S multilayer perceptrons with a leading agent axis: ReLU hidden layers, linear output.
+
+    Layer ``i`` maps ``x (S, B, in)`` to ``x @ W_i + b_i`` with ``W_i (S, in, out)``, ``b_i (S, 1, out)``.
+    """
+
+    def __init__(self, sizes: Sequence[int], agents: int):
+        self.layers = [(torch.zeros(agents, fan_in, fan_out, requires_grad=True),
+                        torch.zeros(agents, 1, fan_out, requires_grad=True))
+                       for fan_in, fan_out in pairwise(sizes)]
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        for index, (weight, bias) in enumerate(self.layers):
+            x = torch.baddbmm(bias, x, weight)
+            if index < len(self.layers) - 1:
+                x = torch.relu(x)
+        return x
+
+    def parameters(self) -> list[torch.Tensor]:
+        return [tensor for layer in self.layers for tensor in layer]
+
+
+class BatchedPolicy:
+    """S actor-critics (thesis Table A.8): policy network → mean action μ, value network → V,
+    the method's action distribution around μ; all parameters with a leading agent axis.
+
+    Initialisation (Table A.8, :class:`~taskexp.taas.policy.UniformInitPolicy`): every weight and
+    bias uniform in ``[−init_uniform, init_uniform]``, drawn from the agent's own ``init`` stream
+    in SB3's module order (policy hidden layers, value hidden layers, action net, value net;
+    weight ``(out, in)`` then bias), then the action-net bias set to 0.
+    """
+
+    def __init__(self, configs: Sequence[RunConfig], robot, observation: str, obs_dim: int):
+        hp = configs[0].hyperparameters
+        agents = len(configs)
+        self.policy_net = StackedMLP([obs_dim] + [hp.policy_hidden] * hp.hidden_layers + [robot.n], agents)
+        self.value_net = StackedMLP([obs_dim] + [hp.value_hidden] * hp.hidden_layers + [1], agents)
+        self.head: GaussianHead | TaskSpaceHead = make_head(configs, robot, observation)
+        self._initialise([config.seed for config in configs], hp.init_uniform)
+
+    @torch.no_grad()
+    def _initialise(self, seeds: Sequence[int], bound: float) -> None:
+        policy, value = self.policy_net.layers, self.value_net.layers
+        linears = policy[:-1] + value[:-1] + [policy[-1], value[-1]]  # SB3's module order
+        for agent, seed in enumerate(seeds):
+            generator = agent_generator(seed, "init")
+            for weight, bias in linears:
+                fan_in, fan_out = weight.shape[1:]
+                weight[agent] = torch.empty(fan_out, fan_in).uniform_(-bound, bound, generator=generator).T
+                bias[agent, 0] = torch.empty(fan_out).uniform_(-bound, bound, generator=generator)
+        policy[-1][1].zero_()
+
+    def parameters(self) -> list[torch.Tensor]:
+        return self.policy_net.parameters() + self.value_net.parameters() + self.head.parameters()
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean actions ``(S, B, n)`` and values ``(S, B)`` of observations ``(S, B, obs_dim)``."""
+        return self.policy_net(obs), self.value_net(obs).squeeze(-1)
+
+    def values(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.value_net(obs).squeeze(-1)
+
+    def sample(self, obs: torch.Tensor, mean: torch.Tensor, noise: torch.Tensor):
+        """Actions of the distribution around ``mean`` for standard-normal ``noise`` (each agent's own
+        draws), and the distribution."""
+        distribution = self.head.distribution(self.head.features(obs), mean)
+        return self.head.sample(distribution, noise), distribution
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor, features, entropy: bool):
+        """Values, log-probabilities and (if asked) entropies, each ``(S, B)`` (SB3's ``evaluate_actions``).
+
+        :param features: ``head.features(obs)``.
+        """
+        mean, values = self.forward(obs)
+        distribution = self.head.distribution(features, mean, update=True)
+        return (values, self.head.log_prob(distribution, actions),
+                self.head.entropy(distribution) if entropy else None)
+
+    # SB3 interchange: agent ``index`` as an SB3 policy state dict (UniformInitPolicy / TAASPolicy names).
+    def _sb3_names(self) -> dict[str, torch.Tensor]:
+        names: dict[str, torch.Tensor] = {}
+        for prefix, layers, output in (("policy_net", self.policy_net.layers, "action_net"),
+                                       ("value_net", self.value_net.layers, "value_net")):
+            for i, (weight, bias) in enumerate(layers):
+                name = f"mlp_extractor.{prefix}.{2 * i}" if i < len(layers) - 1 else output
+                names[f"{name}.weight"], names[f"{name}.bias"] = weight.transpose(1, 2), bias[:, 0]
+        return {**names, **self.head.sb3_parameters()}
+
+    def sb3_state_dict(self, index: int) -> dict[str, torch.Tensor]:
+        """Agent ``index``'s parameters under the names of its SB3 policy's ``state_dict()``."""
+        return {name: tensor[index].detach().clone() for name, tensor in self._sb3_names().items()}
+
+    @torch.no_grad()
+    def load_sb3_state_dict(self, index: int, state: dict[str, torch.Tensor]) -> None:
+        """Set agent ``index``'s parameters from an SB3 policy's ``state_dict()`` (same names)."""
+        for name, tensor in self._sb3_names().items():
+            tensor[index] = state[name]

@@ -1,0 +1,258 @@
+"""The group and its schedule: :class:`BatchedPPO` (S agents' policy, optimizer, environments, streams,
+evaluations) and :func:`train_group` (the SB3 trainer's schedule around :mod:`~taskexp.trainers.batched.ppo`)."""
+
+from __future__ import annotations
+
+import ctypes
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+
+from taskexp.agents.config import RunConfig
+from taskexp.agents.evaluation import SUCCESS_RETURN, Evaluation
+from taskexp.envs import get_env_spec
+from taskexp.errors import TaskexpError
+from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
+from taskexp.trainers.batched.envs import get_group_env
+from taskexp.trainers.batched.groups import check_group
+from taskexp.trainers.batched.policy import BatchedPolicy, agent_generator
+from taskexp.trainers.batched.ppo import Batch, Rollout, collect_rollout, make_optimizer, ppo_update, \
+    returns_and_advantages
+from taskexp.trainers.batched.statistics import update_statistics
+
+#: glibc ``mallopt`` parameters (malloc.h) and the values the batched trainer runs with.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 32 * 2**20  # glibc's maximum
+TRIM_THRESHOLD = 2**31 - 1  # mallopt takes an int: ~2 GiB
+
+
+def tune_malloc() -> bool:
+    """Keep freed memory in the process (glibc): ``M_MMAP_THRESHOLD`` = 32 MiB, ``M_TRIM_THRESHOLD`` ≈ 2 GiB.
+
+    The update's temporaries are 0.1–2 MB. With glibc's defaults they are ``mmap``-ed and
+    returned to the system on every free, and faulted in again (≈ 10⁵ minor page faults per
+    update at S = 25); the environment variables ``MALLOC_MMAP_THRESHOLD_`` /
+    ``MALLOC_TRIM_THRESHOLD_`` do the same before a process starts. Applies to allocations
+    from now on; returns ``False`` where there is no glibc.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    mmap_set = bool(libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
+    return mmap_set and bool(libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+
+
+class BatchedPPO:
+    """S PPO agents of one group: their policy, optimizer, training environment and streams.
+
+    :param configs: the runs (:func:`check_group` must accept them).
+    """
+
+    def __init__(self, configs: Sequence[RunConfig]):
+        check_group(configs)
+        torch.set_num_threads(1)  # one core per group; the sweep runs groups side by side
+        self.configs = list(configs)
+        first = configs[0]
+        self.hp = first.hyperparameters
+        self.agents, self.copies, self.horizon, self.gamma = len(configs), self.hp.episodes_per_update, \
+            first.horizon, first.gamma
+        self.seeds = [config.seed for config in configs]
+        make_env = get_group_env(first.env, first.physics)  # check_group: the group shares its physics
+        assert make_env is not None  # check_group
+        self._make_env = make_env
+        self.env = self._make_env(self.seeds, self.copies)
+        self.robot = self.env.get_attr("robot")[0]
+        self.low, self.high = self.env.action_space.low, self.env.action_space.high
+        self.obs_dim = self.env.observation_space.shape[0]
+        spec = get_env_spec(first.env)
+        self.policy = BatchedPolicy(configs, self.robot, spec.observation, self.obs_dim)
+        self.optimizer = make_optimizer(self.policy.parameters(), self.hp.learning_rate)
+        self.noise_streams = [agent_generator(seed, "noise") for seed in self.seeds]
+        self.minibatch_streams = [agent_generator(seed, "minibatch") for seed in self.seeds]
+        #: Whether evaluations see episodes of their own (shelf: new goals from the evaluation seeds)
+        #: rather than the run's trial, which the training copies face already.
+        self.own_evaluation_episodes = spec.new_goal_each_episode
+        self.eval_envs: dict[int, Any] = {}  # evaluation environments by copies per agent (own episodes only)
+        self.obs = self._tensor(self.env.reset(), self.copies)
+        self.episode_starts = torch.ones(self.agents, self.copies)
+
+    def _tensor(self, obs: np.ndarray, copies: int) -> torch.Tensor:
+        return torch.from_numpy(obs).view(self.agents, copies, -1)
+
+    def _noise(self, streams: Sequence[torch.Generator], copies: int) -> torch.Tensor:
+        """Standard-normal draws ``(T, S, copies, d)`` for one horizon, agent s from ``streams[s]``."""
+        shape = (self.horizon, copies, self.policy.head.noise_dim)
+        return torch.stack([torch.randn(shape, generator=stream) for stream in streams], 1)
+
+    def _clip(self, actions: torch.Tensor) -> np.ndarray:
+        """Actions as sent to the environment: clipped to the action box (SB3), ``(S·copies, n)``."""
+        return np.clip(actions.reshape(-1, actions.shape[-1]).numpy(), self.low, self.high)
+
+    def collect_rollout(self) -> Rollout:
+        """One horizon of every copy (:func:`~taskexp.trainers.batched.ppo.collect_rollout`); the copies
+        continue from where the last rollout left them."""
+        noise = self._noise(self.noise_streams, self.copies)
+        rollout, self.obs, self.episode_starts = collect_rollout(self.policy, self.env, self.obs, self.episode_starts,
+                                                                 noise, self.gamma, self._clip)
+        return rollout
+
+    def train(self, rollout: Rollout, statistics: bool = False) -> list[dict[str, float]] | None:
+        """GAE, then the PPO update of every agent; ``statistics``: return each agent's ``train/*`` scalars
+        (:func:`update_statistics`, for ``--tensorboard``; the update is the same)."""
+        advantages, returns = returns_and_advantages(rollout.rewards, rollout.values, rollout.episode_starts,
+                                                     rollout.last_values, rollout.last_dones, self.gamma,
+                                                     self.hp.gae_lambda)
+        batch = Batch.from_rollout(rollout, advantages, returns, self.policy.head)
+        samples = batch.advantages.shape[1]
+        stats: dict[str, list] | None = {} if statistics else None
+        ppo_update(self.policy, self.optimizer, batch, self.hp,
+                   lambda: torch.stack([torch.randperm(samples, generator=g) for g in self.minibatch_streams]), stats)
+        if stats is None:
+            return None
+        return update_statistics(stats, -(-samples // self.hp.batch_size), rollout.values, returns, self.policy.head)
+
+    def evaluation_env(self, copies: int):
+        """The environment of an evaluation with ``copies`` copies per agent (``copies ≤ E``), and its copies per agent.
+
+        As the SB3 trainer's curve and evaluation environments,
+        ``make_vec_env(env, copies, seed, episode_seed=seed + EVAL_SEED_OFFSET)`` per agent. Where a
+        run keeps one trial (reaching), those copies face exactly the trial the training copies face,
+        so the training environment itself serves (its first ``copies`` copies per agent count;
+        :meth:`evaluate` restarts it afterwards, which puts every copy back where the rollout left it:
+        at the start of its trial). Where every episode draws a new goal (shelf), the copies are
+        built once per copy count and continue their episode streams from one evaluation to the
+        next, as the SB3 trainer's curve environment does; :meth:`restart_evaluations` discards them.
+        """
+        if not self.own_evaluation_episodes:
+            return self.env, self.copies
+        if copies not in self.eval_envs:
+            self.eval_envs[copies] = self._make_env(self.seeds, copies,
+                                                    [seed + EVAL_SEED_OFFSET for seed in self.seeds])
+        return self.eval_envs[copies], copies
+
+    def restart_evaluations(self) -> None:
+        """Close the evaluation environments: the next evaluation gets fresh copies (as the SB3 trainer
+        builds its final evaluation environment after training; a PyBullet copy holds ~29 MiB)."""
+        for env in self.eval_envs.values():
+            env.close()
+        self.eval_envs.clear()
+
+    @torch.no_grad()
+    def evaluate(self, episodes: int, deterministic: bool, seeds: Sequence[int]) -> list[Evaluation]:
+        """Every agent's :func:`taskexp.agents.evaluation.evaluate_policy`, all at once.
+
+        ``min(episodes, E)`` copies per agent (:meth:`evaluation_env`) run ``ceil(episodes / copies)``
+        rounds of one horizon; stochastic actions are drawn from the agent's stream
+        ``seeds[s]``. Metrics as there (extra copies of the last round count for the action norm only).
+        """
+        copies = min(episodes, self.copies)
+        env, env_copies = self.evaluation_env(copies)
+        if env is self.env and not bool(self.episode_starts.all()):
+            raise TaskexpError("an evaluation on the training copies needs them at the start of their episodes")
+        streams = [torch.Generator().manual_seed(seed) for seed in seeds]
+        rounds = -(-episodes // copies)
+        returns = np.zeros((rounds, self.agents, copies))
+        discounted = np.zeros((rounds, self.agents, copies))
+        squared_norms = np.zeros((self.agents, copies))
+        sent = np.zeros((self.agents, env_copies, self.robot.n), dtype=np.float32)  # other copies stand still
+        for round_ in range(rounds):
+            obs = self._tensor(env.reset(), env_copies)[:, :copies]
+            noise = None if deterministic else self._noise(streams, copies)
+            for t in range(self.horizon):
+                mean = self.policy.policy_net(obs)
+                actions = self._clip(mean if noise is None else self.policy.sample(obs, mean, noise[t])[0])
+                sent[:, :copies] = actions.reshape(self.agents, copies, -1)
+                next_obs, rewards, _, _ = env.step(sent.reshape(-1, self.robot.n))
+                obs = self._tensor(next_obs, env_copies)[:, :copies]
+                rewards = rewards.reshape(self.agents, env_copies)[:, :copies]
+                returns[round_] += rewards
+                discounted[round_] += self.gamma**t * rewards
+                squared_norms += np.sum(actions.astype(float) ** 2, axis=-1).reshape(self.agents, copies)
+        if env is self.env:  # back to where the rollout left the training copies
+            self.obs = self._tensor(env.reset(), self.copies)
+        returns = returns.transpose(1, 0, 2).reshape(self.agents, -1)[:, :episodes]
+        discounted = discounted.transpose(1, 0, 2).reshape(self.agents, -1)[:, :episodes]
+        rms = np.sqrt(squared_norms.mean(-1) / (rounds * self.horizon))
+        return [Evaluation(mode="deterministic" if deterministic else "stochastic", episodes=episodes,
+                           mean_return=float(returns[s].mean()), performance=float(discounted[s].mean()),
+                           success=bool(returns[s].mean() >= SUCCESS_RETURN), rms_action_norm=float(rms[s]))
+                for s in range(self.agents)]
+
+    def close(self) -> None:
+        self.restart_evaluations()
+        self.env.close()
+
+
+def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None,
+                save_policy: bool = False, tensorboard: str | None = None) -> list[ResultRows]:
+    """Train the runs ``configs`` as one batched group and evaluate them.
+
+    The schedule is the SB3 trainer's (:func:`taskexp.trainers.sb3.train`): ``ceil(steps / (E·T))``
+    updates; a periodic evaluation before training and after every ``curve_every``-th rollout
+    (before that rollout's update, as SB3's callback sees it); the final stochastic and
+    deterministic evaluations from the seed stream ``seed + EVAL_SEED_OFFSET``.
+
+    :param progress: called with the environment steps every run of the group has done, after every rollout.
+    :param save_policy: add to each run's rows a last ``policy`` row carrying its agent's SB3-named state dict
+        (``batched-state-dict``, :mod:`taskexp.agents.policies`; stored by the coordinating process).
+    :param tensorboard: write each run's TensorBoard event log below this directory (one ``SummaryWriter`` per
+        agent, SB3's scalar names: :mod:`taskexp.trainers.tensorboard`; the same rows with or without it).
+    :return: one list of result rows per config, in order: two ``eval`` rows, ``curve``,
+        ``train_curve`` and ``summary`` (``trainer: "batched"``, ``group_size``; ``wall_s`` is the group's).
+    """
+    tune_malloc()
+    group = BatchedPPO(configs)
+    first = configs[0]
+    steps_per_update = group.copies * group.horizon
+    updates = -(-first.steps // steps_per_update)
+    curves: list[list[dict]] = [[] for _ in configs]
+    train_curves: list[list[dict]] = [[] for _ in configs]
+    discount = first.gamma ** np.arange(group.horizon)
+    from taskexp.trainers import tensorboard as tb
+
+    logs = tb.EventLogs(tensorboard, configs)
+
+    def curve_point(steps: int) -> None:
+        seeds = [config.seed + EVAL_SEED_OFFSET + steps for config in configs]
+        for curve, result in zip(curves, group.evaluate(first.curve_episodes, False, seeds), strict=True):
+            curve.append({"step": steps, **result.to_dict()})
+        logs.write(steps, [tb.eval_scalars(curve[-1], group.horizon) for curve in curves])
+
+    started = time.perf_counter()
+    curve_point(0)
+    for update in range(1, updates + 1):
+        rollout = group.collect_rollout()
+        episode_returns = rollout.env_rewards.astype(float).sum(0).mean(-1)  # (S,)
+        episode_performance = np.einsum("t,tse->se", discount, rollout.env_rewards.astype(float)).mean(-1)
+        for s, curve in enumerate(train_curves):
+            curve.append({"step": (update - 1) * steps_per_update, "mean_return": float(episode_returns[s]),
+                          "performance": float(episode_performance[s])})
+        logs.write(update * steps_per_update, [tb.rollout_scalars(curve[-1]["mean_return"], curve[-1]["performance"],
+                                                                  group.horizon) for curve in train_curves])
+        if update % first.curve_every == 0:
+            curve_point(update * steps_per_update)
+        if progress:
+            progress(update * steps_per_update)
+        logs.write(update * steps_per_update, group.train(rollout, statistics=bool(logs)))
+    wall = time.perf_counter() - started
+    steps = updates * steps_per_update
+    seeds = [config.seed + EVAL_SEED_OFFSET for config in configs]
+    group.restart_evaluations()
+    evaluations = [group.evaluate(first.eval_episodes, deterministic, seeds) for deterministic in (False, True)]
+    group.close()
+    logs.close()
+    if save_policy:
+        from taskexp.agents.policies import batched_artifact
+
+        policies = [[("policy", batched_artifact(group.policy.sb3_state_dict(s), config))]
+                    for s, config in enumerate(configs)]
+    return [[("eval", evaluations[0][s].to_dict()), ("eval", evaluations[1][s].to_dict()),
+             ("curve", curve_row(curves[s], episodes=first.curve_episodes)),
+             ("train_curve", curve_row(train_curves[s], episodes=group.copies)),
+             ("summary", {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "trainer": "batched",
+                          "group_size": len(configs)}), *(policies[s] if save_policy else [])]
+            for s in range(len(configs))]

@@ -1,0 +1,46 @@
+"""SB3's ``PPO.train`` scalars (``train/*``) per agent, for ``--tensorboard`` (:mod:`taskexp.trainers.tensorboard`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from taskexp.methods.ppo_objective import PPOLoss
+from taskexp.trainers.batched.heads import GaussianHead, TaskSpaceHead
+
+
+@torch.no_grad()
+def record_minibatch(stats: dict[str, list], terms: PPOLoss, clip_range: float) -> None:
+    """One minibatch's SB3 ``PPO.train`` statistics, each ``(S,)``, appended to ``stats`` (``approx_kl``: this
+    epoch's approximate KL divergences, restarted by :func:`update_statistics` at every epoch's first minibatch).
+
+    :param terms: the minibatch's :func:`~taskexp.methods.ppo_objective.ppo_loss` (with the entropy).
+    :param clip_range: ε of the ratio (for the clip fraction).
+    """
+    assert terms.entropy_loss is not None  # asked for whenever statistics are
+    stats.setdefault("policy_gradient_loss", []).append(terms.policy_loss.detach().numpy().copy())
+    stats.setdefault("value_loss", []).append(terms.value_loss.detach().numpy().copy())
+    stats.setdefault("entropy_loss", []).append(terms.entropy_loss.detach().numpy().copy())
+    stats.setdefault("clip_fraction", []).append(((terms.ratio - 1).abs() > clip_range).float().mean(1).numpy().copy())
+    log_ratio = terms.log_ratio
+    stats.setdefault("approx_kl", []).append(((torch.exp(log_ratio) - 1) - log_ratio).mean(1).numpy().copy())
+    stats["loss"] = [terms.loss.detach().numpy().copy()]
+
+
+def update_statistics(stats: dict[str, list], minibatches_per_epoch: int, values: torch.Tensor,
+                      returns: torch.Tensor, head: GaussianHead | TaskSpaceHead) -> list[dict[str, float]]:
+    """Per agent, the ``train/*`` scalars of one update as SB3's ``PPO.train`` logs them: means over every
+    minibatch (``approx_kl``: over the last epoch's), the last minibatch's ``loss``, the explained variance of
+    the rollout's values ``(T, S, E)`` for its ``returns``, and ``std`` for a Gaussian head (SB3's ``log_std``)."""
+    means = {name: np.mean(np.stack(stats[name]), 0) for name in
+             ("policy_gradient_loss", "value_loss", "entropy_loss", "clip_fraction")}
+    means["approx_kl"] = np.mean(np.stack(stats["approx_kl"][-minibatches_per_epoch:]), 0)
+    means["loss"] = stats["loss"][-1]
+    flat_values = values.movedim(1, 0).reshape(values.shape[1], -1).double()
+    flat_returns = returns.movedim(1, 0).reshape(returns.shape[1], -1).double()
+    variance = flat_returns.var(1, unbiased=False)
+    explained = 1 - (flat_returns - flat_values).var(1, unbiased=False) / variance
+    means["explained_variance"] = torch.where(variance == 0, torch.nan, explained).numpy()
+    if isinstance(head, GaussianHead):
+        means["std"] = head.log_std.detach().exp().mean((1, 2)).numpy()
+    return [{f"train/{name}": float(value[s]) for name, value in means.items()} for s in range(values.shape[1])]
