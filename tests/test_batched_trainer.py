@@ -35,6 +35,7 @@ from taskexp.trainers import BATCHED_ENVS, EVAL_SEED_OFFSET, train
 from taskexp.trainers.batched import (
     GROUP_SIZE,
     Batch,
+    BiasEpisodes,
     BatchedPPO,
     get_group_env,
     group_key,
@@ -295,25 +296,28 @@ def test_the_batched_package_keeps_the_modules_names():
 
 
 def sb3_ppo(config: RunConfig, steps: int) -> PPO:
-    """SB3's PPO exactly as taskexp.trainers.sb3 builds it, with a rollout of ``steps`` steps per copy."""
+    """SB3's PPO (the method's algorithm, on the method's environment: RRL's residual wrapper) exactly as
+    taskexp.trainers.sb3 builds it, with a rollout of ``steps`` steps per copy."""
     hp, method = config.hyperparameters, get_method(config.method)
-    env = make_vec_env(config.env, hp.episodes_per_update, seed=config.seed)
+    env = method.wrap_env(make_vec_env(config.env, hp.episodes_per_update, seed=config.seed), config)
     policy_class, policy_kwargs = method.policy(config, env.get_attr("robot")[0])
-    model = PPO(policy_class, env, learning_rate=hp.learning_rate, n_steps=steps, batch_size=hp.batch_size,
-                n_epochs=hp.n_epochs, gamma=config.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range,
-                ent_coef=hp.ent_coef, max_grad_norm=hp.max_grad_norm, policy_kwargs=policy_kwargs, device="cpu",
-                seed=0)
+    model = method.algorithm()(policy_class, env, learning_rate=hp.learning_rate, n_steps=steps,
+                               batch_size=hp.batch_size, n_epochs=hp.n_epochs, gamma=config.gamma,
+                               gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=hp.ent_coef,
+                               max_grad_norm=hp.max_grad_norm, policy_kwargs=policy_kwargs, device="cpu", seed=0)
     model.set_logger(Logger(folder=None, output_formats=[]))
     return model
 
 
 def random_observations(env: str, space, rng: np.random.Generator, count: int) -> np.ndarray:
     """Plausible observations: sin/cos of random angles (planar), else uniform in the observation box
-    (TIAGo: joint angles within their limits, the shelf's goal within its region)."""
-    if get_env_spec(env).observation == "sincos":
-        q = rng.uniform(-np.pi, np.pi, (count, 4))
-        return np.concatenate([np.sin(q), np.cos(q)], -1).astype(np.float32)
-    return rng.uniform(space.low, space.high, (count, *space.shape)).astype(np.float32)
+    (TIAGo: joint angles within their limits, the shelf's goal within its region); entries beyond the
+    environment's (the residual methods' base action) uniform in their box."""
+    if get_env_spec(env).observation != "sincos":
+        return rng.uniform(space.low, space.high, (count, *space.shape)).astype(np.float32)
+    q = rng.uniform(-np.pi, np.pi, (count, 4))
+    extra = rng.uniform(space.low[8:], space.high[8:], (count, space.shape[0] - 8))
+    return np.concatenate([np.sin(q), np.cos(q), extra], -1).astype(np.float32)
 
 
 def fill_rollout_buffer(model: PPO, env: str, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -342,7 +346,8 @@ def fill_rollout_buffer(model: PPO, env: str, rng: np.random.Generator) -> dict[
 #: The PPO hyperparameters of the update tests: the task's (network widths, entropy coefficient)
 #: with three epochs of four minibatches of 40 samples from a rollout of 16 steps (planar: 10 copies)
 #: or 40 steps (TIAGo: 4 copies); the shelf's entropy coefficient 0.004 is part of the comparison.
-UPDATE_CASES = [(env, method) for env in ("planar-reach", "tiago-reach", "tiago-shelf") for method in ("ppo", "taas")]
+UPDATE_CASES = [(env, method) for env in ("planar-reach", "tiago-reach", "tiago-shelf") for method in ("ppo", "taas")] \
+    + [("planar-reach", "rrl"), ("tiago-shelf-v1", "rrl")]  # RRL: SB3 on the residual wrapper (ResidualPolicy)
 
 
 @pytest.mark.parametrize(("env", "method"), UPDATE_CASES)
@@ -387,10 +392,66 @@ def test_one_update_with_one_agent_is_sb3s_ppo_train(env, method, monkeypatch):
     model.env.close()
 
 
+@pytest.mark.parametrize("env", ["planar-reach", "tiago-shelf-v1"])
+def test_one_tsb_update_with_one_agent_is_tsbppos_train(env, monkeypatch):
+    """TSB: the same rollout data plus each episode's bias sample, context and old log-density (a little off, so
+    that the separately clipped bias ratio clips), the same minibatch order: the batched update gives
+    :meth:`TSBPPO.train`'s parameters, the bias policy's (``W``, ``w₀``, ``log σ``) included."""
+    planar = env == "planar-reach"
+    hp = replace(get_method("tsb").hyperparameters(get_env_spec(env).hyperparameters), n_epochs=3, batch_size=40,
+                 **({} if planar else {"episodes_per_update": 4}))
+    config = run_config("tsb", seed=5, env=env, hyperparameters=hp)
+    steps = 16 if planar else 40
+    model = sb3_ppo(replace(config, trainer="sb3"), steps=steps)
+    data = fill_rollout_buffer(model, env, np.random.default_rng(6))
+    rng = np.random.default_rng(9)
+    E = hp.episodes_per_update
+    with torch.no_grad():
+        prior = model.policy.x_prior.numpy()
+        contexts = torch.from_numpy((prior + rng.normal(0, 0.1, (E, len(prior)))).astype(np.float32))
+        distribution = model.policy.bias_distribution(contexts)
+        targets = distribution.mean + model.policy.bias_log_std.exp() * torch.from_numpy(
+            rng.normal(size=(E, len(prior))).astype(np.float32))
+        old_log_prob = distribution.log_prob(targets) + torch.from_numpy(rng.normal(0, 0.15, E).astype(np.float32))
+    model.rollout_buffer.set_episodes(targets, contexts, old_log_prob)
+    group = BatchedPPO([config])
+    assert set(group.policy.sb3_state_dict(0)) == set(model.policy.state_dict())
+    group.policy.load_sb3_state_dict(0, model.policy.state_dict())
+    before = {name: tensor.clone() for name, tensor in model.policy.state_dict().items()}
+    samples = steps * E
+    permutations = [rng.permutation(samples) for _ in range(hp.n_epochs)]
+    pending = iter(permutations)
+    monkeypatch.setattr(np.random, "permutation", lambda size: next(pending))
+    model.train()
+
+    obs = torch.from_numpy(data["observations"])[None]
+    bias = BiasEpisodes(targets[None], contexts[None], old_log_prob[None])
+    episodes = torch.arange(samples)[None] // steps  # SB3's order: sample e·T + t is of episode (copy) e
+    batch = Batch(obs, torch.from_numpy(data["actions"])[None], torch.from_numpy(data["log_probs"])[None],
+                  torch.from_numpy(data["advantages"])[None], torch.from_numpy(data["returns"])[None],
+                  group.policy.head.features(obs), episodes, bias)
+    orders = iter(torch.from_numpy(p)[None] for p in permutations)
+    ppo_update(group.policy, group.optimizer, batch, hp, lambda: next(orders))
+    ours, theirs = group.policy.sb3_state_dict(0), model.policy.state_dict()
+    for name, tensor in theirs.items():
+        assert torch.allclose(ours[name], tensor, atol=1e-5, rtol=0), (name, (ours[name] - tensor).abs().max())
+    for name in ("bias_net.weight", "bias_net.bias", "bias_log_std"):  # the bias policy did learn
+        assert (theirs[name] - before[name]).abs().max() > 1e-4, name
+    # the bias ratio matters: without it (ρ^φ ≡ 1) the local policy ends elsewhere
+    group.policy.load_sb3_state_dict(0, before)
+    orders = iter(torch.from_numpy(p)[None] for p in permutations)
+    ppo_update(group.policy, make_optimizer(group.policy.parameters(), hp.learning_rate),
+               replace(batch, episodes=None, bias=None), hp, lambda: next(orders))
+    assert (group.policy.sb3_state_dict(0)["action_net.weight"] - theirs["action_net.weight"]).abs().max() > 1e-5
+    group.close()
+    model.env.close()
+
+
 # ---- independence of the agents of a group ---------------------------------------------------------
 
 
-INDEPENDENCE_CASES = [("planar-reach", "ppo"), ("planar-reach", "taas"), ("tiago-reach", "ppo"),
+INDEPENDENCE_CASES = [("planar-reach", "ppo"), ("planar-reach", "taas"), ("planar-reach", "rrl"),
+                      ("planar-reach", "tsb"), ("tiago-reach", "ppo"),
                       pytest.param("tiago-reach", "taas", marks=pytest.mark.slow),
                       pytest.param("tiago-shelf", "taas", marks=pytest.mark.slow)]
 
@@ -441,13 +502,45 @@ def test_each_agents_copies_are_those_of_make_vec_env_for_its_seed(env):
             vec.close()
 
 
+@pytest.mark.parametrize("method", ["rrl", "tsb"])
+def test_a_deterministic_residual_evaluation_is_evaluate_policys_on_the_residual_environment(method):
+    """The batched evaluation of an RRL / TSB agent holding an SB3 model's weights gives ``evaluate_policy``'s
+    metrics on the SB3 trainer's evaluation copies (TSB: targets ``μ(c)`` of a bias policy with ``W ≠ 0``,
+    :meth:`TSBMethod.prepare_evaluation`), the action norm of the executed ``u = a + b`` included (not of ``a``)."""
+    from taskexp.agents.evaluation import evaluate_policy
+
+    config = run_config(method, seed=4, hyperparameters=SMALL)
+    model = sb3_ppo(replace(config, trainer="sb3"), steps=config.horizon)
+    if method == "tsb":
+        with torch.no_grad():
+            model.policy.bias_net.weight.copy_(torch.tensor([[0.3, -0.2], [0.1, 0.4]]))
+            model.policy.bias_net.bias.copy_(torch.tensor([0.05, -0.1]))
+    group = BatchedPPO([config])
+    group.policy.load_sb3_state_dict(0, model.policy.state_dict())
+    ours = group.evaluate(3, True, [0])[0]
+    eval_env = get_method(method).wrap_env(make_vec_env(config.env, 2, seed=config.seed,
+                                                        episode_seed=config.seed + EVAL_SEED_OFFSET), config)
+    get_method(method).prepare_evaluation(eval_env, model, deterministic=True)
+    theirs = evaluate_policy(model.policy, eval_env, 3, config.horizon, config.gamma, deterministic=True, seed=0)
+    assert ours.mean_return == theirs.mean_return and ours.success == theirs.success
+    assert math.isclose(ours.performance, theirs.performance, rel_tol=1e-9)
+    assert math.isclose(ours.rms_action_norm, theirs.rms_action_norm, rel_tol=1e-6)
+    residual_only = np.sqrt(np.mean(np.sum(model.policy.predict(eval_env.reset(), deterministic=True)[0] ** 2, -1)))
+    assert not math.isclose(ours.rms_action_norm, residual_only, rel_tol=1e-2)
+    for vec in (group, eval_env, model.env):
+        vec.close()
+
+
 @pytest.mark.parametrize(("env", "method"), [(env, method) for env in ("tiago-reach", "tiago-shelf")
-                                              for method in ("ppo", "taas")])
+                                              for method in ("ppo", "taas")]
+                         + [(env, method) for env in ("tiago-shelf-v1", "planar-reach") for method in ("rrl", "tsb")])
 def test_a_tiago_rollout_is_what_sb3s_policy_and_environments_give(env, method):
     """A batched rollout of one agent holding an SB3 model's weights, checked against SB3: its stored values
     and log-probabilities are SB3's ``evaluate_actions`` of the stored observations and actions; the SB3
-    trainer's copies (``make_vec_env``, same seed) replaying the clipped actions give the stored observations
-    and rewards; the truncated last step is bootstrapped with SB3's value of the terminal observation."""
+    trainer's copies (``make_vec_env``, same seed, wrapped by the method: RRL's ``u = a + G·b``) replaying the
+    clipped actions give the stored observations and rewards; the truncated last step is bootstrapped with
+    SB3's value of the terminal observation (RRL: with its base action, the critic reading the rest). TSB: each
+    copy's bias sample has ``TSBPolicy``'s log-density of its goal, and replaying starts from those targets."""
     hp = tiago_hyperparameters(env)
     config = run_config(method, seed=7, env=env, hyperparameters=hp)
     model = sb3_ppo(replace(config, trainer="sb3"), steps=config.horizon)
@@ -460,12 +553,25 @@ def test_a_tiago_rollout_is_what_sb3s_policy_and_environments_give(env, method):
         values, log_probs, _ = model.policy.evaluate_actions(obs.reshape(T * E, -1), actions.reshape(T * E, -1))
     assert torch.allclose(values.view(T, E), rollout.values[:, 0], atol=1e-5, rtol=0)
     assert torch.allclose(log_probs.view(T, E), rollout.log_probs[:, 0], atol=1e-4, rtol=1e-5)
-    assert float(actions.abs().max()) > float(group.high.max())  # some actions were clipped before sending
-    replay = make_vec_env(env, E, seed=config.seed)
-    assert np.array_equal(replay.reset(), obs[0].numpy())
+    residual = method in ("rrl", "tsb")
+    if not residual:  # (the residuals' box is the joint limits widened by G: its residuals stay inside)
+        assert float(actions.abs().max()) > float(group.high.max())  # some actions were clipped before sending
+    replay = get_method(method).wrap_env(make_vec_env(env, E, seed=config.seed), config)
+    first = replay.reset()
+    if method == "tsb":  # x ~ φ(·|c) per copy, its log-density TSBPolicy's, c the copy's goal
+        bias = group.bias
+        assert bias is not None and not torch.allclose(bias.targets[0, 0], bias.targets[0, 1])
+        assert np.allclose(bias.contexts[0].numpy(), replay.contexts, atol=1e-6)
+        with torch.no_grad():
+            density = model.policy.bias_distribution(bias.contexts[0]).log_prob(bias.targets[0])
+        assert torch.allclose(bias.old_log_prob[0], density, atol=1e-5, rtol=0)
+        first = replay.retarget(bias.targets[0].double().numpy())
+    assert np.array_equal(first, obs[0].numpy())
     low, high = replay.action_space.low, replay.action_space.high
     for t in range(T):
         next_obs, reward, dones, infos = replay.step(np.clip(actions[t].numpy(), low, high))
+        if residual:  # the base action was added (u = clip(a + b))
+            assert np.abs(replay.executed_actions - np.clip(actions[t].numpy(), low, high)).max() > 1e-3, t
         assert np.array_equal(reward, rollout.env_rewards[t, 0]), t
         if t + 1 < T:
             assert not dones.any() and np.array_equal(next_obs, obs[t + 1].numpy()), t
@@ -480,12 +586,14 @@ def test_a_tiago_rollout_is_what_sb3s_policy_and_environments_give(env, method):
         vec.close()
 
 
-@pytest.mark.parametrize("env", ["planar-reach", pytest.param("tiago-reach", marks=pytest.mark.slow)])
-def test_an_evaluation_on_the_training_copies_leaves_training_as_it_was(env):
+@pytest.mark.parametrize(("env", "method"), [("planar-reach", "ppo"), ("planar-reach", "tsb"),
+                                              pytest.param("tiago-reach", "ppo", marks=pytest.mark.slow)])
+def test_an_evaluation_on_the_training_copies_leaves_training_as_it_was(env, method):
     """Reaching evaluates on the training copies (they face the run's trial); afterwards every copy is back
-    where the rollout left it, so training continues exactly as without the evaluation."""
+    where the rollout left it, so training continues exactly as without the evaluation (TSB: the evaluation's
+    bias targets do not carry over; the next rollout draws its own)."""
     hp = SMALL if env == "planar-reach" else tiago_hyperparameters(env)
-    evaluated, plain = (BatchedPPO([run_config("ppo", seed=seed, env=env, hyperparameters=hp) for seed in (2, 5)])
+    evaluated, plain = (BatchedPPO([run_config(method, seed=seed, env=env, hyperparameters=hp) for seed in (2, 5)])
                         for _ in range(2))
     for group in (evaluated, plain):
         group.collect_rollout()
@@ -559,7 +667,8 @@ def test_short_batched_taas_run_learns_on_an_easy_trial():
     assert next(data for kind, data in rows if kind == "eval" and data["mode"] == "deterministic")["success"]
 
 
-ROWS_CASES = [("planar-reach", "ppo"), pytest.param("tiago-reach", "taas", marks=pytest.mark.slow),
+ROWS_CASES = [("planar-reach", "ppo"), ("planar-reach", "rrl"), ("planar-reach", "tsb"),
+              pytest.param("tiago-reach", "taas", marks=pytest.mark.slow),
               pytest.param("tiago-shelf", "ppo", marks=pytest.mark.slow)]
 
 
@@ -574,12 +683,17 @@ def test_rows_have_the_keys_of_the_sb3_trainer(env, method):
     reference = train(run_config(method, env=env, trainer="sb3", **settings))
     assert [kind for kind, _ in batched] == [kind for kind, _ in reference]
     for (kind, ours), (_, theirs) in zip(batched, reference, strict=True):
-        extra = {"group_size"} if kind == "summary" else set()
+        extra = {"group_size", "batch_invariant"} if kind == "summary" else set()
         assert set(ours) == set(theirs) | extra, kind
         if kind in ("curve", "train_curve"):
             assert ours["step"] == theirs["step"] and ours["episodes"] == theirs["episodes"]
         if kind == "eval":
             assert ours["mode"] == theirs["mode"] and ours["episodes"] == theirs["episodes"]
+        if kind == "bias":  # TSB: one entry per update, the same prior, episodes and shapes
+            for key in ("step", "episodes", "x_prior", "initial_sigma"):
+                assert ours[key] == theirs[key], key
+            for key in ("mean", "goal", "sample", "final_weight", "final_offset"):
+                assert np.shape(ours[key]) == np.shape(theirs[key]), key
     summary = dict(batched)["summary"]
     assert summary["trainer"] == "batched" and summary["group_size"] == 1 and summary["steps"] == steps
 
@@ -659,10 +773,12 @@ def test_the_batched_trainer_is_the_default_exactly_where_it_runs():
     for env in BATCHED_ENVS:
         for method in ("ppo", "taas"):
             assert RunConfig(env, method, std=1.0, seed=0, steps=3_000).trainer == "batched"
+    # RRL and TSB run batched when asked; their stored runs are SB3's, which stays their default
     assert RunConfig("tiago-reach", "rrl", std=1.0, seed=0, steps=3_000).trainer == "sb3"
     assert RunConfig("tiago-shelf", "tsb", std=1.0, seed=0, steps=3_000).trainer == "sb3"
-    with pytest.raises(TaskexpError, match="cannot run method rrl"):
-        RunConfig("tiago-reach", "rrl", std=1.0, seed=0, steps=3_000, trainer="batched")
+    assert RunConfig("tiago-shelf", "tsb", std=1.0, seed=0, steps=3_000, trainer="batched").trainer == "batched"
+    with pytest.raises(TaskexpError, match="cannot run method gsde"):
+        RunConfig("tiago-reach", "gsde", std=1.0, seed=0, steps=3_000, trainer="batched")
 
 
 def test_malloc_tuning_is_applied_on_glibc():

@@ -135,14 +135,33 @@ def test_a_rerun_of_a_run_trained_alone_is_identical(cli, tmp_db_path, tmp_path,
     assert "provenance: the same versions, commit and machine" in out
 
 
-def test_a_rerun_of_a_batched_seed_of_a_group_says_it_ran_alone(cli, tmp_db_path):
+def test_a_rerun_of_a_batched_seed_of_a_group_trains_it_alone_and_is_identical(cli, tmp_db_path):
     code, _, err = cli("sweep", "--env", "planar-reach", "--method", "ppo", "--std", "0.7", "--seeds", "2",
                        "--steps", "3000", "--workers", "0", "--db", tmp_db_path)
     assert code == 0, err
     code, out, err = cli("rerun", "--job", "2", "--db", tmp_db_path)
     assert code == 0, err
-    assert "trained in a batched group of 2 runs; this rerun trains it alone" in out
-    assert "issue 19 item 1" in out
+    assert "trained in a batched group of 2 runs; this rerun trains it alone, which gives the same numbers" in out
+    assert "identical: the rerun reproduces every compared number bit for bit" in out
+
+
+def test_a_rerun_of_a_batched_job_stored_before_batch_invariance_says_it_may_differ(cli, tmp_db_path):
+    import sqlite3
+
+    code, _, err = cli("sweep", "--env", "planar-reach", "--method", "ppo", "--std", "0.7", "--seeds", "2",
+                       "--steps", "3000", "--workers", "0", "--db", tmp_db_path)
+    assert code == 0, err
+    with sqlite3.connect(tmp_db_path) as connection:  # as the code before issue 19 stored it: no batch_invariant
+        (count,) = connection.execute("select count(*) from results where kind = 'summary' "
+                                      "and json_extract(data, '$.batch_invariant') = 1").fetchone()
+        connection.execute("update results set data = json_remove(data, '$.batch_invariant') where kind = 'summary'")
+    assert count == 2
+    result = rerun(cli, "--job", "2", "--db", tmp_db_path)
+    assert result["group_size"] == 2 and result["rerun_alone"] and not result["expect_identical"]
+    code, out, err = cli("rerun", "--job", "2", "--db", tmp_db_path)
+    assert code == 0, err
+    assert "trained in a batched group of 2 runs before the batched trainer was batch-invariant" in out
+    assert "not expected to be identical" in out
 
 
 def test_rerun_refuses_bad_input_in_one_line_writing_nothing(cli, tmp_db_path, tmp_path):

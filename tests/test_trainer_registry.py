@@ -20,12 +20,15 @@ def test_the_batched_trainer_supports_methods_with_a_head_on_environments_with_a
             expected = method.batched_head is not None and spec.group_size is not None
             assert BATCHED.supports(spec, method) is expected, (env, name)
             assert SB3.supports(spec, method)
-            assert default_trainer(env, name) == ("batched" if expected else "sb3")
-    assert set(BATCHED.envs()) == set(BATCHED_ENVS) and BATCHED.methods() == ("ppo", "taas")
+            assert default_trainer(env, name) == ("batched" if expected and method.batched_default else "sb3")
+    assert set(BATCHED.envs()) == set(BATCHED_ENVS) and BATCHED.methods() == ("ppo", "taas", "rrl", "tsb")
+    # the batched trainer runs RRL and TSB, but their stored runs are SB3's: SB3 stays their default
+    assert BATCHED.default_methods() == ("ppo", "taas") and default_trainer("tiago-shelf", "rrl") == "sb3"
+    assert default_trainer("tiago-shelf-v1", "tsb") == "sb3"
     assert BATCHED.why_not(get_env_spec("reach"), get_method("ppo")).startswith(
         "the batched trainer runs only on planar-reach, ")
     assert BATCHED.why_not(get_env_spec("planar-reach"), get_method("gsde")) == \
-        "the batched trainer cannot run method gsde (it runs with: ppo, taas)"
+        "the batched trainer cannot run method gsde (it runs with: ppo, taas, rrl, tsb)"
 
 
 def test_run_configurations_check_their_trainer_through_the_registry():
@@ -33,8 +36,10 @@ def test_run_configurations_check_their_trainer_through_the_registry():
     assert RunConfig("planar-reach", "colored", 1.0, 0, 3000).trainer == "sb3"
     with pytest.raises(ConfigError, match="trainer must be one of sb3, batched, got 'jax'"):
         RunConfig("planar-reach", "ppo", 1.0, 0, 3000, trainer="jax")
-    with pytest.raises(TaskexpError, match="the batched trainer cannot run method rrl"):
-        RunConfig("tiago-shelf", "rrl", 1.0, 0, 3000, trainer="batched")
+    with pytest.raises(TaskexpError, match="the batched trainer cannot run method gsde"):
+        RunConfig("planar-reach", "gsde", 1.0, 0, 3000, trainer="batched")
+    assert RunConfig("tiago-shelf", "rrl", 1.0, 0, 3000).trainer == "sb3"
+    assert RunConfig("tiago-shelf", "rrl", 1.0, 0, 3000, trainer="batched").trainer == "batched"
     with pytest.raises(TaskexpError, match="rewarded-updates runs only with the sb3 trainer"):
         RunConfig("planar-reach", "ppo", 1.0, 0, 3000, advantage_normalisation="rewarded-updates")
     assert RunConfig("planar-reach", "ppo", 1.0, 0, 3000, trainer="batched",

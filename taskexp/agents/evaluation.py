@@ -13,6 +13,7 @@ evaluation neither depends on nor disturbs the training random stream.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -36,12 +37,15 @@ class Evaluation:
 
 
 def evaluate_policy(policy, vec_env, episodes: int, horizon: int, gamma: float, deterministic: bool,
-                    seed: int) -> Evaluation:
+                    seed: int, on_step: Callable[[np.ndarray, np.ndarray], None] | None = None) -> Evaluation:
     """Run ``episodes`` episodes of ``horizon`` steps on a vectorised env whose copies start together.
 
     :param policy: an SB3 policy (``predict(obs, deterministic=...)``).
     :param vec_env: SB3 VecEnv; its copies run in lock-step, so ``ceil(episodes / num_envs)``
         rounds of ``horizon`` steps cover all episodes (extra copies are discarded).
+    :param on_step: called after every step with the policy's (clipped) actions and the actions sent
+        (``executed_actions`` of residual methods, else the same); it observes only
+        (:mod:`taskexp.agents.action_norms`).
     """
     import torch
 
@@ -57,6 +61,8 @@ def evaluate_policy(policy, vec_env, episodes: int, horizon: int, gamma: float, 
                 actions, _ = policy.predict(obs, deterministic=deterministic)
                 obs, rewards, _, _ = vec_env.step(actions)
                 executed = getattr(vec_env, "executed_actions", actions)  # residual methods send u = a + b
+                if on_step is not None:
+                    on_step(actions, executed)
                 episode_return += rewards
                 episode_discounted += gamma**t * rewards
                 squared_norms.append(np.sum(np.asarray(executed, dtype=float) ** 2, axis=-1))

@@ -39,6 +39,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from taskexp.agents.config import RunConfig
     from taskexp.agents.evaluation import Evaluation
+    from taskexp.trainers.batched import BatchedPPO
 
 #: Wraps the task's vector environment of an evaluation (``observe`` of :func:`evaluate_stored`).
 Observer = Callable[["VecEnv"], "VecEnv"]
@@ -164,24 +165,38 @@ def evaluate_stored(config: RunConfig, blob: bytes, format: str, episodes: int, 
     return result
 
 
-def _evaluate_batched(config: RunConfig, state: dict, episodes: int, modes: list[bool], seed: int,
-                      observe: Observer | None = None) -> Evaluation:
-    """The batched trainer's final evaluation of one agent holding ``state`` (a group of one), on its
-    evaluation environment wrapped by ``observe``."""
+def batched_agent(config: RunConfig, state: dict, episodes: int, seed: int) -> tuple[BatchedPPO, int]:
+    """A batched trainer's group of one holding ``state``, with the evaluation copies for ``episodes`` episodes
+    from ``seed`` (those its final evaluation would build); the group and its copy count. The caller closes it.
+
+    :param config: the run's configuration.
+    :param state: the SB3 state dict of its stored policy.
+    :param episodes: episodes to evaluate.
+    :param seed: the evaluation seed.
+    """
     from taskexp.trainers import EVAL_SEED_OFFSET
     from taskexp.trainers.batched import BatchedPPO
 
     group = BatchedPPO([config])
     try:
-        try:
-            group.policy.load_sb3_state_dict(0, state)
-        except (KeyError, RuntimeError) as exc:
-            raise TaskexpError(f"the stored policy does not fit the run's {config.method} policy: "
-                               f"{' '.join(str(exc).split())[:300]}") from None
-        copies = min(episodes, group.copies)
-        if group.own_evaluation_episodes and seed != config.seed + EVAL_SEED_OFFSET:
-            # the copies evaluation_env would build, from this seed
-            group.eval_envs[copies] = group._make_env(group.seeds, copies, [seed])
+        group.policy.load_sb3_state_dict(0, state)
+    except (KeyError, RuntimeError) as exc:
+        group.close()
+        raise TaskexpError(f"the stored policy does not fit the run's {config.method} policy: "
+                           f"{' '.join(str(exc).split())[:300]}") from None
+    copies = min(episodes, group.copies)
+    if group.own_evaluation_episodes and seed != config.seed + EVAL_SEED_OFFSET:
+        # the copies evaluation_env would build, from this seed
+        group.eval_envs[copies] = group._make_env(group.seeds, copies, [seed])
+    return group, copies
+
+
+def _evaluate_batched(config: RunConfig, state: dict, episodes: int, modes: list[bool], seed: int,
+                      observe: Observer | None = None) -> Evaluation:
+    """The batched trainer's final evaluation of one agent holding ``state`` (a group of one), on its
+    evaluation environment wrapped by ``observe``."""
+    group, copies = batched_agent(config, state, episodes, seed)
+    try:
         if observe is not None:
             env, _ = group.evaluation_env(copies)
             if env is group.env:  # reaching: the training copies serve

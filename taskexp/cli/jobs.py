@@ -13,7 +13,7 @@ SUMMARY_FIELDS = ("env", "method", "std", "nsr", "power", "seed", "steps")
 
 
 #: Job kinds a user can list (``call`` jobs run a named function: tests and extensions).
-JOB_KINDS = ("entropy", "train", "evaluate", "call")
+JOB_KINDS = ("entropy", "train", "evaluate", "action_norms", "call")
 
 
 @app.callback(invoke_without_command=True)

@@ -9,7 +9,8 @@ from taskexp.errors import TaskexpError
 
 app = typer.Typer(add_completion=False, subcommand_metavar="")  # a single command: no sub-commands to list
 
-TABLES = ("entropy", "success", "performance", "action-norm", "improvement", "claims", "trainers", "physics")
+TABLES = ("entropy", "success", "performance", "action-norm", "action-norms", "improvement", "claims", "trainers",
+          "physics")
 MULTI_DB_TABLES = ("claims", "trainers", "physics")
 DbsOption = typer.Option(None, "--db", show_default=False,
                          help=DB_HELP + " --table claims, trainers and physics read several: "
@@ -20,7 +21,8 @@ DbsOption = typer.Option(None, "--db", show_default=False,
 def report(
     table: str = typer.Option("entropy", help=(
         f"Which report: {', '.join(TABLES)} (trainers: batched against SB3 runs; physics: MuJoCo against PyBullet "
-        "runs, per cell with runs of both)."
+        "runs, per cell with runs of both; action-norms: the thesis' action-norm cells each candidate definition "
+        "matches, docs/action_norm.md)."
         )),
     env: str | None = typer.Option(None, help=(
         "Environment (required for learning tables and claims; filters the entropy table)."
@@ -121,6 +123,10 @@ def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, f
         comparison = COMPARISONS[table]  # its field tells the sides apart: no filter by it (--trainer)
         return comparison_report(comparison, databases, env, mode,
                                  **{k: v for k, v in filters.items() if k != comparison.field})
+    if table == "action-norms":
+        from taskexp.reporting.action_norms import action_norms_report
+
+        return action_norms_report(databases[0], env, **filters)
     from taskexp.reporting.runs import load_selection
 
     selection = load_selection(databases[0], env, mode, **filters)

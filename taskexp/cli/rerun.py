@@ -25,8 +25,9 @@ def rerun(
 
     Each final evaluation's performance, success, action norm and mean return, the learning curves and the
     policy's parameters: identical, or how far apart (absolute and relative); then the two machines' provenance
-    where it differs. A batched job is rerun alone: where it trained in a group of several, its numbers
-    depend on that group (docs/runs-and-sweeps.md § "Reruns: where bit-exactness holds").
+    where it differs. A batched job is rerun alone, which reproduces it where the batch-invariant trainer
+    trained it, in whatever group; one stored before depended on its group and that code's rounding
+    (docs/runs-and-sweeps.md § "Reruns: where bit-exactness holds").
     """
     import tempfile
     from pathlib import Path
@@ -62,7 +63,8 @@ def _report(request, into, where: str, as_json: bool) -> None:
     group = request.group_size
     if as_json:
         typer.echo(json.dumps({"job": request.job.id, "rerun_job": new_job.id, "into": where,
-                               "group_size": group, "rerun_alone": group > 1, **comparison.to_dict(),
+                               "group_size": group, "rerun_alone": group > 1,
+                               "expect_identical": request.expect_identical, **comparison.to_dict(),
                                "provenance": [d.to_dict() for d in differences],
                                "machine_recorded": any(name.startswith("machine.") for name in stored_provenance)}))
         return
@@ -73,10 +75,14 @@ def _print_text(request, new_job: int, where: str, comparison, differences, stor
     run, group = request.run, request.group_size
     typer.echo(f"job {request.job.id}: {run.env_id} {run.method} std {run.std:g} seed {run.seed}, {run.trainer} "
                f"trainer, {run.steps:,} steps; rerun as job {new_job} in {where}")
-    if group > 1:
+    if request.batched_before_invariance:
+        where = f"in a batched group of {group} runs" if group > 1 else "alone"
+        typer.echo(f"note: job {request.job.id} trained {where} before the batched trainer was batch-invariant "
+                   "(issue 19): its numbers depended on its group and on that code's rounding, and this rerun "
+                   "trains it alone with today's, so it is not expected to be identical")
+    elif group > 1:
         typer.echo(f"note: job {request.job.id} trained in a batched group of {group} runs; this rerun trains it "
-                   "alone, and a batched seed's numbers depend on its group (issue 19 item 1, an open defect), so "
-                   "a difference here need not mean the run does not reproduce")
+                   "alone, which gives the same numbers (the batched trainer is batch-invariant, issue 19)")
     typer.echo(f"{'':>13}  {'':<16} {'stored':>14} {'rerun':>14}")
     for mode, rows_of_mode in comparison.evaluations.items():
         for index, difference in enumerate(rows_of_mode):

@@ -117,3 +117,77 @@ def run_evaluation(db: Database, request: EvaluationRequest, force: bool = False
     from taskexp.jobs.cached import run_cached
 
     return run_cached(db, request.config, request.compute, seed=request.job.seed, force=force)
+
+
+# ---- every candidate action norm of a stored policy (docs/action_norm.md) ----------------------------------
+
+
+@dataclass(frozen=True)
+class ActionNormsRequest:
+    """A checked ``action_norms`` request: the training job, its run, its policy and the evaluation settings.
+
+    Its job's configuration, ``{"kind": "action_norms", "env", "method", "job": <the training job's key>,
+    "policy": <the policy's SHA-256>, "episodes", "seed"}``, is a kind of its own (the ``evaluate`` jobs
+    keep theirs); its rows: one ``action_norms`` row (:meth:`taskexp.agents.action_norms.ActionNorms.row`: every
+    candidate, both evaluations' metrics, the learned stds) and a ``summary`` (``job``, ``format``, ``wall_s``).
+    """
+
+    job: Job
+    run: RunConfig
+    policy: dict
+    blob: bytes
+    episodes: int
+    seed: int
+
+    @property
+    def config(self) -> dict:
+        """The ``action_norms`` job's configuration (its key)."""
+        return {"kind": "action_norms", "env": self.job.env, "method": self.job.method, "job": self.job.key,
+                "policy": self.policy["sha256"], "episodes": self.episodes, "seed": self.seed}
+
+    def compute(self) -> ResultRows:
+        from taskexp.jobs.action_norms import measure_stored
+
+        started = time.perf_counter()
+        result = measure_stored(self.run, self.blob, self.policy["format"], self.episodes, self.seed)
+        return [("action_norms", result.row()), ("summary", {"job": self.job.id, "format": self.policy["format"],
+                                                              "wall_s": time.perf_counter() - started})]
+
+
+def action_norms_request(db: Database, job_id: int, episodes: int | None = None,
+                         seed: int | None = None) -> ActionNormsRequest:
+    """Check everything the action-norm evaluation of job ``job_id`` needs; defaults are the run's final
+    evaluation's (its ``eval_episodes``, seed ``seed + EVAL_SEED_OFFSET``)."""
+    request = evaluation_request(db, job_id, episodes, "stochastic", seed)
+    return ActionNormsRequest(request.job, request.run, request.policy, request.blob, request.episodes, request.seed)
+
+
+def run_action_norms(db: Database, request: ActionNormsRequest, force: bool = False) -> tuple[ResultRows, bool]:
+    """Run (or reuse) the ``action_norms`` job of ``request``: ``(rows, reused)``."""
+    from taskexp.jobs.cached import run_cached
+
+    return run_cached(db, request.config, request.compute, seed=request.job.seed, force=force)
+
+
+def jobs_with_policies(db: Database, env: str) -> tuple[list[int], int]:
+    """Ids of the finished training jobs of ``env`` (an arm's env id, ``reach[panda]``, as the reports name it)
+    that have a stored policy, oldest first, and how many finished ones of ``env`` have none."""
+    with_policy, without = [], 0
+    for job in db.jobs(kind="train", status="done"):
+        if _run_env(job.config) != env:
+            continue
+        full = db.job(job.id)
+        if full is not None and any(result.kind == POLICY for result in full.results):
+            with_policy.append(job.id)
+        else:
+            without += 1
+    return with_policy, without
+
+
+def _run_env(config: dict) -> str | None:
+    """The env id of a stored run (``reach[panda]`` for an arm), as :func:`taskexp.reporting.runs.run_env`
+    names it (the reporting layer sits above this one)."""
+    env, robot, ee_link = config.get("env"), config.get("robot"), config.get("ee_link")
+    if robot is None:
+        return env
+    return f"{env}[{robot}{'' if ee_link is None else '|' + ee_link}]"

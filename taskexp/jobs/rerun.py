@@ -10,9 +10,11 @@ and the provenance of both machines where it differs
 :func:`~taskexp.storage.provenance.machine_provenance`).
 
 Where bit-exactness holds (docs/runs-and-sweeps.md § "Reruns"): on the same machine with the same versions a
-Stable-Baselines3 run reproduces bit for bit. A batched run is rerun *alone* (a group of one); its stored
-numbers depend on the group it trained in (issue 19 item 1, an open defect), so a job of a group of more
-than one (its summary's ``group_size``) may differ for that reason alone: :attr:`RerunRequest.group_size`.
+Stable-Baselines3 run reproduces bit for bit, and so does a batched run trained by the batch-invariant
+batched trainer (its summary's ``batch_invariant``; docs/batched.md § Batch invariance), although the rerun
+trains it *alone*: its numbers do not depend on the group it trained in. A batched run stored before (no
+``batch_invariant``) depended on its group and on that code's rounding, so its rerun is not expected to be
+identical, even where it trained alone: :attr:`RerunRequest.expect_identical`.
 """
 
 from __future__ import annotations
@@ -46,10 +48,26 @@ class RerunRequest:
     policy: bytes | None = None  # the stored final policy's bytes, where the artifact store has them
 
     @property
+    def summary(self) -> dict:
+        """The stored job's (last) ``summary`` row, ``{}`` where it has none."""
+        return (self.rows.get("summary") or [{}])[-1]
+
+    @property
     def group_size(self) -> int:
         """How many runs the stored job trained with (batched groups; 1 for SB3 runs)."""
-        summary = self.rows.get("summary") or [{}]
-        return int(summary[-1].get("group_size") or 1)
+        return int(self.summary.get("group_size") or 1)
+
+    @property
+    def batched_before_invariance(self) -> bool:
+        """A batched job trained before the batched trainer was batch-invariant (its summary lacks
+        ``batch_invariant``): its numbers depended on its group and on that code's rounding."""
+        return self.run.trainer == "batched" and not self.summary.get("batch_invariant", False)
+
+    @property
+    def expect_identical(self) -> bool:
+        """Whether a rerun on the same machine and versions should reproduce the job bit for bit (SB3 runs and
+        batch-invariant batched runs, whatever their group: the rerun trains a batched job alone)."""
+        return not self.batched_before_invariance
 
 
 def rerun_request(db: Database, job_id: int) -> RerunRequest:

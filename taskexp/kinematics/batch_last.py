@@ -40,6 +40,22 @@ from taskexp.kinematics.jacobian_methods import DEFAULT_SINGULAR_FLOOR, esvd
 MAX_SWEEPS = 12
 
 
+def sum_rows(x: torch.Tensor, dim: int = 0, keepdim: bool = False) -> torch.Tensor:
+    """``x.sum(dim)`` added one slice after the other: each matrix's bits do not depend on the batch around it
+    (torch's reduction kernels associate a sum differently at a SIMD vector's lanes than at its tail, so by a
+    matrix's place in the batch; the batched trainer's groups need the same bits for any batch, docs/batched.md).
+
+    :param x: the tensor, batch last.
+    :param dim: the axis summed over (a short one: rows or columns of small matrices).
+    :param keepdim: keep ``dim`` with size 1.
+    """
+    parts = x.unbind(dim)
+    total = parts[0]
+    for part in parts[1:]:
+        total = total + part
+    return total.unsqueeze(dim) if keepdim else total
+
+
 class ChainJacobian:
     """Positional Jacobians of a URDF chain on float64 torch tensors, computed batch last.
 
@@ -76,7 +92,7 @@ class ChainJacobian:
             rotation = product[:, 0:3] + cos[i] * product[:, 3:6] + sin[i] * product[:, 6:9]
         origins = torch.cumsum(torch.stack(steps), 0)  # p_i = Σ_{k ≤ i} R_{k-1} t_k, (n, 3, B)
         assert rotation is not None  # a chain has at least one joint
-        ee = origins[-1] + (rotation * self.ee_translation[None, :, None]).sum(1)
+        ee = origins[-1] + sum_rows(rotation * self.ee_translation[None, :, None], 1)
         z, d = torch.stack(axes), ee - origins  # (n, 3, B)
         return torch.stack([z[:, 1] * d[:, 2] - z[:, 2] * d[:, 1], z[:, 2] * d[:, 0] - z[:, 0] * d[:, 2],
                             z[:, 0] * d[:, 1] - z[:, 1] * d[:, 0]])  # columns z_i × (p_ee − p_i)
@@ -94,6 +110,8 @@ def _symmetric_jacobi(gram: dict[tuple[int, int], torch.Tensor], m: int) -> list
     Rotation ``(p, q)`` zeroes ``a_pq`` with the angle ``φ = ½ atan(2 a_pq / (a_qq − a_pp))``
     (``|φ| ≤ π/4``, the stable choice); sweeps repeat until the off-diagonal part is below
     double precision relative to the diagonal (3 × 3: four sweeps from the start, checked from the third).
+    Each matrix stops at its own convergence (later sweeps leave it as it is), so its result does not
+    depend on the other matrices of the batch.
 
     :param gram: the upper triangle, ``(a, b) → (B,)`` for ``a ≤ b``; diagonalised in place
         (the eigenvalues end on its diagonal).
@@ -105,6 +123,11 @@ def _symmetric_jacobi(gram: dict[tuple[int, int], torch.Tensor], m: int) -> list
         columns[j][j] = 1.0
     zero = torch.zeros(batch, dtype=dtype)
     eps2 = torch.finfo(dtype).eps ** 2
+    converged = torch.zeros(batch, dtype=torch.bool)
+
+    def keep(old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:  # a converged matrix stays as it is
+        return torch.where(converged, old, new)
+
     for sweep in range(MAX_SWEEPS):
         for p in range(m):
             for q in range(p + 1, m):
@@ -112,17 +135,19 @@ def _symmetric_jacobi(gram: dict[tuple[int, int], torch.Tensor], m: int) -> list
                 angle = 0.5 * torch.nan_to_num(torch.atan(2 * a_pq / (gram[q, q] - gram[p, p])), nan=0.0)
                 c, s = torch.cos(angle), torch.sin(angle)
                 shift = s / c * a_pq  # t·a_pq with t = tan φ
-                gram[p, p], gram[q, q], gram[p, q] = gram[p, p] - shift, gram[q, q] + shift, zero
+                gram[p, p], gram[q, q], gram[p, q] = keep(gram[p, p], gram[p, p] - shift), \
+                    keep(gram[q, q], gram[q, q] + shift), keep(a_pq, zero)
                 for r in range(m):
                     if r not in (p, q):
                         rp, rq = (min(r, p), max(r, p)), (min(r, q), max(r, q))
-                        gram[rp], gram[rq] = torch.addcmul(c * gram[rp], s, gram[rq], value=-1), \
-                            torch.addcmul(c * gram[rq], s, gram[rp])
-                columns[p], columns[q] = torch.addcmul(c * columns[p], s, columns[q], value=-1), \
-                    torch.addcmul(c * columns[q], s, columns[p])
+                        gram[rp], gram[rq] = keep(gram[rp], torch.addcmul(c * gram[rp], s, gram[rq], value=-1)), \
+                            keep(gram[rq], torch.addcmul(c * gram[rq], s, gram[rp]))
+                columns[p], columns[q] = keep(columns[p], torch.addcmul(c * columns[p], s, columns[q], value=-1)), \
+                    keep(columns[q], torch.addcmul(c * columns[q], s, columns[p]))
         if sweep >= 2:
-            off = torch.stack([zero, *(gram[a, b] ** 2 for a in range(m) for b in range(a + 1, m))]).sum(0)
-            if bool((off <= eps2 * torch.stack([gram[a, a] ** 2 for a in range(m)]).sum(0)).all()):
+            off = sum_rows(torch.stack([zero, *(gram[a, b] ** 2 for a in range(m) for b in range(a + 1, m))]))
+            converged = converged | (off <= eps2 * sum_rows(torch.stack([gram[a, a] ** 2 for a in range(m)])))
+            if bool(converged.all()):
                 break
     return columns
 
@@ -136,13 +161,13 @@ def _householder_basis(columns: torch.Tensor) -> torch.Tensor:
     one = torch.ones(batch, dtype=columns.dtype)
     for j in range(m):
         x = columns[j:, j]
-        norm = (x * x).sum(0).sqrt()
+        norm = sum_rows(x * x).sqrt()
         w = x.clone()
         w[0] += torch.copysign(norm, x[0])  # H = I − β w wᵀ maps x to −sign(x₀)‖x‖ e₁
-        beta = torch.nan_to_num(2 / (w * w).sum(0), posinf=0.0)  # x = 0: H = I
+        beta = torch.nan_to_num(2 / sum_rows(w * w), posinf=0.0)  # x = 0: H = I
         if j + 1 < m:
             rest = columns[j:, j + 1:]
-            columns[j:, j + 1:] = rest - (beta * w)[:, None] * (w[:, None] * rest).sum(0, keepdim=True)
+            columns[j:, j + 1:] = rest - (beta * w)[:, None] * sum_rows(w[:, None] * rest, keepdim=True)
         vectors.append(w)
         betas.append(beta)
         signs.append(torch.where(beta > 0, -torch.copysign(one, x[0]), one))  # sign of R_jj
@@ -150,7 +175,7 @@ def _householder_basis(columns: torch.Tensor) -> torch.Tensor:
     basis[range(n), range(n)] = 1.0
     for j in reversed(range(m)):  # Q = H_0 H_1 ⋯ H_{m-1}, accumulated backwards on the active block
         block, w = basis[j:, j:], vectors[j]
-        basis[j:, j:] = block - (betas[j] * w)[:, None] * (w[:, None] * block).sum(0, keepdim=True)
+        basis[j:, j:] = block - (betas[j] * w)[:, None] * sum_rows(w[:, None] * block, keepdim=True)
     basis[:, :m] *= torch.stack(signs)[None]
     return basis
 
@@ -175,10 +200,10 @@ def jacobi_esvd(jacobian: torch.Tensor, singular_floor: float = DEFAULT_SINGULAR
     dtype = jacobian.dtype if dtype is None else dtype
     batch = jacobian.shape[:-2]
     rows = jacobian.reshape(-1, m, n).permute(1, 2, 0).contiguous()  # (m, n, B); free for ChainJacobian's output
-    gram = {(a, b): (rows[a] * rows[b]).sum(0) for a in range(m) for b in range(a, m)}  # J Jᵀ
+    gram = {(a, b): sum_rows(rows[a] * rows[b]) for a in range(m) for b in range(a, m)}  # J Jᵀ
     left = _symmetric_jacobi(gram, m)
-    scaled = [(rows * u[:, None, :]).sum(0) for u in left]  # b_j = Jᵀ u_j = s_j v_j, (n, B)
-    singular_values = [(b * b).sum(0).sqrt() for b in scaled]
+    scaled = [sum_rows(rows * u[:, None, :]) for u in left]  # b_j = Jᵀ u_j = s_j v_j, (n, B)
+    singular_values = [sum_rows(b * b).sqrt() for b in scaled]
     for a in range(m):  # selection sort by descending s (a sorting network for m ≤ 3)
         for b in range(a + 1, m):
             swap = singular_values[a] < singular_values[b]

@@ -23,8 +23,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from taskexp.robots import Robot
 
 #: The action distributions of the batched trainer (:mod:`taskexp.trainers.batched`): ``gaussian``, PPO's
-#: diagonal Gaussian; ``task-space``, TAAS' :class:`~taskexp.taas.distribution.TaskSpaceGaussian`.
-BatchedHead = Literal["gaussian", "task-space"]
+#: diagonal Gaussian; ``task-space``, TAAS' :class:`~taskexp.taas.distribution.TaskSpaceGaussian`;
+#: ``gaussian-bias``, TSB's: that Gaussian for the residual plus a learned per-episode bias distribution.
+BatchedHead = Literal["gaussian", "task-space", "gaussian-bias"]
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,8 @@ class Method:
     :cvar declared_options: the options this method uses, in label order.
     :cvar batched_head: the batched trainer's action distribution (:data:`BatchedHead`); ``None``: the batched
         trainer cannot run the method (:mod:`taskexp.trainers.registry`).
+    :cvar batched_default: whether a run the batched trainer can run gets it unless told otherwise
+        (:func:`~taskexp.trainers.registry.default_trainer`); ``False``: the SB3 trainer stays the default.
     """
 
     name: ClassVar[str]
@@ -101,6 +104,7 @@ class Method:
     help: ClassVar[str]
     declared_options: ClassVar[tuple[Option, ...]] = ()
     batched_head: ClassVar[BatchedHead | None] = None
+    batched_default: ClassVar[bool] = True
 
     # --------------------------------------------------------------- configuration
     @property

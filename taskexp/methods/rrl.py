@@ -25,6 +25,10 @@ class RRLMethod(Method):
     label = "RRL"
     help = "Residual RL: a PPO residual on top of the goal-reaching Jacobian controller b = J0(q)† d(goal, q)"
     declared_options = (CONTROLLER_GAIN,)
+    #: The batched trainer runs RRL (:meth:`wrap_env` around its group environment) with PPO's Gaussian;
+    #: the stored RRL runs are SB3 runs, so SB3 stays the default (``--trainer batched`` asks for it).
+    batched_head = "gaussian"
+    batched_default = False
 
     def wrap_env(self, vec_env, config):
         from taskexp.methods.residual import ResidualVecEnv

@@ -36,6 +36,10 @@ class TSBMethod(Method):
     help = ("Task Space Biasing: a learned per-episode task-space target x ~ N(x_prior + g(c), σ²I) "
             "drives b = J0(q)† d(x, q), plus a PPO residual (--bias-init)")
     declared_options = (BIAS_INIT, BIAS_SIGMA, CONTROLLER_GAIN)
+    #: The batched trainer runs TSB (the residual wrapper around its group environment, the bias drawn per
+    #: copy at each rollout's start); the stored TSB runs are SB3 runs, so SB3 stays the default.
+    batched_head = "gaussian-bias"
+    batched_default = False
 
     def check_env(self, spec) -> None:
         if spec.goal_region is None:

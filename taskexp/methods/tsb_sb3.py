@@ -260,22 +260,33 @@ class TSBPPO(PPO):
 
     def bias_row(self) -> dict[str, Any]:
         """The ``bias`` result row (storage format in ``docs/tsb.md``): one entry per update and the final φ."""
-        history = self.bias_history
-
-        def stacked(key: str) -> list:
-            return np.round(np.stack([entry[key] for entry in history]), STORED_DECIMALS).tolist() if history else []
-
         policy = self.policy
-        return {
-            "step": [int(entry["step"]) for entry in history],
-            "sigma": [float(entry["sigma"]) for entry in history],
-            "mean": stacked("mean"),
-            "goal": stacked("goal"),
-            "sample": stacked("sample"),
-            "episodes": int(self.n_envs),
-            "x_prior": policy.prior_centre.tolist(),
-            "initial_sigma": policy.initial_bias_std,
-            "final_weight": policy.bias_net.weight.detach().double().numpy().tolist(),
-            "final_offset": policy.bias_net.bias.detach().double().numpy().tolist(),
-            "final_sigma": policy.bias_std,
-        }
+        return bias_row(self.bias_history, int(self.n_envs), policy.prior_centre, policy.initial_bias_std,
+                        policy.bias_net.weight.detach(), policy.bias_net.bias.detach(), policy.bias_std)
+
+
+def bias_row(history: list[dict[str, Any]], episodes: int, x_prior: np.ndarray, initial_sigma: float,
+             weight: torch.Tensor, offset: torch.Tensor, sigma: float) -> dict[str, Any]:
+    """The ``bias`` result row of one run (storage format in ``docs/tsb.md``; the SB3 and the batched trainer's).
+
+    :param history: per rollout ``step``, ``sigma`` and per episode ``mean``, ``goal``, ``sample`` (arrays ``(E, m)``).
+    :param episodes: episodes per rollout (the copies E).
+    :param x_prior: the initial centre; ``initial_sigma``: the initial σ.
+    :param weight: the final ``W`` ``(m, m)``; ``offset``: the final ``w₀`` ``(m,)``; ``sigma``: the final σ.
+    """
+    def stacked(key: str) -> list:
+        return np.round(np.stack([entry[key] for entry in history]), STORED_DECIMALS).tolist() if history else []
+
+    return {
+        "step": [int(entry["step"]) for entry in history],
+        "sigma": [float(entry["sigma"]) for entry in history],
+        "mean": stacked("mean"),
+        "goal": stacked("goal"),
+        "sample": stacked("sample"),
+        "episodes": episodes,
+        "x_prior": np.asarray(x_prior).tolist(),
+        "initial_sigma": initial_sigma,
+        "final_weight": weight.double().numpy().tolist(),
+        "final_offset": offset.double().numpy().tolist(),
+        "final_sigma": sigma,
+    }

@@ -32,7 +32,6 @@ from __future__ import annotations
 import functools
 import math
 import os
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +43,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from taskexp import validation as check
 from taskexp.errors import ConfigError, TaskexpError
 from taskexp.reporting.traces import arm_points
+from taskexp.storage.atomic import atomic_file
 
 if TYPE_CHECKING:  # pragma: no cover
     from PIL import Image
@@ -300,10 +300,7 @@ def write_frames(frames: Sequence[Image.Image], out: Path, fps: float) -> None:
     from PIL import Image
 
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(prefix=f".{out.name}-", suffix=".tmp", dir=out.parent)
-        os.close(handle)
-        try:
+        with atomic_file(out, prefix=f".{out.name}-") as temporary:
             if out.suffix.lower() == ".gif":
                 palette = [frame.quantize(255, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
                            for frame in frames]
@@ -316,11 +313,6 @@ def write_frames(frames: Sequence[Image.Image], out: Path, fps: float) -> None:
                 for index, frame in enumerate(frames):
                     grid.paste(frame, ((index % columns) * width, (index // columns) * height))
                 grid.save(temporary, format="PNG")
-            os.chmod(temporary, 0o644)
-            os.replace(temporary, out)
-        except BaseException:
-            Path(temporary).unlink(missing_ok=True)
-            raise
     except OSError as exc:
         raise TaskexpError(f"cannot write {out}: {exc.strerror or exc}") from None
 

@@ -20,10 +20,10 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-import tempfile
 from pathlib import Path
 
 from taskexp.errors import TaskexpError
+from taskexp.storage.atomic import atomic_file
 
 ENV_VAR = "TASKEXP_ARTIFACTS"
 #: Key of the in-flight bytes of an artifact row (never stored in the database).
@@ -70,18 +70,10 @@ class ArtifactStore:
         try:
             if target.is_file() and target.stat().st_size == len(data) and sha256(target.read_bytes()) == digest:
                 return digest
-            self.folder.mkdir(parents=True, exist_ok=True)
-            handle, temporary = tempfile.mkstemp(prefix=f".{digest[:12]}-", suffix=".tmp", dir=self.folder)
-            try:
-                with os.fdopen(handle, "wb") as file:
-                    file.write(data)
-                    file.flush()
-                    os.fsync(file.fileno())
-                os.chmod(temporary, 0o644)
-                os.replace(temporary, target)
-            except BaseException:
-                Path(temporary).unlink(missing_ok=True)
-                raise
+            with atomic_file(target, prefix=f".{digest[:12]}-") as temporary, open(temporary, "wb") as file:
+                file.write(data)
+                file.flush()
+                os.fsync(file.fileno())
         except OSError as exc:
             raise TaskexpError(f"cannot write artifact {target}: {exc.strerror or exc}") from None
         return digest

@@ -55,6 +55,11 @@ class Trainer:
         """Whether this trainer runs ``method`` on the environment ``spec`` (:meth:`why_not` says why not)."""
         return self.why_not(spec, method) is None
 
+    def default_for(self, spec: EnvSpec, method: Method) -> bool:
+        """Whether a run of ``method`` on ``spec`` gets this trainer unless told otherwise (where it is first
+        in :data:`DEFAULT_ORDER`): wherever it runs it."""
+        return self.supports(spec, method)
+
     def plan(self, jobs: Sequence[Member], workers: int) -> list[list[Member]]:
         """This trainer's jobs of a sweep as executor tasks (here: one task a job)."""
         return [[job] for job in jobs]
@@ -105,6 +110,16 @@ class GroupTrainer(Trainer):
             return f"the {self.name} trainer runs only on {', '.join(self.envs())}, not {spec.name}"
         return None
 
+    def default_for(self, spec: EnvSpec, method: Method) -> bool:
+        """Where it runs it, unless the method keeps the SB3 trainer as its default (:attr:`Method.batched_default`)."""
+        return method.batched_default and self.supports(spec, method)
+
+    @staticmethod
+    def default_methods() -> tuple[str, ...]:
+        """The methods it runs by default (:meth:`default_for`)."""
+        return tuple(method.name for method in METHODS.values()
+                     if method.batched_head is not None and method.batched_default)
+
     def plan(self, jobs: Sequence[Member], workers: int) -> list[list[Member]]:
         """Groups sized for ``workers`` (:attr:`planner`), largest first."""
         return _load(self.planner, f"the {self.name} trainer")(list(jobs), workers=max(workers, 1))
@@ -147,14 +162,14 @@ def get_trainer(name: object) -> Trainer:
 def default_trainer(env: str, method: str) -> str:
     """The trainer a run of ``method`` on ``env`` uses unless told otherwise (:data:`DEFAULT_ORDER`)."""
     spec, chosen = get_env_spec(env), get_method(method)
-    return next(trainer.name for trainer in DEFAULT_ORDER if trainer.supports(spec, chosen))
+    return next(trainer.name for trainer in DEFAULT_ORDER if trainer.default_for(spec, chosen))
 
 
 def trainer_help() -> str:
     """``name (help) or ...`` of every trainer and how the default is chosen, for the CLI help."""
     return (" or ".join(f"{trainer.name} ({trainer.help})" for trainer in TRAINERS.values())
             + f"; default: {BATCHED.name} where it runs the environment ({', '.join(BATCHED.envs())}) and the "
-              f"method ({', '.join(BATCHED.methods())}), else {SB3.name}.")
+              f"method ({', '.join(BATCHED.default_methods())}), else {SB3.name}.")
 
 
 def task_trainer(configs: Sequence[dict]) -> Trainer:

@@ -37,7 +37,8 @@ change every episode (shelf) on copies of their own, seeded as the SB3 trainer's
 from taskexp.trainers.batched.envs import GROUP_BUILDERS, get_group_env
 from taskexp.trainers.batched.groups import GROUP_SIZE, PER_AGENT_FIELDS, PYBULLET_WORLD_MIB, check_group, \
     group_key, group_size, plan_groups
-from taskexp.trainers.batched.heads import GaussianHead, TaskSpaceHead, make_head, task_kinematics
+from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, GaussianHead, TaskSpaceHead, make_head, \
+    task_kinematics
 from taskexp.trainers.batched.policy import STREAMS, BatchedPolicy, StackedMLP, agent_generator
 from taskexp.trainers.batched.ppo import ADAM_EPS, VALUE_COEFFICIENT, Batch, Rollout, clip_grad_norms_, \
     collect_rollout, make_optimizer, ppo_update, returns_and_advantages
@@ -46,7 +47,8 @@ from taskexp.trainers.batched.statistics import record_minibatch, update_statist
 
 __all__ = [
     "ADAM_EPS", "GROUP_BUILDERS", "GROUP_SIZE", "MMAP_THRESHOLD", "PER_AGENT_FIELDS", "PYBULLET_WORLD_MIB",
-    "STREAMS", "TRIM_THRESHOLD", "VALUE_COEFFICIENT", "Batch", "BatchedPPO", "BatchedPolicy", "GaussianHead",
+    "STREAMS", "TRIM_THRESHOLD", "VALUE_COEFFICIENT", "Batch", "BatchedPPO", "BatchedPolicy", "BiasEpisodes",
+    "BiasedGaussianHead", "GaussianHead",
     "Rollout", "StackedMLP", "TaskSpaceHead", "agent_generator", "check_group", "clip_grad_norms_",
     "collect_rollout", "get_group_env", "group_key", "group_size", "make_head", "make_optimizer", "plan_groups",
     "ppo_update", "record_minibatch", "returns_and_advantages", "task_kinematics", "train_group", "tune_malloc",

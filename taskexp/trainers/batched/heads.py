@@ -1,6 +1,8 @@
 """The action distributions of the batched trainer, one learnable set per agent (leading agent axis).
 
 * :class:`GaussianHead` (``ppo``): SB3's state-independent diagonal Gaussian.
+* :class:`BiasedGaussianHead` (``tsb``): that Gaussian for the local residual plus each agent's bias policy
+  ``φ(x|c)`` over the episode's task-space target (:class:`BiasEpisodes`: a rollout's samples, the bias ratio).
 * :class:`TaskSpaceHead` (``taas``): :class:`~taskexp.taas.distribution.TaskSpaceGaussian` (thesis §4.5)
   around the mean action, the Jacobian taken at ``q + Δt·μ`` without gradient; its kinematics and eSVD
   are :func:`task_kinematics`' (closed forms for the planar arm; for TIAGo a batch-last chain Jacobian,
@@ -13,10 +15,13 @@ update)``, ``sample(distribution, noise)``, ``log_prob``, ``entropy`` and ``sb3_
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from functools import partial
 from typing import TYPE_CHECKING, cast
 
+import numpy as np
 import torch
 
 from taskexp.agents.config import RunConfig
@@ -24,6 +29,12 @@ from taskexp.errors import TaskexpError
 
 if TYPE_CHECKING:  # pragma: no cover
     from taskexp.taas.policy import ObservationKind
+
+
+def _resolved(value: str | None) -> str:
+    """A method option the method always resolves (TSB: ``bias_init``)."""
+    assert value is not None, "option not resolved by the method"
+    return value
 
 
 def _option(value: float | None) -> float:
@@ -67,6 +78,70 @@ class GaussianHead:
     def sb3_parameters(self) -> dict[str, torch.Tensor]:
         """SB3 state-dict name → tensor ``(S, ...)`` of this head's parameters."""
         return {"log_std": self.log_std[:, 0, :]}
+
+
+@dataclass
+class BiasEpisodes:
+    """TSB: each agent's episodes of one rollout (one per copy), ``(S, E, ...)``: the bias samples ``x``, their
+    contexts ``c`` (the goals) and ``log φ_old(x|c)`` (:class:`~taskexp.methods.tsb_sb3.TSBRolloutBuffer`)."""
+
+    targets: torch.Tensor
+    contexts: torch.Tensor
+    old_log_prob: torch.Tensor
+
+    def ratio(self, head: BiasedGaussianHead, episodes: torch.Tensor) -> torch.Tensor:
+        """``ρ^φ = φ(x|c) / φ_old(x|c)`` of each sample's episode, ``(S, B)`` (as :meth:`TSBPPO.train`).
+
+        :param episodes: each sample's episode (copy) index, ``(S, B)``.
+        """
+        log_prob = head.bias_distribution(self.contexts).log_prob(self.targets)
+        return torch.exp(log_prob - self.old_log_prob).gather(1, episodes)
+
+
+class BiasedGaussianHead(GaussianHead):
+    """``tsb``: the local residual policy's Gaussian (:class:`GaussianHead`) plus each agent's bias policy
+    ``φ(x|c) = N(x_prior + W (c − x_prior) + w₀, σ² I)`` (thesis §5.2.1,
+    :class:`~taskexp.methods.tsb_sb3.TSBPolicy`): ``W`` and ``w₀`` start at 0, ``log σ`` at the prior's σ
+    (:func:`~taskexp.methods.bias_init.bias_prior`, shared by the group: its runs agree in the prior's options).
+    """
+
+    def __init__(self, configs: Sequence[RunConfig], robot):
+        from taskexp.methods.bias_init import bias_prior
+
+        super().__init__(configs, robot)
+        first, agents, m = configs[0], len(configs), robot.m
+        prior = bias_prior(first.env_id, _resolved(first.bias_init), first.bias_sigma)
+        self.prior_centre, self.initial_bias_std = np.asarray(prior.centre, dtype=float), float(prior.sigma)
+        self.x_prior = torch.as_tensor(prior.centre, dtype=torch.float32).repeat(agents, 1)
+        self.bias_weight = torch.zeros(agents, m, m, requires_grad=True)  # (out, in), as nn.Linear's
+        self.bias_offset = torch.zeros(agents, 1, m, requires_grad=True)
+        self.bias_log_std = torch.full((agents, 1), math.log(prior.sigma), requires_grad=True)
+
+    def parameters(self) -> list[torch.Tensor]:
+        return super().parameters() + [self.bias_weight, self.bias_offset, self.bias_log_std]
+
+    def bias_distribution(self, contexts: torch.Tensor):
+        """``φ_θ2(·|c)`` of contexts ``(S, E, m)``: an :class:`~taskexp.methods.tsb_sb3.IsotropicGaussian` with
+        mean ``x_prior + W (c − x_prior) + w₀`` ``(S, E, m)`` and each agent's ``log σ`` ``(S, 1)``."""
+        from taskexp.methods.tsb_sb3 import IsotropicGaussian
+
+        prior = self.x_prior.unsqueeze(1)
+        mean = prior + torch.baddbmm(self.bias_offset, contexts - prior, self.bias_weight.transpose(1, 2))
+        return IsotropicGaussian(mean, self.bias_log_std)
+
+    def sample_episodes(self, contexts: torch.Tensor, noise: torch.Tensor | None) -> BiasEpisodes:
+        """Bias samples ``x = μ(c) + σ ε`` for standard-normal ``noise`` ``(S, E, m)`` (each agent's own draws),
+        or ``μ(c)`` for ``noise=None`` (deterministic evaluation), with their log-densities."""
+        with torch.no_grad():
+            distribution = self.bias_distribution(contexts)
+            targets = distribution.mean if noise is None else \
+                distribution.mean + self.bias_log_std.exp().unsqueeze(-1) * noise
+            return BiasEpisodes(targets, contexts, distribution.log_prob(targets))
+
+    def sb3_parameters(self) -> dict[str, torch.Tensor]:
+        bias = {"bias_net.weight": self.bias_weight, "bias_net.bias": self.bias_offset[:, 0],
+                "bias_log_std": self.bias_log_std[:, 0], "x_prior": self.x_prior}
+        return {**super().sb3_parameters(), **bias}
 
 
 def _lapack_esvd(jacobian: torch.Tensor, singular_floor: float, dtype: torch.dtype | None = None):
@@ -177,6 +252,8 @@ def make_head(configs: Sequence[RunConfig], robot, observation: str) -> Gaussian
     head = get_method(configs[0].method).batched_head
     if head == "gaussian":
         return GaussianHead(configs, robot)
+    if head == "gaussian-bias":
+        return BiasedGaussianHead(configs, robot)
     if head == "task-space":
         return TaskSpaceHead(configs, robot, observation)
     raise TaskexpError(f"the batched trainer has no action distribution for method {configs[0].method}")

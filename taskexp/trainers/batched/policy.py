@@ -7,6 +7,7 @@ from itertools import pairwise
 
 import numpy as np
 import torch
+from torch.nn.functional import pad
 
 from taskexp.agents.config import RunConfig
 from taskexp.trainers.batched.heads import GaussianHead, TaskSpaceHead, make_head
@@ -21,10 +22,45 @@ def agent_generator(seed: int, stream: str) -> torch.Generator:
     return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
 
 
+#: :class:`StackedMLP` pads a layer's output width (other than 1) to a multiple of this (batch invariance).
+OUTPUT_ALIGNMENT = 4
+
+
+def stacked_linear(bias: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """``x @ weight + bias`` per agent (``x (S, B, in)``, ``weight (S, in, out)``, ``bias (S, 1, out)``),
+    with the same bits for an agent alone and at any place of any group, its gradients included.
+
+    ``torch.baddbmm`` alone is not (measured, torch 2.13 / MKL 2024.2, docs/batched.md § Batch invariance):
+    a width that is not a multiple of :data:`OUTPUT_ALIGNMENT` (TIAGo's 7 joints) rounds by the agent's
+    place in the batch, so zero columns are appended and cut off again; width 1 (the value net) rounds
+    differently for one agent than for several (a matrix-vector product), so a lone agent is computed
+    as a batch of two copies of itself.
+
+    :param bias: ``(S, 1, out)``.
+    :param x: the inputs ``(S, B, in)``.
+    :param weight: ``(S, in, out)``.
+    :return: ``(S, B, out)``.
+    """
+    agents, width = x.shape[0], weight.shape[-1]
+    if width == 1:
+        if agents > 1:
+            return torch.baddbmm(bias, x, weight)
+
+        def pair(t: torch.Tensor) -> torch.Tensor:
+            return t.expand(2, *t.shape[1:])
+
+        return torch.baddbmm(pair(bias), pair(x), pair(weight))[:1]
+    padding = -width % OUTPUT_ALIGNMENT
+    if padding:
+        return torch.baddbmm(pad(bias, (0, padding)), x, pad(weight, (0, padding)))[..., :width]
+    return torch.baddbmm(bias, x, weight)
+
+
 class StackedMLP:
     """S multilayer perceptrons with a leading agent axis: ReLU hidden layers, linear output.
 
-    Layer ``i`` maps ``x (S, B, in)`` to ``x @ W_i + b_i`` with ``W_i (S, in, out)``, ``b_i (S, 1, out)``.
+    Layer ``i`` maps ``x (S, B, in)`` to ``x @ W_i + b_i`` with ``W_i (S, in, out)``, ``b_i (S, 1, out)``
+    (:func:`stacked_linear`: an agent's bits do not depend on its group).
     """
 
     def __init__(self, sizes: Sequence[int], agents: int):
@@ -34,7 +70,7 @@ class StackedMLP:
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         for index, (weight, bias) in enumerate(self.layers):
-            x = torch.baddbmm(bias, x, weight)
+            x = stacked_linear(bias, x, weight)
             if index < len(self.layers) - 1:
                 x = torch.relu(x)
         return x
@@ -51,13 +87,19 @@ class BatchedPolicy:
     bias uniform in ``[−init_uniform, init_uniform]``, drawn from the agent's own ``init`` stream
     in SB3's module order (policy hidden layers, value hidden layers, action net, value net;
     weight ``(out, in)`` then bias), then the action-net bias set to 0.
+
+    :param critic_inputs: the value network reads only the first ``critic_inputs`` observation entries (the
+        residual methods: the environment's observation, not the base action the actor also sees;
+        :class:`~taskexp.methods.residual.EnvObservationCritic`); ``None``: all of them.
     """
 
-    def __init__(self, configs: Sequence[RunConfig], robot, observation: str, obs_dim: int):
+    def __init__(self, configs: Sequence[RunConfig], robot, observation: str, obs_dim: int,
+                 critic_inputs: int | None = None):
         hp = configs[0].hyperparameters
         agents = len(configs)
+        self.critic_inputs = None if critic_inputs == obs_dim else critic_inputs
         self.policy_net = StackedMLP([obs_dim] + [hp.policy_hidden] * hp.hidden_layers + [robot.n], agents)
-        self.value_net = StackedMLP([obs_dim] + [hp.value_hidden] * hp.hidden_layers + [1], agents)
+        self.value_net = StackedMLP([critic_inputs or obs_dim] + [hp.value_hidden] * hp.hidden_layers + [1], agents)
         self.head: GaussianHead | TaskSpaceHead = make_head(configs, robot, observation)
         self._initialise([config.seed for config in configs], hp.init_uniform)
 
@@ -78,10 +120,11 @@ class BatchedPolicy:
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean actions ``(S, B, n)`` and values ``(S, B)`` of observations ``(S, B, obs_dim)``."""
-        return self.policy_net(obs), self.value_net(obs).squeeze(-1)
+        return self.policy_net(obs), self.values(obs)
 
     def values(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.value_net(obs).squeeze(-1)
+        """Values ``(S, B)`` of observations ``(S, B, obs_dim)`` (the critic's entries, :attr:`critic_inputs`)."""
+        return self.value_net(obs if self.critic_inputs is None else obs[..., :self.critic_inputs]).squeeze(-1)
 
     def sample(self, obs: torch.Tensor, mean: torch.Tensor, noise: torch.Tensor):
         """Actions of the distribution around ``mean`` for standard-normal ``noise`` (each agent's own

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
@@ -26,7 +27,7 @@ import torch
 from taskexp.hyperparameters import PPOHyperparameters
 from taskexp.errors import TaskexpError
 from taskexp.methods.ppo_objective import ppo_loss
-from taskexp.trainers.batched.heads import GaussianHead, TaskSpaceHead
+from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, GaussianHead, TaskSpaceHead
 from taskexp.trainers.batched.policy import BatchedPolicy
 from taskexp.trainers.batched.statistics import record_minibatch
 
@@ -132,7 +133,8 @@ def returns_and_advantages(rewards: torch.Tensor, values: torch.Tensor, episode_
 class Batch:
     """Flattened training data of S agents, ``(S, N, ...)`` in SB3's order (copy-major: i = e·T + t).
 
-    ``features``: the head's per-sample inputs (TAAS: joint angles), or ``None``.
+    ``features``: the head's per-sample inputs (TAAS: joint angles), or ``None``. TSB: ``episodes``, each
+    sample's episode (copy) ``(S, N)``, and ``bias``, the rollout's bias samples (per episode, not shuffled).
     """
 
     obs: torch.Tensor
@@ -141,17 +143,21 @@ class Batch:
     advantages: torch.Tensor
     returns: torch.Tensor
     features: torch.Tensor | None = None
+    episodes: torch.Tensor | None = None
+    bias: BiasEpisodes | None = None
 
     @classmethod
     def from_rollout(cls, rollout: Rollout, advantages: torch.Tensor, returns: torch.Tensor,
-                     head: GaussianHead | TaskSpaceHead) -> Batch:
+                     head: GaussianHead | TaskSpaceHead, bias: BiasEpisodes | None = None) -> Batch:
+        """:param bias: TSB: the rollout's bias samples (the episode of sample e·T + t is copy e)."""
         def flat(x: torch.Tensor) -> torch.Tensor:  # (T, S, E, ...) -> (S, E·T, ...)
             x = x.movedim(0, 2)
             return x.reshape(x.shape[0], x.shape[1] * x.shape[2], *x.shape[3:]).contiguous()
 
         obs = flat(rollout.obs)
+        episodes = None if bias is None else flat(torch.arange(rollout.obs.shape[2]).expand(*rollout.obs.shape[:3]))
         return cls(obs, flat(rollout.actions), flat(rollout.log_probs), flat(advantages), flat(returns),
-                   head.features(obs))
+                   head.features(obs), episodes, bias)
 
     def gather(self, order: torch.Tensor) -> Batch:
         """Each agent's samples in its own order ``order (S, N)``."""
@@ -160,12 +166,14 @@ class Batch:
             return x.gather(1, index)
 
         return Batch(take(self.obs), take(self.actions), take(self.old_log_probs), take(self.advantages),
-                     take(self.returns), None if self.features is None else take(self.features))
+                     take(self.returns), None if self.features is None else take(self.features),
+                     None if self.episodes is None else take(self.episodes), self.bias)
 
     def slice(self, start: int, stop: int) -> Batch:
         return Batch(self.obs[:, start:stop], self.actions[:, start:stop], self.old_log_probs[:, start:stop],
                      self.advantages[:, start:stop], self.returns[:, start:stop],
-                     None if self.features is None else self.features[:, start:stop])
+                     None if self.features is None else self.features[:, start:stop],
+                     None if self.episodes is None else self.episodes[:, start:stop], self.bias)
 
 
 def ppo_update(policy: BatchedPolicy, optimizer: torch.optim.Optimizer, batch: Batch, hp: PPOHyperparameters,
@@ -184,8 +192,10 @@ def ppo_update(policy: BatchedPolicy, optimizer: torch.optim.Optimizer, batch: B
             minibatch = shuffled.slice(start, start + hp.batch_size)
             values, log_prob, entropy = policy.evaluate_actions(minibatch.obs, minibatch.actions, minibatch.features,
                                                                 entropy=hp.ent_coef != 0 or stats is not None)
+            bias_ratio = None if minibatch.bias is None or minibatch.episodes is None else \
+                minibatch.bias.ratio(cast(BiasedGaussianHead, policy.head), minibatch.episodes)  # TSB: ρ^φ
             terms = ppo_loss(log_prob, minibatch.old_log_probs, minibatch.advantages, values, minibatch.returns,
-                             hp.clip_range, VALUE_COEFFICIENT, entropy, hp.ent_coef)
+                             hp.clip_range, VALUE_COEFFICIENT, entropy, hp.ent_coef, bias_ratio=bias_ratio)
             if stats is not None:
                 record_minibatch(stats, terms, hp.clip_range)
             optimizer.zero_grad(set_to_none=False)
@@ -196,9 +206,21 @@ def ppo_update(policy: BatchedPolicy, optimizer: torch.optim.Optimizer, batch: B
 
 def clip_grad_norms_(parameters: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
     """Scale each agent's gradient to norm at most ``max_norm`` (``torch.nn.utils.clip_grad_norm_``
-    per agent: factor ``min(1, max_norm / (‖g_s‖ + 1e-6))``); returns the norms ``(S,)``."""
+    per agent: factor ``min(1, max_norm / (‖g_s‖ + 1e-6))``); returns the norms ``(S,)``.
+
+    The parameters' squared norms are added one after the other (element-wise over the agents), not
+    reduced over a stacked ``(parameters, S)`` tensor: that reduction associates differently for one
+    agent than for several (docs/batched.md § Batch invariance).
+
+    :param parameters: the stacked parameters, agent axis first.
+    :param max_norm: the largest norm an agent's gradient keeps.
+    """
     grads = [p.grad for p in parameters if p.grad is not None]
-    norms = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0).sqrt()
+    squares = [g.pow(2).flatten(1).sum(1) for g in grads]  # each row on its own: the same for any S
+    total = squares[0]
+    for square in squares[1:]:
+        total = total + square
+    norms = total.sqrt()
     factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(factor.view(-1, *([1] * (g.ndim - 1))))
@@ -206,10 +228,15 @@ def clip_grad_norms_(parameters: Sequence[torch.Tensor], max_norm: float) -> tor
 
 
 def make_optimizer(parameters: list[torch.Tensor], learning_rate: float) -> torch.optim.Optimizer:
-    """One Adam over the stacked parameters (element-wise: one Adam per agent), SB3's ``eps``."""
+    """One Adam over the stacked parameters (element-wise: one Adam per agent), SB3's ``eps``.
+
+    ``foreach``, not ``fused``: the fused CPU kernel computes the elements of a SIMD vector differently
+    from the scalar tail, so an agent's update would depend on where its parameters lie in the stacked
+    tensor (docs/batched.md § Batch invariance); the ``foreach`` kernels give every element the same bits.
+
+    :param parameters: the stacked parameters (their gradients are created here, zero).
+    :param learning_rate: Adam's step size.
+    """
     for parameter in parameters:
         parameter.grad = torch.zeros_like(parameter)
-    try:
-        return torch.optim.Adam(parameters, lr=learning_rate, eps=ADAM_EPS, fused=True)
-    except (RuntimeError, TypeError):  # pragma: no cover - builds without fused CPU Adam
-        return torch.optim.Adam(parameters, lr=learning_rate, eps=ADAM_EPS)
+    return torch.optim.Adam(parameters, lr=learning_rate, eps=ADAM_EPS, foreach=True)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import ctypes
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -15,9 +15,11 @@ from taskexp.agents.config import RunConfig
 from taskexp.agents.evaluation import SUCCESS_RETURN, Evaluation
 from taskexp.envs import get_env_spec
 from taskexp.errors import TaskexpError
+from taskexp.methods import get_method
 from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 from taskexp.trainers.batched.envs import get_group_env
 from taskexp.trainers.batched.groups import check_group
+from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes
 from taskexp.trainers.batched.policy import BatchedPolicy, agent_generator
 from taskexp.trainers.batched.ppo import Batch, Rollout, collect_rollout, make_optimizer, ppo_update, \
     returns_and_advantages
@@ -63,13 +65,18 @@ class BatchedPPO:
         self.seeds = [config.seed for config in configs]
         make_env = get_group_env(first.env, first.physics)  # check_group: the group shares its physics
         assert make_env is not None  # check_group
-        self._make_env = make_env
-        self.env = self._make_env(self.seeds, self.copies)
+        self._make_group_env = make_env
+        self.method = get_method(first.method)
+        group_env = make_env(self.seeds, self.copies)
+        self.env = cast(Any, self.method.wrap_env(group_env, first))  # a VecEnv with the group env's extras
         self.robot = self.env.get_attr("robot")[0]
         self.low, self.high = self.env.action_space.low, self.env.action_space.high
         self.obs_dim = self.env.observation_space.shape[0]
         spec = get_env_spec(first.env)
-        self.policy = BatchedPolicy(configs, self.robot, spec.observation, self.obs_dim)
+        # the critic reads the environment's observation; a method's wrapper may append what only the actor
+        # sees (the residual methods' base action, :class:`~taskexp.methods.residual.EnvObservationCritic`)
+        self.policy = BatchedPolicy(configs, self.robot, spec.observation, self.obs_dim,
+                                    critic_inputs=group_env.observation_space.shape[0])
         self.optimizer = make_optimizer(self.policy.parameters(), self.hp.learning_rate)
         self.noise_streams = [agent_generator(seed, "noise") for seed in self.seeds]
         self.minibatch_streams = [agent_generator(seed, "minibatch") for seed in self.seeds]
@@ -79,6 +86,16 @@ class BatchedPPO:
         self.eval_envs: dict[int, Any] = {}  # evaluation environments by copies per agent (own episodes only)
         self.obs = self._tensor(self.env.reset(), self.copies)
         self.episode_starts = torch.ones(self.agents, self.copies)
+        self.steps_done = 0  # environment steps of every agent so far
+        #: TSB: the bias samples of the last rollout's episodes and every rollout's (:meth:`result_rows`).
+        self.bias: BiasEpisodes | None = None
+        self.bias_history: list[list[dict[str, Any]]] = [[] for _ in configs]
+
+    def _make_env(self, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int] | None = None) -> Any:
+        """The group environment of ``seeds`` × ``copies`` as the method's policy acts in it
+        (:meth:`~taskexp.methods.base.Method.wrap_env`: unchanged for ``ppo`` and ``taas``; RRL's
+        :class:`~taskexp.methods.residual.ResidualVecEnv` executes ``u = a + G·b`` on every copy)."""
+        return cast(Any, self.method.wrap_env(self._make_group_env(seeds, copies, episode_seeds), self.configs[0]))
 
     def _tensor(self, obs: np.ndarray, copies: int) -> torch.Tensor:
         return torch.from_numpy(obs).view(self.agents, copies, -1)
@@ -92,12 +109,36 @@ class BatchedPPO:
         """Actions as sent to the environment: clipped to the action box (SB3), ``(S·copies, n)``."""
         return np.clip(actions.reshape(-1, actions.shape[-1]).numpy(), self.low, self.high)
 
+    def _start_biased_episodes(self, env, copies: int,
+                               streams: Sequence[torch.Generator] | None) -> tuple[np.ndarray, BiasEpisodes]:
+        """TSB: draw every copy's bias target ``x ~ φ(·|c)`` (``streams=None``: ``μ(c)``) and set it on ``env``
+        (all copies at the start of an episode, :meth:`ResidualVecEnv.retarget`).
+
+        :return: the observations with the new base action, and the samples."""
+        head = cast(BiasedGaussianHead, self.policy.head)
+        contexts = torch.as_tensor(env.contexts, dtype=torch.float32).view(self.agents, copies, -1)
+        noise = None if streams is None else \
+            torch.stack([torch.randn(contexts.shape[1:], generator=stream) for stream in streams])
+        bias = head.sample_episodes(contexts, noise)
+        return env.retarget(bias.targets.reshape(-1, contexts.shape[-1]).double().numpy()), bias
+
     def collect_rollout(self) -> Rollout:
         """One horizon of every copy (:func:`~taskexp.trainers.batched.ppo.collect_rollout`); the copies
-        continue from where the last rollout left them."""
+        continue from where the last rollout left them. TSB: first each copy's bias sample for its episode,
+        from the agent's noise stream (:class:`~taskexp.methods.tsb_sb3.TSBPPO.collect_rollouts`)."""
+        head = self.policy.head
+        if isinstance(head, BiasedGaussianHead):
+            obs, self.bias = self._start_biased_episodes(self.env, self.copies, self.noise_streams)
+            self.obs = self._tensor(obs, self.copies)
+            with torch.no_grad():
+                mean, sigma = head.bias_distribution(self.bias.contexts).mean, head.bias_log_std.exp()
+            for s, history in enumerate(self.bias_history):
+                history.append({"step": self.steps_done, "sigma": float(sigma[s, 0]), "mean": mean[s].numpy(),
+                                "goal": self.bias.contexts[s].numpy(), "sample": self.bias.targets[s].numpy()})
         noise = self._noise(self.noise_streams, self.copies)
         rollout, self.obs, self.episode_starts = collect_rollout(self.policy, self.env, self.obs, self.episode_starts,
                                                                  noise, self.gamma, self._clip)
+        self.steps_done += self.copies * self.horizon
         return rollout
 
     def train(self, rollout: Rollout, statistics: bool = False) -> list[dict[str, float]] | None:
@@ -106,7 +147,7 @@ class BatchedPPO:
         advantages, returns = returns_and_advantages(rollout.rewards, rollout.values, rollout.episode_starts,
                                                      rollout.last_values, rollout.last_dones, self.gamma,
                                                      self.hp.gae_lambda)
-        batch = Batch.from_rollout(rollout, advantages, returns, self.policy.head)
+        batch = Batch.from_rollout(rollout, advantages, returns, self.policy.head, self.bias)
         samples = batch.advantages.shape[1]
         stats: dict[str, list] | None = {} if statistics else None
         ppo_update(self.policy, self.optimizer, batch, self.hp,
@@ -159,14 +200,21 @@ class BatchedPPO:
         discounted = np.zeros((rounds, self.agents, copies))
         squared_norms = np.zeros((self.agents, copies))
         sent = np.zeros((self.agents, env_copies, self.robot.n), dtype=np.float32)  # other copies stand still
+        biased = isinstance(self.policy.head, BiasedGaussianHead)
         for round_ in range(rounds):
-            obs = self._tensor(env.reset(), env_copies)[:, :copies]
+            reset = env.reset()
+            if biased:  # TSB: x ~ φ(·|c) per copy (deterministic: μ(c)), as TSBMethod.prepare_evaluation
+                reset = self._start_biased_episodes(env, env_copies, None if deterministic else streams)[0]
+            obs = self._tensor(reset, env_copies)[:, :copies]
             noise = None if deterministic else self._noise(streams, copies)
             for t in range(self.horizon):
                 mean = self.policy.policy_net(obs)
                 actions = self._clip(mean if noise is None else self.policy.sample(obs, mean, noise[t])[0])
                 sent[:, :copies] = actions.reshape(self.agents, copies, -1)
                 next_obs, rewards, _, _ = env.step(sent.reshape(-1, self.robot.n))
+                executed = getattr(env, "executed_actions", None)  # residual methods send u = a + b (its norm counts)
+                if executed is not None:
+                    actions = executed.reshape(self.agents, env_copies, -1)[:, :copies]
                 obs = self._tensor(next_obs, env_copies)[:, :copies]
                 rewards = rewards.reshape(self.agents, env_copies)[:, :copies]
                 returns[round_] += rewards
@@ -181,6 +229,18 @@ class BatchedPPO:
                            mean_return=float(returns[s].mean()), performance=float(discounted[s].mean()),
                            success=bool(returns[s].mean() >= SUCCESS_RETURN), rms_action_norm=float(rms[s]))
                 for s in range(self.agents)]
+
+    def result_rows(self, agent: int) -> ResultRows:
+        """The method's own rows of agent ``agent`` (:meth:`~taskexp.methods.base.Method.result_rows`): TSB's
+        ``bias`` row (:func:`~taskexp.methods.tsb_sb3.bias_row`), none for the others."""
+        head = self.policy.head
+        if not isinstance(head, BiasedGaussianHead):
+            return []
+        from taskexp.methods.tsb_sb3 import bias_row
+
+        return [("bias", bias_row(self.bias_history[agent], self.copies, head.prior_centre, head.initial_bias_std,
+                                  head.bias_weight[agent].detach(), head.bias_offset[agent, 0].detach(),
+                                  float(head.bias_log_std[agent, 0].detach().exp())))]
 
     def close(self) -> None:
         self.restart_evaluations()
@@ -202,7 +262,9 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
     :param tensorboard: write each run's TensorBoard event log below this directory (one ``SummaryWriter`` per
         agent, SB3's scalar names: :mod:`taskexp.trainers.tensorboard`; the same rows with or without it).
     :return: one list of result rows per config, in order: two ``eval`` rows, ``curve``,
-        ``train_curve`` and ``summary`` (``trainer: "batched"``, ``group_size``; ``wall_s`` is the group's).
+        ``train_curve`` and ``summary`` (``trainer: "batched"``, ``group_size``, ``batch_invariant``: trained by
+        the batch-invariant trainer, whose numbers do not depend on the group, docs/batched.md § Batch
+        invariance; ``wall_s`` is the group's).
     """
     tune_malloc()
     group = BatchedPPO(configs)
@@ -252,7 +314,7 @@ def train_group(configs: Sequence[RunConfig], progress: ProgressFn | None = None
                     for s, config in enumerate(configs)]
     return [[("eval", evaluations[0][s].to_dict()), ("eval", evaluations[1][s].to_dict()),
              ("curve", curve_row(curves[s], episodes=first.curve_episodes)),
-             ("train_curve", curve_row(train_curves[s], episodes=group.copies)),
+             ("train_curve", curve_row(train_curves[s], episodes=group.copies)), *group.result_rows(s),
              ("summary", {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "trainer": "batched",
-                          "group_size": len(configs)}), *(policies[s] if save_policy else [])]
+                          "group_size": len(configs), "batch_invariant": True}), *(policies[s] if save_policy else [])]
             for s in range(len(configs))]

@@ -27,20 +27,38 @@ def record_minibatch(stats: dict[str, list], terms: PPOLoss, clip_range: float) 
     stats["loss"] = [terms.loss.detach().numpy().copy()]
 
 
+def _mean(rows: list[np.ndarray]) -> np.ndarray:
+    """The mean of per-agent rows ``(S,)``, added one after the other (the same bits for any S)."""
+    total = rows[0].astype(np.float64)
+    for row in rows[1:]:
+        total = total + row
+    return total / len(rows)
+
+
 def update_statistics(stats: dict[str, list], minibatches_per_epoch: int, values: torch.Tensor,
                       returns: torch.Tensor, head: GaussianHead | TaskSpaceHead) -> list[dict[str, float]]:
     """Per agent, the ``train/*`` scalars of one update as SB3's ``PPO.train`` logs them: means over every
     minibatch (``approx_kl``: over the last epoch's), the last minibatch's ``loss``, the explained variance of
-    the rollout's values ``(T, S, E)`` for its ``returns``, and ``std`` for a Gaussian head (SB3's ``log_std``)."""
-    means = {name: np.mean(np.stack(stats[name]), 0) for name in
-             ("policy_gradient_loss", "value_loss", "entropy_loss", "clip_fraction")}
-    means["approx_kl"] = np.mean(np.stack(stats["approx_kl"][-minibatches_per_epoch:]), 0)
+    the rollout's values ``(T, S, E)`` for its ``returns``, and ``std`` for a Gaussian head (SB3's ``log_std``).
+    Every agent's numbers are the same alone and in any group (docs/batched.md § Batch invariance).
+
+    :param stats: what :func:`record_minibatch` gathered over the update.
+    :param minibatches_per_epoch: minibatches of one epoch (``approx_kl`` is the last epoch's).
+    :param values: the rollout's values ``(T, S, E)``.
+    :param returns: the TD(λ) returns ``(T, S, E)``.
+    :param head: the group's action distribution.
+    """
+    means = {name: _mean(stats[name])
+             for name in ("policy_gradient_loss", "value_loss", "entropy_loss", "clip_fraction")}
+    means["approx_kl"] = _mean(stats["approx_kl"][-minibatches_per_epoch:])
     means["loss"] = stats["loss"][-1]
-    flat_values = values.movedim(1, 0).reshape(values.shape[1], -1).double()
-    flat_returns = returns.movedim(1, 0).reshape(returns.shape[1], -1).double()
-    variance = flat_returns.var(1, unbiased=False)
-    explained = 1 - (flat_returns - flat_values).var(1, unbiased=False) / variance
-    means["explained_variance"] = torch.where(variance == 0, torch.nan, explained).numpy()
+    explained = []
+    for s in range(values.shape[1]):  # one agent at a time: a reduction over (S, N) rounds by S
+        agent_values, agent_returns = values[:, s].double().flatten(), returns[:, s].double().flatten()
+        variance = agent_returns.var(unbiased=False)
+        explained.append(float("nan") if variance == 0 else
+                         float(1 - (agent_returns - agent_values).var(unbiased=False) / variance))
+    means["explained_variance"] = np.array(explained)
     if isinstance(head, GaussianHead):
         means["std"] = head.log_std.detach().exp().mean((1, 2)).numpy()
     return [{f"train/{name}": float(value[s]) for name, value in means.items()} for s in range(values.shape[1])]
