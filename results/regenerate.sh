@@ -79,7 +79,7 @@ figure results/fig5_7_bias_init.png show --env tiago-shelf --bias-init well-info
 # Chapter 5 on the v1 shelf (TIAGo++ right arm), 3 M steps: grows as its sweep resumes (docs/reproduction_shelf.md)
 shelf_v1() {
   printf '# TIAGo shelf v1 (thesis ch. 5): final metrics of PPO, RRL and TSB, 3 M steps per run\n\n'
-  printf 'Database `%s/tiago_shelf_v1.sqlite` (PPO, RRL and TSB well-informed at 5 seeds; the shifted and wide runs resume with the sweep); the robot and scene: `docs/tiago.md` § "The shelf (v1)"; discussion: `docs/reproduction_shelf.md`. The thesis reports no table for the shelf; its claims are in `claims_shelf_v1.md`.\n\n' "$R"
+  printf 'Database `%s/tiago_shelf_v1.sqlite` (PPO, RRL and TSB well-informed at 5 seeds; TSB shifted and wide at 1 seed so far, the sweep resumes); the robot and scene: `docs/tiago.md` § "The shelf (v1)"; discussion: `docs/reproduction_shelf.md`. The thesis reports no table for the shelf; its claims are in `claims_shelf_v1.md`.\n\n' "$R"
   for mode in stochastic deterministic; do
     for table in performance success action-norm; do
       report --table "$table" --env tiago-shelf-v1 --eval "$mode" --format markdown --db "$R/tiago_shelf_v1.sqlite"
@@ -92,8 +92,8 @@ write results/claims_shelf_v1.md report --table claims --env tiago-shelf-v1 --fo
 figure results/fig5_4_shelf_v1_curves.png plot curves --env tiago-shelf-v1 --method ppo,rrl,tsb --db "$R/tiago_shelf_v1.sqlite"
 figure results/fig5_5_6_bias_seed0_v1.png plot bias --env tiago-shelf-v1 --seed 0 --db "$R/tiago_shelf_v1.sqlite"
 figure results/fig5_7_bias_init_v1.png show --env tiago-shelf-v1 --bias-init well-informed,shifted,wide
-# Fig. 5.8 on v1 once the shifted and wide runs are stored:
-#   plot curves --env tiago-shelf-v1 --method tsb --bias-init well-informed,shifted,wide --zoom 300000
+# Fig. 5.8 on v1 (the legend's [n] says how many seeds of each initialisation are stored so far)
+figure results/fig5_8_bias_inits_v1.png plot curves --env tiago-shelf-v1 --method tsb --bias-init well-informed,shifted,wide --zoom 300000 --db "$R/tiago_shelf_v1.sqlite"
 
 # TIAGo reaching, Tables A.4-A.6 reduced (docs/reproduction.md)
 write results/reproduction_tiago_reach.md tables tiago-reach \
