@@ -94,9 +94,9 @@ def _action_norms(db: str | None, job: int | None, env: str | None, episodes: in
         raise TaskexpError("--action-norms needs exactly one of --job ID and --env ENV")
     database = Database(db, create=False, readonly=False)
     ids = _selected_jobs(database, job, env, shard)
+    requests = [action_norms_request(database, job_id, episodes, seed) for job_id in ids]  # all checked first
     reused_count = 0
-    for position, job_id in enumerate(ids):
-        request = action_norms_request(database, job_id, episodes, seed)  # checked before anything runs
+    for position, (job_id, request) in enumerate(zip(ids, requests, strict=True)):
         rows, reused = run_action_norms(database, request, force=force)
         reused_count += reused
         row = next(data for kind, data in rows if kind == "action_norms")
