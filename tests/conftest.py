@@ -5,6 +5,10 @@ default database ``results/taskexp.sqlite`` (and any figure a test writes) lands
 temporary folder and never in the repository or a user's results; and with ``$COLUMNS`` set to
 200, the width terminal reports have when written to a file (pytest-xdist's workers inherit
 ``COLUMNS=80``, which would make the golden reports wrap; a test of the 80-column layout sets it).
+
+Hypothesis runs derandomized by default (profile ``fixed``: the same examples on every run, so a
+CI result does not depend on luck); ``HYPOTHESIS_PROFILE=explore`` searches with fresh random
+examples and more of them, which is how new counterexamples are found before they land.
 """
 
 from __future__ import annotations
@@ -13,6 +17,11 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+settings.register_profile("fixed", derandomize=True)
+settings.register_profile("explore", max_examples=500)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 

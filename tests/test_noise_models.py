@@ -215,9 +215,15 @@ def test_white_sequences_are_uncorrelated_and_sum_to_variance_t():
 @settings(max_examples=60, deadline=None)
 @given(st.floats(0.0, 1.99), st.floats(0.001, 0.01), st.integers(2, 500))
 def test_property_summed_variance_grows_with_beta(beta, step, length):
-    """``V_β(T) = T² / (1 + 2 Σ_k k^{−β} + [(T/2)^{−β}])`` increases with β, from T at β = 0, up to T²."""
+    """``V_β(T) = T² / (1 + 2 Σ_k k^{−β} + [(T/2)^{−β}])`` increases with β, from T at β = 0, up to T².
+
+    For T ≤ 3 every non-zero frequency has |k| = 1 (k^{−β} = 1), so V_β(T) = T for every β.
+    """
     low, high = summed_variance(beta, length), summed_variance(beta + step, length)
-    assert length - 1e-9 <= low < high <= length**2 or length == 2
+    if length <= 3:
+        assert low == pytest.approx(length, rel=1e-12) and high == pytest.approx(length, rel=1e-12)
+    else:
+        assert length - 1e-9 <= low < high <= length**2
     dc = 1.0
     terms = np.arange(1, (length + 1) // 2, dtype=float) ** (-beta)
     nyquist = (length / 2) ** (-beta) if length % 2 == 0 else 0.0
