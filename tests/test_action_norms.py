@@ -166,10 +166,16 @@ def test_the_report_counts_agreeing_cells_per_candidate_with_the_learning_tables
                        "--db", db)
     assert code == 0, err
     for shard, count in (("0/2", 3), ("1/2", 2)):  # two processes share the runs
-        code, _, err = cli("evaluate", "--action-norms", "--env", "planar-reach", "--shard", shard, "--db", db)
+        code, out, err = cli("evaluate", "--action-norms", "--env", "planar-reach", "--shard", shard, "--db", db)
         assert code == 0 and f"{count} action_norms evaluations (0 reused)" in err, err
-    code, _, err = cli("evaluate", "--action-norms", "--env", "planar-reach", "--db", db)
-    assert code == 0 and "5 action_norms evaluations (5 reused)" in err, err
+        # stderr is no terminal here: plain lines (each run of at most ten), nothing on stdout
+        lines = err.strip().splitlines()
+        assert [line.split("]")[0] for line in lines[:-1]] == [f"[{k}/{count}" for k in range(1, count + 1)], err
+        assert all("stochastic_clipped_rms=" in line and "(reused)" not in line for line in lines[:-1]), err
+        assert lines[-1].startswith(f"{count} action_norms evaluations (0 reused) in ") and out == "", (out, err)
+    code, out, err = cli("evaluate", "--action-norms", "--env", "planar-reach", "--db", db)
+    assert code == 0 and "5 action_norms evaluations (5 reused)" in err and out == "", (out, err)
+    assert sum(line.endswith("(reused)") for line in err.splitlines()) == 5, err
     code, out, err = cli("report", "--table", "action-norms", "--env", "planar-reach", "--db", db, "--format", "json")
     assert code == 0, err
     records = {record["candidate"]: record for record in json.loads(out)}
@@ -190,3 +196,28 @@ def test_the_report_counts_agreeing_cells_per_candidate_with_the_learning_tables
     assert records["deterministic_clipped_rms"]["differ"] == 1
     code, out, err = cli("report", "--table", "action-norms", "--env", "tiago-reach", "--db", db)
     assert code == 2 and "no finished training runs for tiago-reach" in err
+
+
+def _progress_output(capsys, monkeypatch, total: int, terminal: bool) -> tuple[str, str]:
+    from taskexp.cli.evaluate import _progress
+
+    monkeypatch.delenv("FORCE_COLOR", raising=False)
+    monkeypatch.setenv("TTY_COMPATIBLE", "1" if terminal else "0")
+    capsys.readouterr()
+    with _progress(total) as report:
+        for done in range(1, total + 1):
+            report(done, done // 2, f"[{done}/{total}] job {100 + done}")
+    captured = capsys.readouterr()
+    return captured.out, captured.err
+
+
+def test_action_norm_progress_is_sparse_lines_in_a_log_and_a_bar_on_a_terminal(capsys, monkeypatch):
+    out, err = _progress_output(capsys, monkeypatch, 25, terminal=False)
+    # the first run, then one line per 10 % completed (25 runs: every 2.5 runs), the last one included
+    assert err.splitlines() == [f"[{k}/25] job {100 + k}" for k in (1, 3, 5, 8, 10, 13, 15, 18, 20, 23, 25)]
+    assert out == ""
+    out, err = _progress_output(capsys, monkeypatch, 4, terminal=False)
+    assert err.splitlines() == [f"[{k}/4] job {100 + k}" for k in range(1, 5)] and out == ""
+    assert _progress_output(capsys, monkeypatch, 0, terminal=False) == ("", "")
+    out, err = _progress_output(capsys, monkeypatch, 25, terminal=True)
+    assert "action norms" in err and "25/25" in err and "reused 12" in err and "[1/25]" not in err and out == ""

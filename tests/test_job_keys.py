@@ -93,7 +93,7 @@ def test_every_field_added_after_the_freeze_defaults_to_none():
     from dataclasses import fields
 
     from taskexp.agents.config import KEYED_FIELDS
-    from taskexp.agents.hyperparameters import PPOHyperparameters
+    from taskexp.hyperparameters import PPOHyperparameters
 
     later = [f for f in fields(RunConfig) if f.name not in KEYED_FIELDS]
     assert later and all(f.default is None for f in later), [f.name for f in later]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import typer
 
@@ -96,21 +98,51 @@ def _action_norms(db: str | None, job: int | None, env: str | None, episodes: in
     ids = _selected_jobs(database, job, env, shard)
     requests = [action_norms_request(database, job_id, episodes, seed) for job_id in ids]  # all checked first
     reused_count = 0
-    for position, (job_id, request) in enumerate(zip(ids, requests, strict=True)):
-        rows, reused = run_action_norms(database, request, force=force)
-        reused_count += reused
-        row = next(data for kind, data in rows if kind == "action_norms")
-        if as_json:
-            typer.echo(json.dumps({"job": job_id, "seed": request.seed, "reused": reused, **row}))
-        elif job is not None:
-            for name in CANDIDATES:
-                value = row.get(name)
-                typer.echo(f"{name:36} {'–' if value is None else f'{value:.4f}'}")
-        else:
-            typer.echo(f"[{position + 1}/{len(ids)}] job {job_id}: stochastic_clipped_rms="
+    with _progress(len(ids) if job is None and not as_json else 0) as report:
+        for position, (job_id, request) in enumerate(zip(ids, requests, strict=True)):
+            rows, reused = run_action_norms(database, request, force=force)
+            reused_count += reused
+            row = next(data for kind, data in rows if kind == "action_norms")
+            if as_json:
+                typer.echo(json.dumps({"job": job_id, "seed": request.seed, "reused": reused, **row}))
+            elif job is not None:
+                for name in CANDIDATES:
+                    value = row.get(name)
+                    typer.echo(f"{name:36} {'–' if value is None else f'{value:.4f}'}")
+            else:
+                report(position + 1, reused_count,
+                       f"[{position + 1}/{len(ids)}] job {job_id}: stochastic_clipped_rms="
                        f"{row['stochastic_clipped_rms']:.3f} deterministic_clipped_rms="
-                       f"{row['deterministic_clipped_rms']:.3f}" + (" (reused)" if reused else ""), err=True)
+                       f"{row['deterministic_clipped_rms']:.3f}" + (" (reused)" if reused else ""))
     typer.echo(f"{len(ids)} action_norms evaluations ({reused_count} reused) in {database.url}", err=True)
+
+
+@contextmanager
+def _progress(total: int) -> Iterator[Callable[[int, int, str], None]]:
+    """Progress of ``--action-norms --env`` on stderr: ``report(done, reused, line)`` after each run.
+
+    On a terminal a progress bar like ``taskexp sweep``'s; otherwise (a log file, a pipe) ``line`` of the first run
+    and of each run that completes another 10 % of the ``total`` (every run when there are at most ten), so that
+    logs stay readable. ``total`` 0: nothing is shown.
+    """
+    from taskexp.cli.common import stderr_console
+
+    console = stderr_console()
+    if total and console.is_terminal:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        columns = (TextColumn("action norms"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("reused {task.fields[reused]}"), TimeRemainingColumn())
+        with Progress(*columns, console=console) as progress:
+            task = progress.add_task("action norms", total=total, reused=0)
+            yield lambda done, reused, _line: progress.update(task, completed=done, reused=reused)
+        return
+
+    def sparse(done: int, _reused: int, line: str) -> None:
+        if total and (done == 1 or done * 10 // total > (done - 1) * 10 // total):
+            typer.echo(line, err=True)
+
+    yield sparse
 
 
 def _selected_jobs(database, job: int | None, env: str | None, shard: str | None) -> list[int]:

@@ -59,6 +59,21 @@ def colored_sequences(beta: float, shape: tuple[int, ...], rng: np.random.Genera
     return sequences / math.sqrt(_variance_factor(beta, shape[-1]))
 
 
+def torch_seeded_generator(stream: Any = None) -> np.random.Generator:
+    """A NumPy generator seeded by one draw ``torch.randint(0, 2**62)`` of the torch random stream ``stream``.
+
+    ``None``: torch's global stream, exactly what :class:`ColoredNoise` draws a generator with when it has no
+    ``rng`` (SB3 runs); the batched trainer passes each agent's own ``torch.Generator``
+    (:class:`~taskexp.trainers.batched.heads.ColoredGaussianHead`), so the same stream state gives both the
+    same sequences.
+
+    :param stream: a ``torch.Generator``, or ``None``.
+    """
+    import torch
+
+    return np.random.default_rng(int(torch.randint(0, 2**62, (1,), generator=stream).item()))
+
+
 def _squared_amplitudes(beta: float, length: int) -> tuple[float, np.ndarray, float]:
     """``(s_0², s_f² for 0 < f < ½, s_½²)`` of ``colorednoise.powerlaw_psd_gaussian(beta, (..., length))``.
 

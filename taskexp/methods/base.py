@@ -18,14 +18,15 @@ if TYPE_CHECKING:  # pragma: no cover
     from stable_baselines3.common.vec_env import VecEnv
 
     from taskexp.agents.config import RunConfig
-    from taskexp.agents.hyperparameters import PPOHyperparameters
+    from taskexp.hyperparameters import PPOHyperparameters
     from taskexp.envs import EnvSpec
     from taskexp.robots import Robot
 
 #: The action distributions of the batched trainer (:mod:`taskexp.trainers.batched`): ``gaussian``, PPO's
 #: diagonal Gaussian; ``task-space``, TAAS' :class:`~taskexp.taas.distribution.TaskSpaceGaussian`;
-#: ``gaussian-bias``, TSB's: that Gaussian for the residual plus a learned per-episode bias distribution.
-BatchedHead = Literal["gaussian", "task-space", "gaussian-bias"]
+#: ``gaussian-bias``, TSB's: that Gaussian for the residual plus a learned per-episode bias distribution;
+#: ``gaussian-colored``, colored noise's: PPO's Gaussian sampled with per-agent colored noise sequences.
+BatchedHead = Literal["gaussian", "task-space", "gaussian-bias", "gaussian-colored"]
 
 
 @dataclass(frozen=True)

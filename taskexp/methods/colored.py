@@ -11,7 +11,9 @@ Gaussian density ``N(u_t; μ_θ(s_t), σ²)`` of the executed action, ignoring t
 as their implementation does (SB3's ``DiagGaussianDistribution.log_prob``).
 
 Option ``beta`` (``--beta``): the exponent β in [0, 2]; default 1 (pink noise, the papers' recommendation).
-Stable-Baselines3 trainer only. The SB3 pieces are in :mod:`taskexp.methods.colored_sb3`.
+The SB3 pieces are in :mod:`taskexp.methods.colored_sb3`. The batched trainer runs it when asked
+(``--trainer batched``; :class:`~taskexp.trainers.batched.heads.ColoredGaussianHead`: the same distribution and
+log-probability, each agent's sequences drawn at every episode start from its own stream, β per agent).
 """
 
 from __future__ import annotations
@@ -36,6 +38,11 @@ class ColoredNoiseMethod(Method):
     label = "colored noise"
     help = "PPO with colored Gaussian action noise, spectrum 1/f^β over each episode (--beta; 0 white, 1 pink, 2 red)"
     declared_options = (BETA,)
+    #: The batched trainer's head: PPO's Gaussian sampled with per-agent colored noise
+    #: (:class:`~taskexp.trainers.batched.heads.ColoredGaussianHead`). SB3 stays the default trainer: no
+    #: statistical comparison of the two trainers' colored runs (as issue 11's for ppo and taas) exists yet.
+    batched_head = "gaussian-colored"
+    batched_default = False
 
     def policy(self, config, robot) -> tuple[type, dict[str, Any]]:
         from taskexp.methods.colored_sb3 import ColoredNoisePolicy
@@ -48,8 +55,16 @@ class ColoredNoiseMethod(Method):
         return ColoredPPO
 
     def wrap_env(self, vec_env, config):
-        """The environment with its copies' noise (one sequence of the horizon's length per copy and episode)."""
+        """The environment with its copies' noise (one sequence of the horizon's length per copy and episode).
+
+        SB3 trainer only: the batched trainer draws each agent's sequences in its head from the agent's own
+        stream (:meth:`~taskexp.trainers.batched.heads.ColoredGaussianHead.episode_noise`), so its environment
+        stays as it is.
+        """
         from taskexp.methods.colored_sb3 import ColoredNoiseVecEnv
+
+        if config.trainer == "batched":
+            return vec_env
 
         return ColoredNoiseVecEnv(vec_env, config.beta, config.horizon)
 

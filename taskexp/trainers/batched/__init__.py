@@ -12,7 +12,8 @@ The package, one concern per module, each importing only those above it:
   exactly ``make_vec_env``'s for its seed);
 * :mod:`~taskexp.trainers.batched.groups`: who trains together (:func:`group_key`, :func:`plan_groups`);
 * :mod:`~taskexp.trainers.batched.heads`: the action distributions (``ppo``: :class:`GaussianHead`;
-  ``taas``: :class:`TaskSpaceHead`, with :func:`task_kinematics`);
+  ``taas``: :class:`TaskSpaceHead`, with :func:`task_kinematics`; ``tsb``: :class:`BiasedGaussianHead`;
+  ``colored``: :class:`ColoredGaussianHead`, the Gaussian sampled with per-agent colored noise);
 * :mod:`~taskexp.trainers.batched.policy`: the stacked actor-critics (:class:`BatchedPolicy`) and the
   agents' random streams (:func:`agent_generator`);
 * :mod:`~taskexp.trainers.batched.ppo`: PPO itself, top to bottom as CleanRL's
@@ -37,8 +38,8 @@ change every episode (shelf) on copies of their own, seeded as the SB3 trainer's
 from taskexp.trainers.batched.envs import GROUP_BUILDERS, get_group_env
 from taskexp.trainers.batched.groups import GROUP_SIZE, PER_AGENT_FIELDS, PYBULLET_WORLD_MIB, check_group, \
     group_key, group_size, plan_groups
-from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, GaussianHead, TaskSpaceHead, make_head, \
-    task_kinematics
+from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, ColoredGaussianHead, GaussianHead, \
+    TaskSpaceHead, make_head, task_kinematics
 from taskexp.trainers.batched.policy import STREAMS, BatchedPolicy, StackedMLP, agent_generator
 from taskexp.trainers.batched.ppo import ADAM_EPS, VALUE_COEFFICIENT, Batch, Rollout, clip_grad_norms_, \
     collect_rollout, make_optimizer, ppo_update, returns_and_advantages
@@ -48,7 +49,7 @@ from taskexp.trainers.batched.statistics import record_minibatch, update_statist
 __all__ = [
     "ADAM_EPS", "GROUP_BUILDERS", "GROUP_SIZE", "MMAP_THRESHOLD", "PER_AGENT_FIELDS", "PYBULLET_WORLD_MIB",
     "STREAMS", "TRIM_THRESHOLD", "VALUE_COEFFICIENT", "Batch", "BatchedPPO", "BatchedPolicy", "BiasEpisodes",
-    "BiasedGaussianHead", "GaussianHead",
+    "BiasedGaussianHead", "ColoredGaussianHead", "GaussianHead",
     "Rollout", "StackedMLP", "TaskSpaceHead", "agent_generator", "check_group", "clip_grad_norms_",
     "collect_rollout", "get_group_env", "group_key", "group_size", "make_head", "make_optimizer", "plan_groups",
     "ppo_update", "record_minibatch", "returns_and_advantages", "task_kinematics", "train_group", "tune_malloc",

@@ -3,6 +3,8 @@
 * :class:`GaussianHead` (``ppo``): SB3's state-independent diagonal Gaussian.
 * :class:`BiasedGaussianHead` (``tsb``): that Gaussian for the local residual plus each agent's bias policy
   ``φ(x|c)`` over the episode's task-space target (:class:`BiasEpisodes`: a rollout's samples, the bias ratio).
+* :class:`ColoredGaussianHead` (``colored``): that Gaussian, sampled with each agent's colored noise: per copy
+  and joint one sequence of spectrum ``1/f^β`` over the episode (:meth:`ColoredGaussianHead.episode_noise`).
 * :class:`TaskSpaceHead` (``taas``): :class:`~taskexp.taas.distribution.TaskSpaceGaussian` (thesis §4.5)
   around the mean action, the Jacobian taken at ``q + Δt·μ`` without gradient; its kinematics and eSVD
   are :func:`task_kinematics`' (closed forms for the planar arm; for TIAGo a batch-last chain Jacobian,
@@ -10,7 +12,9 @@
 
 A head's interface: ``parameters()``, ``noise_dim``, ``features(obs)`` (what the distribution needs from
 an observation besides μ, computed once per rollout step or update), ``distribution(features, mean,
-update)``, ``sample(distribution, noise)``, ``log_prob``, ``entropy`` and ``sb3_parameters()``.
+update)``, ``sample(distribution, noise)``, ``log_prob``, ``entropy`` and ``sb3_parameters()``; a head with
+``episode_noise(streams, copies, length)`` draws a horizon's noise itself (colored), the others get
+standard-normal draws (:meth:`~taskexp.trainers.batched.run.BatchedPPO._noise`).
 """
 
 from __future__ import annotations
@@ -78,6 +82,44 @@ class GaussianHead:
     def sb3_parameters(self) -> dict[str, torch.Tensor]:
         """SB3 state-dict name → tensor ``(S, ...)`` of this head's parameters."""
         return {"log_std": self.log_std[:, 0, :]}
+
+
+class ColoredGaussianHead(GaussianHead):
+    """``colored``: :class:`GaussianHead`'s ``N(μ, diag σ²)`` (the same parameters, log-probability and entropy),
+    sampled ``u_t = μ(s_t) + σ ⊙ ε_t`` with colored noise (:mod:`taskexp.methods.colored`): for every agent, copy
+    and joint, ``ε_1 … ε_T`` is one Gaussian sequence of the horizon's length with power spectrum ``1/f^β``
+    (:func:`~taskexp.exploration.colored.colored_sequences`, unit variance per step), drawn at the episode's start.
+
+    The log-probability is the per-step diagonal Gaussian density, ignoring the correlation between steps, as
+    SB3's ``DiagGaussianDistribution.log_prob`` in :class:`~taskexp.methods.colored_sb3.ColoredGaussianDistribution`
+    (Hollenstein et al., "Colored Noise in PPO", AAAI 2024). β is per agent (``config.beta``), like σ.
+    """
+
+    def __init__(self, configs: Sequence[RunConfig], robot):
+        from taskexp.exploration.colored import check_beta
+
+        super().__init__(configs, robot)
+        self.betas = [check_beta(_option(config.beta)) for config in configs]
+
+    def episode_noise(self, streams: Sequence[torch.Generator], copies: int, length: int) -> torch.Tensor:
+        """One episode's noise ``ε`` of every agent's ``copies`` copies, time-major ``(length, S, copies, n)``.
+
+        Agent s draws its ``(copies, n, length)`` sequences, in copy order, from a NumPy generator seeded by
+        one draw of ``streams[s]`` (:func:`~taskexp.exploration.colored.torch_seeded_generator`): what
+        :class:`~taskexp.methods.colored_sb3.ColoredNoiseVecEnv` draws at the episode start of ``copies``
+        copies from torch's stream in the same state, so an agent's noise depends only on its own stream and
+        β, never on its group. The sequences are cast to float32 as ``ColoredGaussianDistribution.sample`` does.
+
+        :param streams: each agent's random stream (training: its ``noise`` stream; evaluations: the
+            evaluation seed's).
+        :param copies: environment copies per agent, each starting an episode now.
+        :param length: ``T``, the steps of the episode (the horizon).
+        """
+        from taskexp.exploration.colored import colored_sequences, torch_seeded_generator
+
+        sequences = [colored_sequences(beta, (copies, self.noise_dim, length), torch_seeded_generator(stream))
+                     for beta, stream in zip(self.betas, streams, strict=True)]
+        return torch.from_numpy(np.stack(sequences)).to(torch.float32).permute(3, 0, 1, 2).contiguous()
 
 
 @dataclass
@@ -245,6 +287,10 @@ class TaskSpaceHead:
         return names
 
 
+#: :attr:`~taskexp.methods.base.Method.batched_head` of ``colored`` (:class:`ColoredGaussianHead`).
+COLORED_HEAD = "gaussian-colored"
+
+
 def make_head(configs: Sequence[RunConfig], robot, observation: str) -> GaussianHead | TaskSpaceHead:
     """The action distribution the group's method declares (:attr:`~taskexp.methods.base.Method.batched_head`)."""
     from taskexp.methods import get_method
@@ -252,6 +298,8 @@ def make_head(configs: Sequence[RunConfig], robot, observation: str) -> Gaussian
     head = get_method(configs[0].method).batched_head
     if head == "gaussian":
         return GaussianHead(configs, robot)
+    if head == COLORED_HEAD:
+        return ColoredGaussianHead(configs, robot)
     if head == "gaussian-bias":
         return BiasedGaussianHead(configs, robot)
     if head == "task-space":
