@@ -38,10 +38,16 @@ that load changes hit both alike. Per method the CPU seconds of rollouts and upd
 CPU time: the figure other processes on a shared machine disturb least) and the ratio TAAS / PPO of the
 CPU time per environment step. Target: at most 1.5×.
 
+``arm`` (any arm's reaching, docs/arms.md): ``reach`` on ``--robot`` (default ``panda``), PPO and TAAS (NSR 50 %,
+p = 0, σ = 1), the SB3 trainer (``make_vec_env`` and ``build_model`` as ``taskexp train --trainer sb3``, 10 copies)
+and the batched trainer (a group of ``--group`` agents, default the arm's cap ``EnvSpec.group_size``, in a spawned
+process of its own), each ``--updates`` updates after one warm-up update, no evaluation; printed: environment steps
+per CPU second of each and the ratio batched / SB3 (and the same per wall-clock second).
+
 Run::
 
-    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago|batched-planar] [--steps 60000]
-        [--updates 3] [--group S]
+    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago|batched-planar|arm] [--steps 60000]
+        [--updates 3] [--group S] [--robot panda]
 """
 
 from __future__ import annotations
@@ -301,13 +307,40 @@ def tiago_section(updates: int, reference_steps: int, group: int | None) -> None
               f"({mib / agents:,.0f} MiB per agent; training copies only, no evaluation copies)")
 
 
+def arm_section(robot: str, updates: int, group: int | None) -> None:
+    """SB3 against batched trainer on ``reach[robot]``, measured in one run (module docstring)."""
+    from taskexp.envs import env_id
+
+    env = env_id("reach", robot)
+    print(f"uptime before: {uptime()}")
+    rates: dict[str, dict[str, tuple[float, float]]] = {}
+    for method in ("ppo", "taas"):
+        model, rollout = tiago_model(env, method)
+        rates.setdefault(method, {})["sb3"] = timed_learn(model, updates * rollout, warmup=rollout)
+        if model.env is not None:
+            model.env.close()
+        batched = in_fresh_process(measure_batched, env, method, group, updates)
+        if batched is not None:
+            agents, mib, rate = batched
+            rates[method][f"batched S={agents}"] = rate
+            print(f"memory of the batched group, {env} {method}: {mib:,.0f} MiB for {agents} agents")
+    print(f"uptime after:  {uptime()}")
+    print(f"{env}, {updates} timed updates per agent after one warm-up (10 copies x 500 steps each), no evaluation:")
+    for method, by_trainer in rates.items():
+        sb3_wall, sb3_cpu = by_trainer["sb3"]
+        for trainer, (wall, cpu) in by_trainer.items():
+            print(f"  {method:>4} {trainer:<12} {wall:8,.0f} steps/s  {cpu:8,.0f} steps per CPU s  "
+                  f"(/ sb3: {wall / sb3_wall:5.2f}x wall, {cpu / sb3_cpu:5.2f}x CPU)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--section", choices=("planar", "tiago", "batched-planar"), default="planar")
+    parser.add_argument("--section", choices=("planar", "tiago", "batched-planar", "arm"), default="planar")
     parser.add_argument("--steps", type=int, default=60_000, help="timed training steps per planar agent")
     parser.add_argument("--updates", type=int, default=3, help="timed updates per TIAGo agent (after one warm-up)")
     parser.add_argument("--group", type=int, default=None,
                         help="agents per batched group (default: the sweep's cap for the task)")
+    parser.add_argument("--robot", default="panda", help="the arm of --section arm (a name or a .urdf path)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -315,6 +348,8 @@ def main() -> None:
         planar_section(args.steps)
     elif args.section == "batched-planar":
         batched_planar_section(args.updates, args.group or 25)
+    elif args.section == "arm":
+        arm_section(args.robot, args.updates, args.group)
     else:
         tiago_section(args.updates, reference_steps=30_000, group=args.group)
 

@@ -20,9 +20,9 @@ from stable_baselines3.common.logger import Logger
 
 from taskexp.agents.config import RunConfig
 from taskexp.agents.environments import make_vec_env
-from taskexp.agents.hyperparameters import PPOHyperparameters
 from taskexp.envs import ENVIRONMENTS, get_env_spec
 from taskexp.errors import TaskexpError
+from taskexp.hyperparameters import PPOHyperparameters
 from taskexp.kinematics.batch_last import ChainJacobian, jacobi_esvd
 from taskexp.kinematics.jacobian_methods import esvd
 from taskexp.kinematics.two_row_svd import two_row_esvd
@@ -210,6 +210,7 @@ def test_returns_and_advantages_match_sb3_rollout_buffer():
     advantages, returns = returns_and_advantages(
         torch.from_numpy(rewards), torch.from_numpy(values), torch.from_numpy(starts), torch.from_numpy(last_values),
         torch.from_numpy(last_dones.astype(np.float32)), 0.99, 0.98)
+    # tolerance stays (vs SB3): its NumPy loop and our torch one need not round float32 alike (equal today)
     assert np.allclose(advantages.numpy(), buffer.advantages, atol=1e-6)
     assert np.allclose(returns.numpy(), buffer.returns, atol=1e-6)
 
@@ -256,6 +257,7 @@ def test_ppo_loss_of_each_agent_is_sb3s_loss_of_its_minibatch(ent_coef):
         value_loss = torch.nn.functional.mse_loss(agent["returns"], agent["values"])
         loss = policy_loss + ent_coef * -agent["entropy"].mean() + 0.5 * value_loss
         loss.backward()
+        # tolerance stays (vs SB3's formulas): the batched loss reduces (S, N) tensors, SB3 one agent's (N,)
         torch.testing.assert_close(terms.loss[s], loss, rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(terms.policy_loss[s], policy_loss, rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(terms.value_loss[s], value_loss, rtol=1e-12, atol=1e-12)
@@ -377,7 +379,7 @@ def test_one_update_with_one_agent_is_sb3s_ppo_train(env, method, monkeypatch):
     orders = iter(torch.from_numpy(p)[None] for p in permutations)
     ppo_update(group.policy, group.optimizer, batch, hp, lambda: next(orders))
     ours, theirs = group.policy.sb3_state_dict(0), model.policy.state_dict()
-    for name, tensor in theirs.items():
+    for name, tensor in theirs.items():  # tolerance stays (vs SB3): nn.Linear vs baddbmm, through 12 Adam steps
         assert torch.allclose(ours[name], tensor, atol=1e-5, rtol=0), (name, (ours[name] - tensor).abs().max())
     moved = max((tensor - before[name]).abs().max().item() for name, tensor in theirs.items())
     assert moved > 1e-4  # the update did change the parameters (guard against a vacuous comparison)
@@ -433,7 +435,7 @@ def test_one_tsb_update_with_one_agent_is_tsbppos_train(env, monkeypatch):
     orders = iter(torch.from_numpy(p)[None] for p in permutations)
     ppo_update(group.policy, group.optimizer, batch, hp, lambda: next(orders))
     ours, theirs = group.policy.sb3_state_dict(0), model.policy.state_dict()
-    for name, tensor in theirs.items():
+    for name, tensor in theirs.items():  # tolerance stays (vs SB3): nn.Linear vs baddbmm, through 12 Adam steps
         assert torch.allclose(ours[name], tensor, atol=1e-5, rtol=0), (name, (ours[name] - tensor).abs().max())
     for name in ("bias_net.weight", "bias_net.bias", "bias_log_std"):  # the bias policy did learn
         assert (theirs[name] - before[name]).abs().max() > 1e-4, name
@@ -472,8 +474,8 @@ def test_an_agent_learns_the_same_alone_as_in_a_group(env, method):
             group.train(group.collect_rollout())
         group.close()
     grouped, single = together.policy.sb3_state_dict(1), alone.policy.sb3_state_dict(0)
-    for name in single:
-        assert torch.allclose(grouped[name], single[name], atol=1e-6, rtol=0), name
+    for name in single:  # bit for bit: the batched trainer is batch invariant (tests/test_batch_invariance.py)
+        assert torch.equal(grouped[name], single[name]), (name, (grouped[name] - single[name]).abs().max())
     assert not torch.allclose(together.policy.sb3_state_dict(0)["action_net.weight"], single["action_net.weight"])
 
 
@@ -523,6 +525,7 @@ def test_a_deterministic_residual_evaluation_is_evaluate_policys_on_the_residual
     get_method(method).prepare_evaluation(eval_env, model, deterministic=True)
     theirs = evaluate_policy(model.policy, eval_env, 3, config.horizon, config.gamma, deterministic=True, seed=0)
     assert ours.mean_return == theirs.mean_return and ours.success == theirs.success
+    # tolerance stays (vs SB3's evaluate_policy): its policy's kernels and its order of the sums are others
     assert math.isclose(ours.performance, theirs.performance, rel_tol=1e-9)
     assert math.isclose(ours.rms_action_norm, theirs.rms_action_norm, rel_tol=1e-6)
     residual_only = np.sqrt(np.mean(np.sum(model.policy.predict(eval_env.reset(), deterministic=True)[0] ** 2, -1)))
@@ -551,6 +554,7 @@ def test_a_tiago_rollout_is_what_sb3s_policy_and_environments_give(env, method):
     obs, actions = rollout.obs[:, 0], rollout.actions[:, 0]  # (T, E, ...)
     with torch.no_grad():
         values, log_probs, _ = model.policy.evaluate_actions(obs.reshape(T * E, -1), actions.reshape(T * E, -1))
+    # tolerance stays (vs SB3's policy): baddbmm vs nn.Linear; TAAS: the Jacobi eSVD vs LAPACK's
     assert torch.allclose(values.view(T, E), rollout.values[:, 0], atol=1e-5, rtol=0)
     assert torch.allclose(log_probs.view(T, E), rollout.log_probs[:, 0], atol=1e-4, rtol=1e-5)
     residual = method in ("rrl", "tsb")
@@ -580,7 +584,7 @@ def test_a_tiago_rollout_is_what_sb3s_policy_and_environments_give(env, method):
     with torch.no_grad():
         bootstrapped = model.policy.predict_values(terminal).flatten()
     expected = torch.from_numpy(rollout.env_rewards[-1, 0]) + config.gamma * bootstrapped
-    assert torch.allclose(rollout.rewards[-1, 0], expected, atol=1e-5, rtol=0)
+    assert torch.allclose(rollout.rewards[-1, 0], expected, atol=1e-5, rtol=0)  # tolerance stays: SB3's value net
     assert torch.equal(rollout.rewards[:-1, 0], torch.from_numpy(rollout.env_rewards[:-1, 0]))
     for vec in (group, replay, model.env):
         vec.close()
@@ -622,22 +626,6 @@ def test_shelf_evaluations_have_episodes_of_their_own_and_start_afresh_after_tra
         vec.close()
 
 
-def assert_rows_close(ours, theirs) -> None:
-    """Equal rows up to float rounding (numbers to 1e-6 relative, everything else exactly)."""
-    if isinstance(ours, float):
-        assert ours == pytest.approx(theirs, rel=1e-6, abs=1e-9)
-    elif isinstance(ours, (list, tuple)):
-        assert type(ours) is type(theirs) and len(ours) == len(theirs)
-        for a, b in zip(ours, theirs, strict=True):
-            assert_rows_close(a, b)
-    elif isinstance(ours, dict):
-        assert ours.keys() == theirs.keys()
-        for key in ours:
-            assert_rows_close(ours[key], theirs[key])
-    else:
-        assert ours == theirs
-
-
 def test_results_do_not_depend_on_the_group():
     def rows(configs):
         return [[(kind, data) for kind, data in result if kind != "summary"] for result in train_group(configs)]
@@ -646,8 +634,8 @@ def test_results_do_not_depend_on_the_group():
                           hyperparameters=SMALL) for seed, std in ((3, 0.3), (4, 1.0))]
     grouped, alone = rows(configs)[1], rows(configs[1:])[0]
     assert dict(grouped)["curve"]["step"] == [0, 1_200]
-    # Equal up to rounding: batched matrix products of 2 agents and of 1 may round differently.
-    assert_rows_close(grouped, alone)
+    # Equal exactly: the batched trainer is batch invariant (docs/batched.md § Batch invariance).
+    assert grouped == alone
 
 
 # ---- end to end ------------------------------------------------------------------------------------
@@ -767,12 +755,16 @@ def test_plan_groups_caps_tiago_groups_by_their_memory():
 
 
 def test_the_batched_trainer_is_the_default_exactly_where_it_runs():
-    with_group_env = {name for name in ENVIRONMENTS if get_group_env(name) is not None}
-    assert with_group_env == set(BATCHED_ENVS) == {"planar-reach", "tiago-reach", "tiago-shelf", "tiago-reach-v1",
-                                                   "tiago-shelf-v1"}
+    fixed_robot = {name for name, spec in ENVIRONMENTS.items() if not spec.robots and get_group_env(name) is not None}
+    assert fixed_robot | {"reach"} == set(BATCHED_ENVS) == {"planar-reach", "tiago-reach", "tiago-shelf",
+                                                            "tiago-reach-v1", "tiago-shelf-v1", "reach"}
+    assert get_group_env("reach[panda]") is not None  # an arm's group env is built from its env id
+    with pytest.raises(TaskexpError, match="env id"):
+        get_group_env("reach")
     for env in BATCHED_ENVS:
+        robot = {"robot": "panda"} if env == "reach" else {}
         for method in ("ppo", "taas"):
-            assert RunConfig(env, method, std=1.0, seed=0, steps=3_000).trainer == "batched"
+            assert RunConfig(env, method, std=1.0, seed=0, steps=3_000, **robot).trainer == "batched"
     # RRL and TSB run batched when asked; their stored runs are SB3's, which stays their default
     assert RunConfig("tiago-reach", "rrl", std=1.0, seed=0, steps=3_000).trainer == "sb3"
     assert RunConfig("tiago-shelf", "tsb", std=1.0, seed=0, steps=3_000).trainer == "sb3"

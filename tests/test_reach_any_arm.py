@@ -252,7 +252,7 @@ def test_run_config_stores_the_robot_only_where_set(tmp_path):
     ({"robot": "ur5"}, "unknown robot"),
     ({"env": "tiago-reach-v1", "robot": "panda"}, "takes no --robot"),
     ({"robot": "panda", "ee_link": "nope"}, "no link named 'nope'"),
-    ({"robot": "panda", "method": "ppo", "trainer": "batched"}, "batched trainer"),
+    ({"robot": "panda", "method": "gsde", "trainer": "batched"}, "batched trainer cannot run method gsde"),
 ])
 def test_run_config_refuses_bad_robots(kwargs, fragment):
     from taskexp.agents.config import RunConfig
@@ -334,7 +334,7 @@ def test_train_on_an_arm_finishes_and_stores_its_rows(cli, tmp_path, robot):
     name = str(_kuka_copy(tmp_path)) if robot == "urdf" else robot
     database = tmp_path / "runs.sqlite"
     code, out, err = cli("train", "--env", "reach", "--robot", name, "--method", "ppo", "--steps", "2000",
-                         "--no-save-policy", "--db", str(database))
+                         "--trainer", "sb3", "--no-save-policy", "--db", str(database))  # (batched: test_arm_batched)
     assert code in (0, None), err
     assert "deterministic: success=" in out
     db = Database(str(database), create=False)
@@ -342,7 +342,7 @@ def test_train_on_an_arm_finishes_and_stores_its_rows(cli, tmp_path, robot):
     assert job.config["robot"] == (name if robot == "panda" else str(Path(name).resolve()))
     assert (robot == "urdf") == ("robot_sha256" in job.config)
     code, out, _ = cli("train", "--env", "reach", "--robot", name, "--method", "ppo", "--steps", "2000",
-                       "--no-save-policy", "--db", str(database))
+                       "--trainer", "sb3", "--no-save-policy", "--db", str(database))
     assert code in (0, None) and "reused" not in out  # (the reuse note goes to stderr)
 
 

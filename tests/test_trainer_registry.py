@@ -3,6 +3,8 @@ through :mod:`taskexp.trainers.registry`."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from taskexp.agents.config import RunConfig
@@ -21,14 +23,15 @@ def test_the_batched_trainer_supports_methods_with_a_head_on_environments_with_a
             assert BATCHED.supports(spec, method) is expected, (env, name)
             assert SB3.supports(spec, method)
             assert default_trainer(env, name) == ("batched" if expected and method.batched_default else "sb3")
-    assert set(BATCHED.envs()) == set(BATCHED_ENVS) and BATCHED.methods() == ("ppo", "taas", "rrl", "tsb")
+    assert set(BATCHED.envs()) == set(BATCHED_ENVS) and BATCHED.methods() == ("ppo", "taas", "rrl", "tsb", "colored")
     # the batched trainer runs RRL and TSB, but their stored runs are SB3's: SB3 stays their default
     assert BATCHED.default_methods() == ("ppo", "taas") and default_trainer("tiago-shelf", "rrl") == "sb3"
     assert default_trainer("tiago-shelf-v1", "tsb") == "sb3"
-    assert BATCHED.why_not(get_env_spec("reach"), get_method("ppo")).startswith(
+    without_groups = replace(get_env_spec("reach"), group_size=None)  # (every environment has a group size now)
+    assert BATCHED.why_not(without_groups, get_method("ppo")).startswith(
         "the batched trainer runs only on planar-reach, ")
     assert BATCHED.why_not(get_env_spec("planar-reach"), get_method("gsde")) == \
-        "the batched trainer cannot run method gsde (it runs with: ppo, taas, rrl, tsb)"
+        "the batched trainer cannot run method gsde (it runs with: ppo, taas, rrl, tsb, colored)"
 
 
 def test_run_configurations_check_their_trainer_through_the_registry():

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from taskexp.envs import TIAGO_VEC_ENV, check_physics, get_env_spec
+from taskexp.envs import TIAGO_VEC_ENV, check_physics, get_env_spec, split_env_id
 from taskexp.errors import TaskexpError
 
 
@@ -49,9 +49,14 @@ def make_vec_env(env: str, num_envs: int, seed: int, episode_seed: int | None = 
 
 def env_kwargs(env: str, physics: str | None = None) -> dict:
     """Constructor keywords of ``env`` (:attr:`EnvSpec.kwargs`) for a run on ``physics`` (``None``: the
-    default engine, no keyword; else checked by :func:`~taskexp.envs.check_physics`)."""
+    default engine, no keyword; else checked by :func:`~taskexp.envs.check_physics`). An environment that takes a
+    robot is refused without one (``reach``: its env id ``reach[panda]`` names it)."""
+    spec = get_env_spec(env)
+    if spec.robots and split_env_id(env)[1] is None:  # (its class would build a default arm, silently)
+        raise TaskexpError(f"env {env} is built from a run's env id, which names the robot ({env}[panda]: "
+                           "RunConfig.env_id, taskexp.envs.env_id)")
     physics = check_physics(env, physics)
-    return {**get_env_spec(env).kwargs, **({"physics": physics} if physics is not None else {})}
+    return {**spec.kwargs, **({"physics": physics} if physics is not None else {})}
 
 
 def copy_seeds(env: str, num_envs: int, seed: int, episode_seed: int | None = None) -> list[int]:

@@ -50,7 +50,8 @@ class EnvSpec:
     :param env_kwargs: keyword arguments of :attr:`entry_point` that make this version (the
         robot model, the scene), passed by Gymnasium's registration and the vector environments.
     :param group_size: most agents per group of the batched trainer, or ``None`` if it cannot run
-        the environment (no multi-trial vector environment; docs/batched.md).
+        the environment (no multi-trial vector environment; docs/batched.md). An environment with
+        :attr:`robots`: the spec of each :func:`env_id` has its arm's (:data:`ARM_GROUP_SIZES`).
     :param physics: the physics engines the environment runs on (:data:`PHYSICS_ENGINES`), its default
         (:data:`DEFAULT_PHYSICS`) first; ``()`` where it has none (planar reaching: pure kinematics).
     :param robots: whether the environment takes a robot (``--robot``, :attr:`RunConfig.robot`; docs/arms.md):
@@ -104,6 +105,14 @@ SHELF_GOALS = "taskexp.envs.goals:tiago_shelf_region"
 #: Physics engines of the TIAGo tasks (``--physics``; :mod:`taskexp.envs.physics`).
 _TIAGO_PHYSICS = PHYSICS_ENGINES
 
+#: Most agents per batched group of ``reach`` by arm (:attr:`EnvSpec.group_size` of its :func:`env_id`; docs/batched.md
+#: § Groups and memory): a PyBullet copy of the arm holds (marginal resident memory, measured) Panda 87 MiB (its
+#: collision meshes), KUKA iiwa 34 MiB, TIAGo 29 MiB; an agent holds its 10 training copies, so a group stays within
+#: ~3.5 GiB as a TIAGo-reaching group of 10 (Panda 4 agents: 3.4 GiB; iiwa 9: 3.1 GiB; TIAGo 10: 2.9 GiB).
+ARM_GROUP_SIZES = {"panda": 4, "kuka-iiwa": 9, "tiago": 10}
+#: ... and for a URDF file (its worlds' memory is not known in advance): the smallest of the named arms'.
+ARM_GROUP_SIZE = min(ARM_GROUP_SIZES.values())
+
 #: The robot of the v1 TIAGo tasks: the right arm of a TIAGo++ (thesis §5.3, Tables A.9/A.11; docs/tiago.md).
 TIAGO_V1_ROBOT = "tiago-dual-right"
 
@@ -142,7 +151,8 @@ ENVIRONMENTS: dict[str, EnvSpec] = {
         EnvSpec("reach", "taskexp/ArmReach-v0", "", 500, 0.99, "taskexp.envs.tiago.arm:ArmReachEnv",
                 help="any serial arm reaching (--robot panda, kuka-iiwa, tiago or a URDF; Table A.9's recipe)",
                 steps=1_000_000, hyperparameters=_REACH_PPO, vec_env=TIAGO_VEC_ENV, scene=True,
-                physics=_TIAGO_PHYSICS, robots=True, goal_region="taskexp.envs.goals:arm_reach_region"),
+                group_size=ARM_GROUP_SIZE, physics=_TIAGO_PHYSICS, robots=True,
+                goal_region="taskexp.envs.goals:arm_reach_region"),
     ]
 }
 
@@ -196,8 +206,9 @@ _ROBOT_SPECS: dict[str, EnvSpec] = {}
 
 def _robot_spec(name: str) -> EnvSpec:
     """The spec of an :func:`env_id` with a robot: the environment's with the robot's constructor
-    keywords and the physics engines that run it (MuJoCo refused where :func:`~taskexp.envs.tiago.arm.mujoco_refusal`
-    says so)."""
+    keywords, the physics engines that run it (MuJoCo refused where :func:`~taskexp.envs.tiago.arm.mujoco_refusal`
+    says so) and the batched trainer's group size for the arm (:data:`ARM_GROUP_SIZES`; a URDF file:
+    :data:`ARM_GROUP_SIZE`)."""
     if name not in _ROBOT_SPECS:
         from dataclasses import replace
 
@@ -222,8 +233,9 @@ def _robot_spec(name: str) -> EnvSpec:
         gym_id = f"{stem}-{label}-v{version}"
         if gym_id not in registry:
             register(id=gym_id, entry_point=base.entry_point, max_episode_steps=base.horizon, kwargs=dict(kwargs))
+        group_size = None if base.group_size is None else ARM_GROUP_SIZES.get(robot, base.group_size)
         _ROBOT_SPECS[name] = replace(base, name=name, gym_id=gym_id, robot=robot, task=base.task, env_kwargs=kwargs,
-                                     physics=physics)
+                                     physics=physics, group_size=group_size)
     return _ROBOT_SPECS[name]
 
 

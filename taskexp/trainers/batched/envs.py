@@ -9,7 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from functools import partial
 
-from taskexp.envs import PLANAR_VEC_ENV, TIAGO_VEC_ENV, get_env_spec
+from taskexp.envs import PLANAR_VEC_ENV, TIAGO_VEC_ENV, get_env_spec, split_env_id
+from taskexp.errors import TaskexpError
 
 
 def _planar_group_env(env: str, seeds: Sequence[int], copies: int, episode_seeds: Sequence[int | None] | None = None,
@@ -63,7 +64,11 @@ GROUP_BUILDERS: dict[str, Callable] = {PLANAR_VEC_ENV: _planar_group_env, TIAGO_
 def get_group_env(name: str, physics: str | None = None) -> Callable | None:
     """The multi-trial vector environment ``f(seeds, copies_per_seed, episode_seeds=None)`` of environment
     ``name`` on ``physics`` (:attr:`RunConfig.physics`), or ``None`` where the batched trainer cannot run it
-    (no :attr:`EnvSpec.group_size`)."""
+    (no :attr:`EnvSpec.group_size`). An environment that takes a robot is named by its env id
+    (:attr:`RunConfig.env_id`, ``reach[panda]``): ``reach`` alone is refused, never built on a default arm."""
     spec = get_env_spec(name)
+    if spec.robots and split_env_id(name)[1] is None:
+        raise TaskexpError(f"the batched trainer builds {name}'s group environment from the runs' env id, which "
+                           f"names the robot ({name}[panda]: RunConfig.env_id), not from {name!r}")
     builder = GROUP_BUILDERS.get(spec.vec_env or "")
     return None if builder is None or spec.group_size is None else partial(builder, name, physics=physics)

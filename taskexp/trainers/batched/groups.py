@@ -1,9 +1,10 @@
 """Who trains together: group keys, group planning and the check of a group (docs/batched.md § Groups).
 
-Runs share a group when everything but seed, Std and NSR is equal and their parameters have the same
+Runs share a group when everything but seed, Std, NSR and β (colored) is equal and their parameters have the same
 shapes: TAAS runs at 100 % NSR (no null-space standard deviation) form groups of their own. Std and NSR
-only set each agent's initial log standard deviations. Group size: at most :attr:`EnvSpec.group_size`
-agents (planar 25: one core saturates at about that size; TIAGo: capped by the PyBullet worlds' memory).
+only set each agent's initial log standard deviations, β the spectrum of its colored noise (drawn per agent).
+Group size: at most :attr:`EnvSpec.group_size` agents (planar 25: one core saturates at about that size; TIAGo:
+capped by the PyBullet worlds' memory).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from taskexp.agents.config import RunConfig
-from taskexp.envs import get_env_spec
+from taskexp.envs import env_id, get_env_spec
 from taskexp.errors import TaskexpError
 from taskexp.trainers.batched.envs import get_group_env
 
@@ -32,14 +33,16 @@ GROUP_SIZE = 25
 #: Resident memory of one PyBullet world (a DIRECT client alone takes 28 MiB; measured, docs/batched.md).
 PYBULLET_WORLD_MIB = 29
 
-#: Config fields that may differ inside a group (they set only an agent's trial and initial stds).
-PER_AGENT_FIELDS = ("seed", "std", "nsr")
+#: Config fields that may differ inside a group (they set only an agent's trial, initial stds and, ``colored``,
+#: its noise's spectral exponent β; absent from every other method's configuration, so their keys are unchanged).
+PER_AGENT_FIELDS = ("seed", "std", "nsr", "beta")
 
 
 def group_key(config: dict) -> str | None:
-    """What runs of one group share: the stored configuration without seed, Std and NSR, plus
+    """What runs of one group share: the stored configuration without seed, Std, NSR and β, plus
     whether TAAS has a null-space standard deviation (NSR < 100 %); ``None`` for a job the
-    batched trainer does not run (another trainer or kind)."""
+    batched trainer does not run (another trainer or kind). The configuration holds the env, physics and, for
+    ``reach``, ``robot``, ``ee_link`` and a URDF's ``robot_sha256``: runs of two arms never share a group."""
     if config.get("kind") != "train" or config.get("trainer") != "batched":
         return None
     shared = {name: value for name, value in config.items() if name not in PER_AGENT_FIELDS}
@@ -71,7 +74,8 @@ def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
             singles.append([job])
         else:
             by_key.setdefault(key, []).append(job)
-    counts = {key: math.ceil(len(jobs) / (max_size or group_size(jobs[0][1]["env"]))) for key, jobs in by_key.items()}
+    counts = {key: math.ceil(len(jobs) / (max_size or group_size(config_env_id(jobs[0][1]))))
+              for key, jobs in by_key.items()}
     jobs_total = sum(len(jobs) for jobs in by_key.values())
     target = min(jobs_total, math.ceil(sum(counts.values()) / workers) * workers)
     while sum(counts.values()) < target:
@@ -82,8 +86,15 @@ def plan_groups(todo: Sequence[tuple[int, dict]], workers: int = 2,
 
 
 def group_size(env: str) -> int:
-    """Most agents per group for ``env`` (its :attr:`EnvSpec.group_size`, else :data:`GROUP_SIZE`)."""
+    """Most agents per group for ``env`` (its :attr:`EnvSpec.group_size`, else :data:`GROUP_SIZE`; an arm's
+    ``reach``: of its env id, ``reach[panda]``)."""
     return get_env_spec(env).group_size or GROUP_SIZE
+
+
+def config_env_id(config: dict) -> str:
+    """The env id of a stored configuration (:attr:`RunConfig.env_id`: ``reach[panda]`` for a run with a robot)."""
+    robot, ee_link = config.get("robot"), config.get("ee_link")
+    return config["env"] if robot is None else env_id(config["env"], robot, ee_link)
 
 
 def _even_chunks(items: list, count: int) -> list[list]:
@@ -101,7 +112,7 @@ def check_group(configs: Sequence[RunConfig]) -> None:
     if None in keys:
         raise TaskexpError("the batched trainer runs only configurations with trainer 'batched'")
     if len(keys) > 1:
-        raise TaskexpError("runs of one batched group must agree in everything but seed, std and nsr "
+        raise TaskexpError("runs of one batched group must agree in everything but seed, std, nsr and beta "
                            "(and have a null-space std all or none)")
-    if get_group_env(configs[0].env) is None:
-        raise TaskexpError(f"the batched trainer has no multi-trial vector environment for {configs[0].env}")
+    if get_group_env(configs[0].env_id) is None:
+        raise TaskexpError(f"the batched trainer has no multi-trial vector environment for {configs[0].env_id}")

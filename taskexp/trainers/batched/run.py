@@ -19,7 +19,7 @@ from taskexp.methods import get_method
 from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 from taskexp.trainers.batched.envs import get_group_env
 from taskexp.trainers.batched.groups import check_group
-from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes
+from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, ColoredGaussianHead
 from taskexp.trainers.batched.policy import BatchedPolicy, agent_generator
 from taskexp.trainers.batched.ppo import Batch, Rollout, collect_rollout, make_optimizer, ppo_update, \
     returns_and_advantages
@@ -63,7 +63,7 @@ class BatchedPPO:
         self.agents, self.copies, self.horizon, self.gamma = len(configs), self.hp.episodes_per_update, \
             first.horizon, first.gamma
         self.seeds = [config.seed for config in configs]
-        make_env = get_group_env(first.env, first.physics)  # check_group: the group shares its physics
+        make_env = get_group_env(first.env_id, first.physics)  # check_group: one env id (arm) and physics
         assert make_env is not None  # check_group
         self._make_group_env = make_env
         self.method = get_method(first.method)
@@ -72,7 +72,7 @@ class BatchedPPO:
         self.robot = self.env.get_attr("robot")[0]
         self.low, self.high = self.env.action_space.low, self.env.action_space.high
         self.obs_dim = self.env.observation_space.shape[0]
-        spec = get_env_spec(first.env)
+        spec = get_env_spec(first.env_id)
         # the critic reads the environment's observation; a method's wrapper may append what only the actor
         # sees (the residual methods' base action, :class:`~taskexp.methods.residual.EnvObservationCritic`)
         self.policy = BatchedPolicy(configs, self.robot, spec.observation, self.obs_dim,
@@ -101,8 +101,13 @@ class BatchedPPO:
         return torch.from_numpy(obs).view(self.agents, copies, -1)
 
     def _noise(self, streams: Sequence[torch.Generator], copies: int) -> torch.Tensor:
-        """Standard-normal draws ``(T, S, copies, d)`` for one horizon, agent s from ``streams[s]``."""
-        shape = (self.horizon, copies, self.policy.head.noise_dim)
+        """The noise ``(T, S, copies, d)`` of one horizon, agent s's from ``streams[s]``: standard-normal draws, or
+        (``colored``) one colored sequence per copy and joint for the episode every copy starts now
+        (:meth:`ColoredGaussianHead.episode_noise`; a rollout and an evaluation round are one episode per copy)."""
+        head = self.policy.head
+        if isinstance(head, ColoredGaussianHead):
+            return head.episode_noise(streams, copies, self.horizon)
+        shape = (self.horizon, copies, head.noise_dim)
         return torch.stack([torch.randn(shape, generator=stream) for stream in streams], 1)
 
     def _clip(self, actions: torch.Tensor) -> np.ndarray:
@@ -125,7 +130,9 @@ class BatchedPPO:
     def collect_rollout(self) -> Rollout:
         """One horizon of every copy (:func:`~taskexp.trainers.batched.ppo.collect_rollout`); the copies
         continue from where the last rollout left them. TSB: first each copy's bias sample for its episode,
-        from the agent's noise stream (:class:`~taskexp.methods.tsb_sb3.TSBPPO.collect_rollouts`)."""
+        from the agent's noise stream (:class:`~taskexp.methods.tsb_sb3.TSBPPO.collect_rollouts`). Colored: every
+        copy starts an episode here (the last rollout ended all), so each draws its new sequences now, as
+        :class:`~taskexp.methods.colored_sb3.ColoredNoiseVecEnv` does at every episode start."""
         head = self.policy.head
         if isinstance(head, BiasedGaussianHead):
             obs, self.bias = self._start_biased_episodes(self.env, self.copies, self.noise_streams)
@@ -135,6 +142,8 @@ class BatchedPPO:
             for s, history in enumerate(self.bias_history):
                 history.append({"step": self.steps_done, "sigma": float(sigma[s, 0]), "mean": mean[s].numpy(),
                                 "goal": self.bias.contexts[s].numpy(), "sample": self.bias.targets[s].numpy()})
+        if isinstance(head, ColoredGaussianHead) and not bool(self.episode_starts.all()):
+            raise TaskexpError("colored noise draws one sequence per episode: every copy must start one at a rollout")
         noise = self._noise(self.noise_streams, self.copies)
         rollout, self.obs, self.episode_starts = collect_rollout(self.policy, self.env, self.obs, self.episode_starts,
                                                                  noise, self.gamma, self._clip)
