@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3.common.logger import Logger
+from rollout_data import fill_rollout_buffer
 from test_batch_invariance import assert_same_training, train_agents
 
 from taskexp.agents.config import RunConfig
@@ -119,29 +120,6 @@ def test_two_rollouts_are_sb3s_colored_rollouts_from_the_same_weights_and_noise_
     env.close()
 
 
-def fill_rollout_buffer(model, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Random planar rollout data around the policy's mean (old log-probabilities a little off, so that the ratio
-    clips), GAE by SB3 (as tests/test_batched_trainer.py); the arrays in SB3's flattened order."""
-    buffer, steps, envs = model.rollout_buffer, model.n_steps, model.n_envs
-    buffer.reset()
-    for t in range(steps):
-        q = rng.uniform(-np.pi, np.pi, (envs, 4))
-        obs = np.concatenate([np.sin(q), np.cos(q)], -1).astype(np.float32)
-        with torch.no_grad():
-            actions = model.policy.get_distribution(torch.from_numpy(obs)).get_actions().numpy()
-            values, log_prob, _ = model.policy.evaluate_actions(torch.from_numpy(obs), torch.from_numpy(actions))
-        rewards = (rng.uniform(size=envs) < 0.3).astype(np.float32)
-        buffer.add(obs, actions, rewards, np.full(envs, float(t == 0), np.float32), values.flatten(),
-                   log_prob + torch.from_numpy(rng.normal(0, 0.3, envs).astype(np.float32)))
-    buffer.compute_returns_and_advantage(torch.from_numpy(rng.normal(size=envs).astype(np.float32)),
-                                         np.ones(envs, dtype=bool))
-    def flat(x: np.ndarray) -> np.ndarray:  # SB3's swap_and_flatten: (steps, envs, ...) -> (envs·steps, ...)
-        return x.swapaxes(0, 1).reshape(steps * envs, *x.shape[2:]).copy()
-
-    return {name: flat(getattr(buffer, name)) for name in ("observations", "actions", "log_probs", "advantages",
-                                                           "returns")}
-
-
 def test_one_update_with_one_agent_is_colored_ppos_train(monkeypatch):
     """The same weights, rollout data and minibatch order: one batched update gives ``ColoredPPO.train()``'s
     parameters (three epochs of four minibatches, S = 1)."""
@@ -151,7 +129,7 @@ def test_one_update_with_one_agent_is_colored_ppos_train(monkeypatch):
     model.n_steps = model.rollout_buffer.buffer_size = 16  # a short rollout of 16 steps per copy
     model.rollout_buffer.reset()
     model.set_logger(Logger(folder=None, output_formats=[]))
-    data = fill_rollout_buffer(model, np.random.default_rng(6))
+    data = fill_rollout_buffer(model, "planar-reach", np.random.default_rng(6))
     group = BatchedPPO([config])
     group.policy.load_sb3_state_dict(0, model.policy.state_dict())
     before = {name: tensor.clone() for name, tensor in model.policy.state_dict().items()}
