@@ -211,6 +211,19 @@ def test_sweep_expands_beta_values(cli, tmp_db):
     assert "8 jobs to run" in out + err  # 3 β × 2 seeds of colored + 2 seeds of ppo
 
 
+def test_reports_show_each_beta_as_a_column_of_its_own(cli, tmp_db):
+    """β is a variant of the colored column (as TSB's bias initialisation): never pooled in one cell."""
+    code, _, err = cli("sweep", "--method", "colored", "--beta", "1,2", "--std", "1", "--seeds", "1",
+                       "--steps", "3000", "--trainer", "batched", "--workers", "1", "--db", tmp_db)
+    assert code == 0, err
+    code, out, err = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown",
+                         "--db", tmp_db)
+    assert code == 0, err
+    header = next(line for line in out.splitlines() if line.startswith("|"))
+    assert "colored noise (β = 1)" in header and "colored noise (β = 2)" in header, out
+    assert "[1]" in out and "[2]" not in out, out
+
+
 def test_job_keys_of_old_runs_do_not_change_and_beta_is_stored_only_for_colored():
     plain = RunConfig("planar-reach", "ppo", 0.3, 24, 500_000)
     assert "beta" not in plain.to_config() and "sde_sample_freq" not in plain.to_config()

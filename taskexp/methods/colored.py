@@ -28,7 +28,8 @@ DEFAULT_BETA = 1.0
 
 BETA = Option("beta", float, DEFAULT_BETA, check_beta,
               "exponent β of the action noise's power spectrum 1/f^β over each episode, in [0, 2] "
-              "(0 white, 1 pink, 2 red)", lambda beta: f"β = {beta:g}", shown_default=f"{DEFAULT_BETA:g}")
+              "(0 white, 1 pink, 2 red)", lambda beta: f"β = {beta:g}", shown_default=f"{DEFAULT_BETA:g}",
+              variant=True)  # runs of different β are reported apart: "colored noise (β = 2)"
 
 
 class ColoredNoiseMethod(Method):
