@@ -111,17 +111,19 @@ def returns_and_advantages(rewards: torch.Tensor, values: torch.Tensor, episode_
     ``R_t = A_t + V_t``, where ``d_{t+1}`` is the episode start of step t + 1 (the last step
     uses ``last_dones`` and ``last_values``). Arrays are time-major ``(T, ...)``.
 
+    ``δ`` and the factors ``γ λ (1 − d_{t+1})`` are computed for all steps at once, element-wise with the
+    operations of SB3's loop in its order (the same bits as step by step); only the recursion loops over t.
+
     :return: ``(advantages, returns)``.
     """
+    next_non_terminal = 1.0 - torch.cat([episode_starts[1:], last_dones.unsqueeze(0)])
+    next_values = torch.cat([values[1:], last_values.unsqueeze(0)])
+    deltas = rewards + gamma * next_values * next_non_terminal - values
+    decays = gamma * gae_lambda * next_non_terminal
     advantages = torch.zeros_like(rewards)
     last_advantage = torch.zeros_like(last_values)
     for t in reversed(range(rewards.shape[0])):
-        if t == rewards.shape[0] - 1:
-            next_non_terminal, next_values = 1.0 - last_dones, last_values
-        else:
-            next_non_terminal, next_values = 1.0 - episode_starts[t + 1], values[t + 1]
-        delta = rewards[t] + gamma * next_values * next_non_terminal - values[t]
-        last_advantage = delta + gamma * gae_lambda * next_non_terminal * last_advantage
+        last_advantage = deltas[t] + decays[t] * last_advantage
         advantages[t] = last_advantage
     return advantages, advantages + values
 
@@ -160,10 +162,20 @@ class Batch:
                    head.features(obs), episodes, bias)
 
     def gather(self, order: torch.Tensor) -> Batch:
-        """Each agent's samples in its own order ``order (S, N)``."""
+        """Each agent's samples in its own order ``order (S, N)``.
+
+        A field ``(S, N, ...)`` is taken as rows of ``(S·N, ...)`` (``index_select``): a copy, so the same
+        bits as ``x.gather(1, order)`` with the order expanded over the trailing axes, but several times
+        faster on CPU where a sample has several entries (observations, actions); ``(S, N)`` fields keep
+        ``gather``, faster there.
+        """
+        agents, samples = order.shape
+        rows = (order + samples * torch.arange(agents).unsqueeze(1)).flatten()  # agent s's sample i: row s·N + i
+
         def take(x: torch.Tensor) -> torch.Tensor:
-            index = order.view(*order.shape, *([1] * (x.ndim - 2))).expand(*order.shape, *x.shape[2:])
-            return x.gather(1, index)
+            if x.ndim == 2:
+                return x.gather(1, order)
+            return x.reshape(agents * samples, *x.shape[2:]).index_select(0, rows).view(x.shape)
 
         return Batch(take(self.obs), take(self.actions), take(self.old_log_probs), take(self.advantages),
                      take(self.returns), None if self.features is None else take(self.features),
