@@ -15,7 +15,7 @@ if [[ ! -x "$T" ]]; then
   exit 1
 fi
 for db in planar.sqlite planar_full.sqlite planar_equivalence.sqlite entropy.sqlite tiago_reach.sqlite tiago_shelf.sqlite \
-          tiago_shelf_v1.sqlite; do
+          tiago_shelf_v1.sqlite planar_full_policies.sqlite; do
   if [[ ! -f "$R/$db" ]]; then
     echo "error: database $R/$db not found (run from the repository root)" >&2
     exit 1
@@ -130,10 +130,38 @@ write results/claims_planar.md claims_planar
 # Planar, the full Tables A.1-A.3
 write results/reproduction_planar_full.md tables planar-reach \
   "Planar reaching: the full thesis Tables A.1–A.3 (batched trainer, 25 seeds per cell)" \
-  "Runs: \`taskexp sweep --env planar-reach --method taas,ppo --nsr 0,50,90,99.9,100 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched\` (complete: 1,050 runs), database \`$R/planar_full.sqlite\`. Discussion: \`docs/reproduction.md\`. $VERDICTS" \
+  "Runs: \`taskexp sweep --env planar-reach --method taas,ppo --nsr 0,50,90,99.9,100 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched\` (complete: 1,050 runs; the colored-noise and gSDE columns beside them: \`results/baselines_planar.md\`), database \`$R/planar_full.sqlite\`. Discussion: \`docs/reproduction.md\`. $VERDICTS" \
   "$R/planar_full.sqlite"
 write results/claims_planar_full.md report --table claims --env planar-reach --format markdown \
   --db "$R/planar_full.sqlite" --db "$R/entropy.sqlite"
+
+# Colored noise beside TAAS and PPO (docs/baselines.md § "The comparison"): the colored runs are stored in
+# planar_full.sqlite beside the TAAS and PPO runs of Tables A.1-A.3
+baselines_planar() {
+  local db="$R/planar_full.sqlite"
+  printf '# Planar reaching: colored (pink, red) action noise and gSDE beside TAAS and PPO\n\n'
+  printf 'Runs: the TAAS and PPO columns of Tables A.1–A.3 (25 seeds per cell) and `taskexp sweep --env planar-reach --method colored --beta 1 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched` and `... --beta 2 --std 1.0,0.3 ...`, and gSDE (`taskexp sweep --env planar-reach --method gsde --std 1.0,0.3 --seeds 10 --steps 500000`, SB3 trainer), database `%s` (batched trainer, 500 k steps per run). Discussion: `docs/baselines.md`. No thesis numbers exist for colored noise: no verdicts.\n\n' "$db"
+  for table in success performance action-norm; do
+    report --table "$table" --env planar-reach --format markdown --db "$db"
+    echo
+  done
+  printf 'Interquartile means with stratified-bootstrap 95 %% intervals (`--stat iqm`):\n\n'
+  report --table performance --env planar-reach --stat iqm --format markdown --db "$db"
+  for other in colored:beta=1 colored:beta=2 gsde ppo; do
+    printf '\nProbability that a TAAS run with NSR 50 %% scores a higher performance than a run of %s (`taskexp report --table improvement --env planar-reach --a taas:nsr=50 --b %s --format markdown --db %s`):\n\n' "$other" "$other" "$db"
+    report --table improvement --env planar-reach --a taas:nsr=50 --b "$other" --format markdown --db "$db"
+  done
+}
+write results/baselines_planar.md baselines_planar
+
+# The action-norm question (docs/action_norm.md): every candidate definition against the thesis' cells, on the
+# retrain with stored policies
+action_norms() {
+  printf "# The action-norm question: every candidate definition against the thesis' Table A.3 cells\n\n"
+  printf '`taskexp report --table action-norms --env planar-reach --format markdown --db %s/planar_full_policies.sqlite` (the planar grid retrained with stored policies, 10 seeds per cell, 25 in four; candidates, predictions and discussion: `docs/action_norm.md`).\n\n' "$R"
+  report --table action-norms --env planar-reach --format markdown --db "$R/planar_full_policies.sqlite"
+}
+write results/action_norms_planar_full.md action_norms
 
 # The batched trainer against the SB3 reference
 write results/trainers_planar.md report --table trainers --env planar-reach --format markdown \
