@@ -180,8 +180,9 @@ def test_a_sweep_stores_one_policy_per_run_and_none_with_no_save_policy(cli, tmp
 
 @pytest.mark.parametrize("method", ["ppo", "taas"])
 def test_a_batched_agent_reloads_into_the_sb3_policy_of_its_method(method):
-    from taskexp.agents.policies import BATCHED_STATE_DICT, batched_artifact, load_policy
+    from taskexp.agents.policies import BATCHED_STATE_DICT, batched_artifact
     from taskexp.trainers.batched import BatchedPPO
+    from taskexp.trainers.policies import load_policy
 
     options = {"nsr": 50.0} if method == "taas" else {}
     configs = [RunConfig("planar-reach", method, std=std, seed=seed, steps=3000, trainer="batched", **options)
@@ -210,7 +211,8 @@ def test_a_batched_agent_reloads_into_the_sb3_policy_of_its_method(method):
 
 
 def test_a_policy_of_another_method_is_refused(tmp_path):
-    from taskexp.agents.policies import BATCHED_STATE_DICT, batched_artifact, load_policy
+    from taskexp.agents.policies import BATCHED_STATE_DICT, batched_artifact
+    from taskexp.trainers.policies import load_policy
     from taskexp.trainers.batched import BatchedPPO
 
     ppo = RunConfig("planar-reach", "ppo", std=0.7, seed=1, steps=3000, trainer="batched")

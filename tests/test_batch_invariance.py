@@ -21,7 +21,7 @@ from taskexp.envs import get_env_spec
 from taskexp.kinematics.batch_last import ChainJacobian, jacobi_esvd, sum_rows
 from taskexp.robots.urdf import tiago
 from taskexp.trainers.batched import BatchedPPO, clip_grad_norms_, make_optimizer, train_group
-from taskexp.trainers.batched.policy import stacked_linear
+from taskexp.trainers.batched.layers import stacked_linear
 
 #: Updates per comparison (the issue: curves agreed for 5 updates, then parted).
 UPDATES = 10

@@ -737,8 +737,8 @@ def test_the_batched_trainer_is_the_default_exactly_where_it_runs():
     assert RunConfig("tiago-reach", "rrl", std=1.0, seed=0, steps=3_000).trainer == "sb3"
     assert RunConfig("tiago-shelf", "tsb", std=1.0, seed=0, steps=3_000).trainer == "sb3"
     assert RunConfig("tiago-shelf", "tsb", std=1.0, seed=0, steps=3_000, trainer="batched").trainer == "batched"
-    with pytest.raises(TaskexpError, match="cannot run method gsde"):
-        RunConfig("tiago-reach", "gsde", std=1.0, seed=0, steps=3_000, trainer="batched")
+    assert RunConfig("tiago-reach", "gsde", std=1.0, seed=0, steps=3_000).trainer == "sb3"
+    assert RunConfig("tiago-reach", "gsde", std=1.0, seed=0, steps=3_000, trainer="batched").trainer == "batched"
 
 
 def test_malloc_tuning_is_applied_on_glibc():

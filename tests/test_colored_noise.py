@@ -197,7 +197,6 @@ def test_cli_runs_finish_and_store_rows(cli, tmp_db, argv):
     (["--method", "ppo", "--beta", "1"], "--beta does not apply to method ppo (only to colored)"),
     (["--method", "colored", "--beta", "3"], "--beta must be a number in [0, 2]"),
     (["--method", "gsde", "--sde-sample-freq", "-5"], "--sde-sample-freq must be -1"),
-    (["--method", "gsde", "--trainer", "batched"], "the batched trainer cannot run method gsde"),
 ])
 def test_bad_options_are_refused_in_one_line(cli, tmp_db, argv, message):
     code, _, err = cli("train", *argv, "--db", tmp_db)

@@ -11,19 +11,13 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent / "taskexp"
 
 #: Circles that remain, each in modules whose owners have still to break it, as the modules (or packages)
 #: a circle runs through (fixing one fails :func:`test_the_known_circles_are_still_there` until it is
-#: removed here).
-KNOWN_CIRCLES: set[frozenset[str]] = {
-    # the URDF loader, the TIAGo model and the arm profiles read each other
-    frozenset({"taskexp.robots.profile", "taskexp.robots.tiago_model", "taskexp.robots.urdf"}),
-    # stored policies are rebuilt by the trainers' own builders, which store policies
-    frozenset({"taskexp.agents.policies", "taskexp.trainers.batched", "taskexp.trainers.sb3"}),
-}
+#: removed here). None is left: the last two (the URDF loader, the TIAGo model and the arm profiles; the
+#: stored policies and the trainers) were broken, so any circle now is a new one.
+KNOWN_CIRCLES: set[frozenset[str]] = set()
 
 
 #: taskexp's layers, bottom first: a module may import modules of its own layer and of lower ones (issue 18).
@@ -57,13 +51,15 @@ def layer(module: str) -> int | None:
     return next((index for index, names in enumerate(LAYERS) if len(parts) > 1 and parts[1] in names), None)
 
 
-def of_known_circle(edge: tuple[str, str]) -> bool:
-    """Whether the import ``edge`` is one of a known circle's: from a module of the circle to a module of it
-    or to a package holding one (``taskexp.trainers`` of ``taskexp.trainers.sb3``)."""
+def of_known_circle(edge: tuple[str, str], known_circles: set[frozenset[str]] | None = None) -> bool:
+    """Whether the import ``edge`` is one of a known circle's (of ``known_circles``, default
+    :data:`KNOWN_CIRCLES`): from a module of the circle to a module of it or to a package holding one
+    (``taskexp.trainers`` of ``taskexp.trainers.sb3``)."""
     importer, imported = edge
     return any((within(frozenset({importer}), known)
                and any(name == imported or name.startswith(imported + ".") for name in known))
-               or within(frozenset({importer, imported}), known) for known in KNOWN_CIRCLES)
+               or within(frozenset({importer, imported}), known)
+               for known in (KNOWN_CIRCLES if known_circles is None else known_circles))
 
 
 def upward_imports(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
@@ -76,6 +72,18 @@ def upward_imports(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
 def within(circle: frozenset[str], known: frozenset[str]) -> bool:
     """Whether every module of ``circle`` is one of ``known`` or inside one of its packages."""
     return all(any(module == name or module.startswith(name + ".") for name in known) for module in circle)
+
+
+def new_circles(found: set[frozenset[str]], known_circles: set[frozenset[str]]) -> set[frozenset[str]]:
+    """The circles of ``found`` that lie within none of ``known_circles``."""
+    return {circle for circle in found if not any(within(circle, known) for known in known_circles)}
+
+
+def gone_circles(found: set[frozenset[str]], known_circles: set[frozenset[str]]) -> set[frozenset[str]]:
+    """The circles of ``known_circles`` that no circle of ``found`` runs through any more (all of its modules,
+    or modules inside its packages)."""
+    return {known for known in known_circles
+            if not any(within(circle, known) and len(circle) >= len(known) for circle in found)}
 
 
 def module_name(path: Path, root: Path) -> str:
@@ -150,15 +158,36 @@ def test_the_finder_sees_a_circle_through_a_late_import_but_not_through_type_che
 
 
 def test_no_new_import_circles():
-    found = circles(import_graph())
-    new = [circle for circle in found if not any(within(circle, known) for known in KNOWN_CIRCLES)]
+    new = new_circles(circles(import_graph()), KNOWN_CIRCLES)
     assert not new, "import circles: " + "; ".join(" ↔ ".join(sorted(circle)) for circle in new)
 
 
-@pytest.mark.parametrize("circle", sorted(sorted(circle) for circle in KNOWN_CIRCLES), ids=lambda circle: circle[0])
-def test_the_known_circles_are_still_there(circle):
+def test_the_known_circles_are_still_there():
     """A circle broken meanwhile is taken off :data:`KNOWN_CIRCLES`, so that it cannot come back unseen."""
-    assert any(within(found, frozenset(circle)) and len(found) >= len(circle) for found in circles(import_graph()))
+    gone = gone_circles(circles(import_graph()), KNOWN_CIRCLES)
+    assert not gone, "broken circles still in KNOWN_CIRCLES: " + "; ".join(" ↔ ".join(sorted(c)) for c in gone)
+
+
+def test_a_known_circle_excuses_only_itself_and_is_missed_once_broken(tmp_path):
+    """The bookkeeping of :data:`KNOWN_CIRCLES` (empty now) on a package of its own: a listed circle is no new
+    one and excuses its own upward edges, a broken one is reported gone, an unlisted one is new."""
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    for name in ("__init__.py", "sub/__init__.py"):
+        (package / name).write_text("")
+    (package / "a.py").write_text("def f():\n    from pkg.sub.b import g\n")
+    (package / "sub" / "b.py").write_text("import pkg.a\n")
+    (package / "c.py").write_text("import pkg.d\n")
+    (package / "d.py").write_text("import pkg.c\n")
+    known = {frozenset({"pkg.a", "pkg.sub"})}
+    found = circles(import_graph(package))
+    assert found == {frozenset({"pkg.a", "pkg.sub.b"}), frozenset({"pkg.c", "pkg.d"})}
+    assert new_circles(found, known) == {frozenset({"pkg.c", "pkg.d"})} and not gone_circles(found, known)
+    assert of_known_circle(("pkg.sub.b", "pkg.a"), known) and of_known_circle(("pkg.a", "pkg.sub"), known)
+    assert not of_known_circle(("pkg.c", "pkg.d"), known) and not of_known_circle(("pkg.a", "pkg.sub.b"), set())
+    (package / "sub" / "b.py").write_text("")  # broken: the entry must go
+    found = circles(import_graph(package))
+    assert gone_circles(found, known) == known and new_circles(found, set()) == {frozenset({"pkg.c", "pkg.d"})}
 
 
 def test_the_method_and_trainer_registries_import_no_trainer():

@@ -252,7 +252,6 @@ def test_run_config_stores_the_robot_only_where_set(tmp_path):
     ({"robot": "ur5"}, "unknown robot"),
     ({"env": "tiago-reach-v1", "robot": "panda"}, "takes no --robot"),
     ({"robot": "panda", "ee_link": "nope"}, "no link named 'nope'"),
-    ({"robot": "panda", "method": "gsde", "trainer": "batched"}, "batched trainer cannot run method gsde"),
 ])
 def test_run_config_refuses_bad_robots(kwargs, fragment):
     from taskexp.agents.config import RunConfig

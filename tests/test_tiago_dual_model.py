@@ -25,8 +25,9 @@ from taskexp.robots.tiago_model import (
     TIAGO_V0,
     URDF_PATH,
     generate_urdf,
+    tiago_dual_right,
 )
-from taskexp.robots.urdf import tiago, tiago_dual_right
+from taskexp.robots.urdf import tiago
 
 DEG = math.pi / 180
 REFLECT = 1  # tiago_dual.urdf.xacro: tiago_arm name="arm_right" ... reflect="1"

@@ -12,8 +12,17 @@ from taskexp.envs import ENVIRONMENTS, get_env_spec
 from taskexp.errors import ConfigError, TaskexpError
 from taskexp.jobs.sweep import plan_tasks
 from taskexp.methods import METHODS, get_method
+from taskexp.methods.base import Method
 from taskexp.trainers import BATCHED_ENVS, train
 from taskexp.trainers.registry import BATCHED, SB3, TRAINERS, default_trainer, get_trainer, task_trainer
+
+
+class Headless(Method):
+    """A method the batched trainer has no action distribution for (the base class declares none)."""
+
+    name = "headless"
+    label = "Headless"
+    help = "SB3's Gaussian, no batched head"
 
 
 def test_the_batched_trainer_supports_methods_with_a_head_on_environments_with_a_group_size():
@@ -23,15 +32,17 @@ def test_the_batched_trainer_supports_methods_with_a_head_on_environments_with_a
             assert BATCHED.supports(spec, method) is expected, (env, name)
             assert SB3.supports(spec, method)
             assert default_trainer(env, name) == ("batched" if expected and method.batched_default else "sb3")
-    assert set(BATCHED.envs()) == set(BATCHED_ENVS) and BATCHED.methods() == ("ppo", "taas", "rrl", "tsb", "colored")
+    assert set(BATCHED.envs()) == set(BATCHED_ENVS)
+    assert BATCHED.methods() == ("ppo", "taas", "rrl", "tsb", "colored", "gsde")
     # the batched trainer runs RRL and TSB, but their stored runs are SB3's: SB3 stays their default
     assert BATCHED.default_methods() == ("ppo", "taas") and default_trainer("tiago-shelf", "rrl") == "sb3"
     assert default_trainer("tiago-shelf-v1", "tsb") == "sb3"
     without_groups = replace(get_env_spec("reach"), group_size=None)  # (every environment has a group size now)
     assert BATCHED.why_not(without_groups, get_method("ppo")).startswith(
         "the batched trainer runs only on planar-reach, ")
-    assert BATCHED.why_not(get_env_spec("planar-reach"), get_method("gsde")) == \
-        "the batched trainer cannot run method gsde (it runs with: ppo, taas, rrl, tsb, colored)"
+    headless = Headless()  # every registered method has a batched head now: one without is made up here
+    assert BATCHED.why_not(get_env_spec("planar-reach"), headless) == \
+        "the batched trainer cannot run method headless (it runs with: ppo, taas, rrl, tsb, colored, gsde)"
 
 
 def test_run_configurations_check_their_trainer_through_the_registry():
@@ -39,8 +50,8 @@ def test_run_configurations_check_their_trainer_through_the_registry():
     assert RunConfig("planar-reach", "colored", 1.0, 0, 3000).trainer == "sb3"
     with pytest.raises(ConfigError, match="trainer must be one of sb3, batched, got 'jax'"):
         RunConfig("planar-reach", "ppo", 1.0, 0, 3000, trainer="jax")
-    with pytest.raises(TaskexpError, match="the batched trainer cannot run method gsde"):
-        RunConfig("planar-reach", "gsde", 1.0, 0, 3000, trainer="batched")
+    assert RunConfig("planar-reach", "gsde", 1.0, 0, 3000).trainer == "sb3"  # its stored runs are SB3's
+    assert RunConfig("planar-reach", "gsde", 1.0, 0, 3000, trainer="batched").trainer == "batched"
     assert RunConfig("tiago-shelf", "rrl", 1.0, 0, 3000).trainer == "sb3"
     assert RunConfig("tiago-shelf", "rrl", 1.0, 0, 3000, trainer="batched").trainer == "batched"
     with pytest.raises(TaskexpError, match="rewarded-updates runs only with the sb3 trainer"):

@@ -1,6 +1,6 @@
 """Every candidate definition of the thesis' "root mean squared action norm", from one pass (docs/action_norm.md).
 
-A stored policy is evaluated as its trainer's final evaluation does (:func:`taskexp.agents.policies.evaluate_stored`:
+A stored policy is evaluated as its trainer's final evaluation does (:func:`taskexp.trainers.policies.evaluate_stored`:
 the same copies, episodes and random streams), stochastic and then deterministic, while an
 :class:`ActionTrace` records, at every step of every episode, the actions before clipping, the actions
 sent to the environment and the policy's mean action. :func:`candidates` turns the traces into every

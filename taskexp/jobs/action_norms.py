@@ -6,7 +6,7 @@ The batched trainer's evaluation (:meth:`BatchedPPO.evaluate`, a group of one) i
 clipping (which gets the unclipped actions) and its policy's sampling (which gets the mean actions); the SB3
 trainer's (:func:`~taskexp.agents.evaluation.evaluate_policy`) by wrapping the policy's ``_predict`` and
 ``evaluate_policy``'s ``on_step``. Nothing else changes: the evaluations' numbers are those
-:func:`~taskexp.agents.policies.evaluate_stored` gives.
+:func:`~taskexp.trainers.policies.evaluate_stored` gives.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 def measure_stored(config: RunConfig, blob: bytes, format: str, episodes: int, seed: int) -> ActionNorms:
     """Every candidate of a stored policy of run ``config``: its stochastic and then its deterministic evaluation
-    (as :func:`~taskexp.agents.policies.evaluate_stored`), recorded.
+    (as :func:`~taskexp.trainers.policies.evaluate_stored`), recorded.
 
     :param blob: the policy artifact's bytes; :param format: its format (:data:`~taskexp.agents.policies.FORMATS`).
     :param episodes: evaluation episodes per mode; :param seed: the evaluation seed (the trainers' is
@@ -61,7 +61,7 @@ def _measure_batched(config: RunConfig, state: dict, episodes: int, seed: int
                      ) -> tuple[dict[str, ActionTrace], dict[str, Evaluation]]:
     """The batched trainer's evaluations of a group of one holding ``state``, with its clipping and sampling
     recorded (:meth:`BatchedPPO._clip` gets the unclipped actions, :meth:`BatchedPolicy.sample` the means)."""
-    from taskexp.agents.policies import batched_agent
+    from taskexp.trainers.policies import batched_agent
 
     group, copies = batched_agent(config, state, episodes, seed)  # as evaluate_stored
     traces: dict[str, ActionTrace] = {}
@@ -114,7 +114,7 @@ def _measure_sb3(config: RunConfig, blob: bytes, format: str, episodes: int, see
     import torch
 
     from taskexp.agents.evaluation import evaluate_policy
-    from taskexp.agents.policies import evaluation_env, load_sb3_model
+    from taskexp.trainers.policies import evaluation_env, load_sb3_model
     from taskexp.methods import get_method
 
     env = evaluation_env(config, episodes, seed)

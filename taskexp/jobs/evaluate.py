@@ -6,7 +6,7 @@ The job's configuration names what is evaluated and how: ``{"kind": "evaluate", 
 Its rows: one ``eval`` row (:class:`~taskexp.agents.evaluation.Evaluation`) and a ``summary``
 (``job``: the training job's id, ``format``, ``wall_s``). With the run's settings (its
 ``eval_episodes``, seed ``seed + EVAL_SEED_OFFSET``: the defaults) it reproduces the run's stored
-``eval`` row of that mode exactly (:func:`taskexp.agents.policies.evaluate_stored`).
+``eval`` row of that mode exactly (:func:`taskexp.trainers.policies.evaluate_stored`).
 
 Everything is checked before a job is recorded: an unknown job, one that is not a finished training
 run, one without a stored policy (trained before policies were stored, or with ``--no-save-policy``),
@@ -52,7 +52,7 @@ class EvaluationRequest:
                 "policy": self.policy["sha256"], "episodes": self.episodes, "mode": self.mode, "seed": self.seed}
 
     def compute(self) -> ResultRows:
-        from taskexp.agents.policies import evaluate_stored
+        from taskexp.trainers.policies import evaluate_stored
 
         started = time.perf_counter()
         result = evaluate_stored(self.run, self.blob, self.policy["format"], self.episodes,

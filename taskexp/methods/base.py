@@ -25,8 +25,9 @@ if TYPE_CHECKING:  # pragma: no cover
 #: The action distributions of the batched trainer (:mod:`taskexp.trainers.batched`): ``gaussian``, PPO's
 #: diagonal Gaussian; ``task-space``, TAAS' :class:`~taskexp.taas.distribution.TaskSpaceGaussian`;
 #: ``gaussian-bias``, TSB's: that Gaussian for the residual plus a learned per-episode bias distribution;
-#: ``gaussian-colored``, colored noise's: PPO's Gaussian sampled with per-agent colored noise sequences.
-BatchedHead = Literal["gaussian", "task-space", "gaussian-bias", "gaussian-colored"]
+#: ``gaussian-colored``, colored noise's: PPO's Gaussian sampled with per-agent colored noise sequences;
+#: ``gaussian-sde``, gSDE's: the state-dependent Gaussian of SB3's ``StateDependentNoiseDistribution``.
+BatchedHead = Literal["gaussian", "task-space", "gaussian-bias", "gaussian-colored", "gaussian-sde"]
 
 
 @dataclass(frozen=True)

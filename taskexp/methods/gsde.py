@@ -16,7 +16,9 @@ episode, ``N`` a new one every N steps of the episode. Evaluations do the same: 
 Network: the thesis' (Table A.8, :class:`~taskexp.taas.policy.UniformInitPolicy`, as ``ppo``); ``log σ``
 initialised from ``--std`` as SB3 does (``log_std_init = log Std``). σ is the std of the exploration
 matrix's entries, so the per-step action std (``‖z(s)‖ σ`` per joint while all σ_ij are equal) is *not*
-the Std: it scales with the size of the hidden features. Stable-Baselines3 trainer only.
+the Std: it scales with the size of the hidden features. Trainers: Stable-Baselines3 (the default) and, with
+``--trainer batched``, :class:`~taskexp.trainers.batched.heads.StateDependentHead` (the same distribution and
+draws, tested against SB3 in tests/test_batched_gsde.py).
 """
 
 from __future__ import annotations
@@ -56,6 +58,8 @@ class GSDEMethod(Method):
     label = "gSDE"
     help = "PPO with generalized State-Dependent Exploration (SB3's use_sde; --sde-sample-freq, -1: once per episode)"
     declared_options = (SDE_SAMPLE_FREQ,)
+    batched_head = "gaussian-sde"
+    batched_default = False  # the stored planar gSDE runs are SB3's; --trainer batched runs the batched head
 
     def policy(self, config, robot) -> tuple[type, dict[str, Any]]:
         return self.gaussian_policy(config)  # std → log_std_init = log Std

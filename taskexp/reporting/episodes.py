@@ -1,6 +1,6 @@
 """One episode of a stored policy, rendered frame by frame (``taskexp show --job``, issue 19).
 
-The episode is the one :func:`taskexp.agents.policies.evaluate_stored` evaluates with one episode,
+The episode is the one :func:`taskexp.trainers.policies.evaluate_stored` evaluates with one episode,
 mode and seed, i.e. what ``taskexp evaluate --job ID --episodes 1 --mode M --seed N`` evaluates: an
 :class:`EpisodeRecorder` wraps the evaluation's vector environment and keeps its first copy's joint
 angles, end-effector positions and rewards, so the return drawn is that evaluation's return, exactly
@@ -168,9 +168,9 @@ def record_episode(run: RunConfig, blob: bytes, format: str, deterministic: bool
     :param run: the training run whose policy it is.
     :param blob: the policy's bytes; ``format`` its format (:mod:`taskexp.agents.policies`).
     :param deterministic: the mean action (else actions sampled as the policy explores).
-    :param seed: the evaluation seed (:func:`~taskexp.agents.policies.evaluate_stored`).
+    :param seed: the evaluation seed (:func:`~taskexp.trainers.policies.evaluate_stored`).
     """
-    from taskexp.agents.policies import evaluate_stored
+    from taskexp.trainers.policies import evaluate_stored
 
     recorders: list[EpisodeRecorder] = []
 

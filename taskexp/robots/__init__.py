@@ -46,7 +46,7 @@ def load(name: str, **kwargs) -> Robot:
 
 register("planar4", "taskexp.robots.planar:PlanarArm")
 register("tiago", "taskexp.robots.urdf:tiago")
-register("tiago-dual-right", "taskexp.robots.urdf:tiago_dual_right")
+register("tiago-dual-right", "taskexp.robots.tiago_model:tiago_dual_right")
 register("kuka_iiwa", "taskexp.robots.urdf:kuka_iiwa")
 register("franka_panda", "taskexp.robots.urdf:franka_panda")
 

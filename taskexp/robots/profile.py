@@ -1,6 +1,7 @@
 """Robot profiles: what the simulator layer needs to know about a serial arm (issue 20, docs/arms.md).
 
-An :class:`ArmProfile` replaces every TIAGo constant of the simulators
+An :class:`ArmProfile` (defined in :mod:`taskexp.robots.arm`, below the TIAGo models; importable from here)
+replaces every TIAGo constant of the simulators
 (:class:`~taskexp.envs.tiago.sim.TiagoSim`, :class:`~taskexp.envs.tiago.mujoco_sim.MujocoTiagoSim`): the
 URDF, the end-effector link, the controlled chain (the revolute joints root → end-effector, read by
 :class:`~taskexp.robots.urdf.UrdfRobot`), the links that never move (no collisions among them, with the floor
@@ -20,17 +21,23 @@ Bad input (:func:`check_urdf_arm`) is one line naming the file and the problem.
 
 from __future__ import annotations
 
-import hashlib
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from taskexp.errors import TaskexpError
-
-#: Maximum force (N·m) of every arm joint's velocity motor in a derived profile: TIAGo's stiff servo
-#: (:data:`taskexp.robots.tiago_model.ARM_JOINT_EFFORT`), not the URDF effort (docs/arms.md).
-DEFAULT_MOTOR_FORCE = 500.0
+from taskexp.robots.arm import DEFAULT_MOTOR_FORCE, ArmProfile, file_sha256
+from taskexp.robots.tiago_model import TIAGO_DUAL_RIGHT
+from taskexp.robots.urdf import (
+    ACTUATED_TYPES,
+    KUKA_EE_LINK,
+    KUKA_IIWA_ACTION_LIMITS,
+    PANDA_EE_LINK,
+    UrdfRobot,
+    parse_urdf,
+    pybullet_data_urdf,
+)
 
 #: Random configurations over the full joint ranges in which a link pair must overlap to be excluded.
 OVERLAP_SAMPLES = 500
@@ -39,60 +46,8 @@ OVERLAP_SAMPLES = 500
 ARM_NAMES = ("panda", "kuka-iiwa", "tiago")
 ARM_ALIASES = {"tiago-dual-right": "tiago"}
 
-
-@dataclass(frozen=True)
-class ArmProfile:
-    """A velocity-controlled serial arm as the simulators see it.
-
-    :param name: the arm's name (``--robot`` value, or the URDF path).
-    :param urdf_path: the URDF file.
-    :param ee_link: the end-effector link (its origin is the task-space point).
-    :param fixed_links: links that never move (the root first).
-    :param self_collision_excluded_pairs: non-adjacent link pairs never checked against each other
-        (``None``: measured by sampling when a simulator is first built).
-    :param motor_force: maximum force of every arm joint's velocity motor, N·m.
-    :param action_limits: joint-velocity limits, rad/s (``None``: the URDF's ``velocity`` limits).
-    :param registry_name: build the kinematic model with :func:`taskexp.robots.load` of this name (the
-        TIAGo models: exactly the robots of the TIAGo tasks); ``None``: :class:`UrdfRobot` of the file.
-    :param goal_ball: ``(centre, radius)`` of the goal region (``None``: derived from the workspace,
-        :func:`taskexp.envs.tiago.arm.derived_goal_ball`).
-    :param sha256: SHA-256 of the URDF file's bytes.
-    """
-
-    name: str
-    urdf_path: Path
-    ee_link: str
-    fixed_links: tuple[str, ...]
-    self_collision_excluded_pairs: tuple[tuple[str, str], ...] | None = None
-    motor_force: float = DEFAULT_MOTOR_FORCE
-    action_limits: tuple[float, ...] | None = None
-    registry_name: str | None = None
-    goal_ball: tuple[tuple[float, float, float], float] | None = None
-    sha256: str = field(default="", compare=False)
-
-    def robot(self, control_dt: float = 1 / 25):
-        """The kinematic model (:class:`~taskexp.robots.urdf.UrdfRobot`) with control period ``control_dt``."""
-        from taskexp.robots import load
-        from taskexp.robots.urdf import UrdfRobot
-
-        if self.registry_name is not None:
-            robot = load(self.registry_name, control_dt=control_dt)
-            assert isinstance(robot, UrdfRobot)
-            return robot
-        return UrdfRobot(self.urdf_path, self.ee_link, name=self.name, action_limits=self.action_limits,
-                         control_dt=control_dt)
-
-    def with_exclusions(self, pairs: tuple[tuple[str, str], ...]) -> ArmProfile:
-        return replace(self, self_collision_excluded_pairs=pairs)
-
-    @property
-    def has_meshes(self) -> bool:
-        return "<mesh" in self.urdf_path.read_text(encoding="utf-8")
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 (hex) of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+__all__ = ["ARM_ALIASES", "ARM_NAMES", "DEFAULT_MOTOR_FORCE", "OVERLAP_SAMPLES", "ArmProfile", "arm_profile",
+           "canonical_robot", "check_urdf_arm", "default_ee_link", "file_sha256", "is_urdf_path", "welded_links"]
 
 
 def is_urdf_path(robot: str) -> bool:
@@ -116,8 +71,6 @@ def canonical_robot(robot: str) -> str:
 def default_ee_link(model) -> str:
     """The end-effector of an unambiguous chain: the one leaf link with the most revolute joints on its
     path from the root and no prismatic joint there (a gripper's fingers are not the chain's end)."""
-    from taskexp.robots.urdf import ACTUATED_TYPES
-
     parents = {joint.parent for joint in model.joints}
     scores = {}
     for link in model.links:
@@ -142,8 +95,6 @@ def check_urdf_arm(path: str | Path, ee_link: str | None = None):
     root to ``ee_link`` (default :func:`default_ee_link`) whose every joint has finite, ordered position
     limits and a positive velocity limit. Returns the :class:`~taskexp.robots.urdf.UrdfRobot`; one-line
     :class:`TaskexpError` naming the file otherwise."""
-    from taskexp.robots.urdf import UrdfRobot, parse_urdf
-
     try:
         model = parse_urdf(Path(path))
     except (ValueError, TypeError) as exc:  # a malformed number (float('x'))
@@ -164,8 +115,6 @@ def check_urdf_arm(path: str | Path, ee_link: str | None = None):
 
 
 def _chain(model, ee_link: str):
-    from taskexp.robots.urdf import ACTUATED_TYPES
-
     chain = [joint for joint in model.path_to(ee_link) if joint.type in ACTUATED_TYPES]
     if not chain:
         raise TaskexpError(f"{model.source}: no revolute joint between {model.root_link!r} and {ee_link!r}")
@@ -188,15 +137,6 @@ def welded_links(model) -> tuple[str, ...]:
 def arm_profile(robot: str, ee_link: str | None = None) -> ArmProfile:
     """The profile of ``--robot robot`` (a named arm or a URDF path) with end-effector ``ee_link``
     (default: the arm's own, or :func:`default_ee_link` of a URDF)."""
-    from taskexp.robots.tiago_model import TIAGO_DUAL_RIGHT
-    from taskexp.robots.urdf import (
-        KUKA_EE_LINK,
-        KUKA_IIWA_ACTION_LIMITS,
-        PANDA_EE_LINK,
-        parse_urdf,
-        pybullet_data_urdf,
-    )
-
     robot = canonical_robot(robot)
     if robot == "tiago":
         if ee_link not in (None, TIAGO_DUAL_RIGHT.ee_link):

@@ -44,6 +44,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from taskexp.errors import ConfigError
+from taskexp.robots.arm import ArmProfile, file_sha256
+from taskexp.robots.urdf import UrdfRobot
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 ARM_FACTS_PATH = DATA_DIR / "tiago_arm.json"
@@ -155,11 +157,9 @@ class TiagoModel:
 
     @property
     def profile(self):
-        """This model as the simulators' :class:`~taskexp.robots.profile.ArmProfile`: its fixed links,
+        """This model as the simulators' :class:`~taskexp.robots.arm.ArmProfile`: its fixed links,
         excluded pairs, end-effector and joint effort (the motors' force), the robot built by
         ``taskexp.robots.load(name)``, and the thesis' goal ball of the reaching task of its version."""
-        from taskexp.robots.profile import ArmProfile, file_sha256
-
         return ArmProfile(name=self.name, urdf_path=self.urdf_path, ee_link=self.ee_link,
                           fixed_links=self.fixed_links,
                           self_collision_excluded_pairs=self.self_collision_excluded_pairs,
@@ -187,6 +187,18 @@ TIAGO_DUAL_RIGHT = TiagoModel(name="tiago-dual-right", version=1, facts_path=DUA
 
 #: The models by registry name.
 MODELS: dict[str, TiagoModel] = {model.name: model for model in (TIAGO_V0, TIAGO_DUAL_RIGHT)}
+
+
+def tiago_dual_right(control_dt: float = 1 / 25, **kwargs) -> UrdfRobot:
+    """Robot v1: the right arm of TIAGo++ on the dual-arm torso (``taskexp/data/tiago_dual_right.urdf``).
+
+    Joint frames from the public TIAGo++ description, joint and action limits the thesis'
+    (Table A.9, the same as :func:`taskexp.robots.urdf.tiago`), end-effector ``arm_tool_link`` (link names as
+    :func:`~taskexp.robots.urdf.tiago`), positions in the ``base_footprint`` frame; default Δt = 1/25 s.
+    See :data:`TIAGO_DUAL_RIGHT` and docs/tiago.md.
+    """
+    kwargs.setdefault("name", TIAGO_DUAL_RIGHT.name)
+    return UrdfRobot(TIAGO_DUAL_RIGHT.urdf_path, TIAGO_DUAL_RIGHT.ee_link, control_dt=control_dt, **kwargs)
 
 
 def load_arm_facts(path: Path = ARM_FACTS_PATH) -> dict:

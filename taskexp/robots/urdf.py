@@ -36,7 +36,6 @@ import numpy as np
 from taskexp.errors import TaskexpError
 from taskexp.kinematics.arrays import array_namespace, is_torch
 from taskexp.robots.base import Limits, Robot
-from taskexp.robots.tiago_model import TIAGO_DUAL_RIGHT
 
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 ACTUATED_TYPES = ("revolute", "continuous")
@@ -544,18 +543,6 @@ def tiago(control_dt: float = 1 / 25, **kwargs) -> UrdfRobot:
     """
     kwargs.setdefault("name", "tiago")
     return UrdfRobot(tiago_urdf_path(), TIAGO_EE_LINK, control_dt=control_dt, **kwargs)
-
-
-def tiago_dual_right(control_dt: float = 1 / 25, **kwargs) -> UrdfRobot:
-    """Robot v1: the right arm of TIAGo++ on the dual-arm torso (``taskexp/data/tiago_dual_right.urdf``).
-
-    Joint frames from the public TIAGo++ description, joint and action limits the thesis'
-    (Table A.9, the same as :func:`tiago`), end-effector ``arm_tool_link`` (link names as
-    :func:`tiago`), positions in the ``base_footprint`` frame; default Δt = 1/25 s.
-    See :data:`taskexp.robots.tiago_model.TIAGO_DUAL_RIGHT` and docs/tiago.md.
-    """
-    kwargs.setdefault("name", TIAGO_DUAL_RIGHT.name)
-    return UrdfRobot(TIAGO_DUAL_RIGHT.urdf_path, TIAGO_DUAL_RIGHT.ee_link, control_dt=control_dt, **kwargs)
 
 
 def kuka_iiwa(control_dt: float = 1 / 25, **kwargs) -> UrdfRobot:

@@ -4,6 +4,8 @@
 * :mod:`taskexp.trainers.sb3`: one Stable-Baselines3 PPO per run, the reference.
 * :mod:`taskexp.trainers.batched`: a group of runs (seeds) as one network with a leading
   agent axis (:func:`~taskexp.trainers.batched.train_group`); planar and TIAGo reaching, the shelf.
+* :mod:`taskexp.trainers.policies`: a run's stored policy loaded back into the model its trainer builds,
+  and evaluated again as the trainer's final evaluation does (``taskexp evaluate``, ``show --job``).
 
 Every trainer returns the same result rows per run (``(kind, data)`` pairs, stored by the
 coordinating process):

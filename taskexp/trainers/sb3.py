@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from taskexp.agents.config import RunConfig
+from taskexp.agents.policies import sb3_artifact
 from taskexp.errors import TaskexpError
 from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 
@@ -45,8 +46,6 @@ def build_model(config: RunConfig, train_env):
 
 def policy_rows(model, config: RunConfig, save: bool) -> ResultRows:
     """The in-flight ``policy`` row of a trained ``model`` (``sb3-zip``, :mod:`taskexp.agents.policies`) if ``save``."""
-    from taskexp.agents.policies import sb3_artifact
-
     return [("policy", sb3_artifact(model, config))] if save else []
 
 

@@ -5,6 +5,9 @@
   ``φ(x|c)`` over the episode's task-space target (:class:`BiasEpisodes`: a rollout's samples, the bias ratio).
 * :class:`ColoredGaussianHead` (``colored``): that Gaussian, sampled with each agent's colored noise: per copy
   and joint one sequence of spectrum ``1/f^β`` over the episode (:meth:`ColoredGaussianHead.episode_noise`).
+* :class:`StateDependentHead` (``gsde``): SB3's gSDE (``StateDependentNoiseDistribution``, ``full_std``): the noise
+  ``z(s)ᵀ E`` of the policy's last hidden features ``z(s)`` and an exploration matrix ``E`` per copy, held for
+  ``sde_sample_freq`` steps (:class:`HeldNoise`).
 * :class:`TaskSpaceHead` (``taas``): :class:`~taskexp.taas.distribution.TaskSpaceGaussian` (thesis §4.5)
   around the mean action, the Jacobian taken at ``q + Δt·μ`` without gradient; its kinematics and eSVD
   are :func:`task_kinematics`' (closed forms for the planar arm; for TIAGo a batch-last chain Jacobian,
@@ -14,7 +17,9 @@ A head's interface: ``parameters()``, ``noise_dim``, ``features(obs)`` (what the
 an observation besides μ, computed once per rollout step or update), ``distribution(features, mean,
 update)``, ``sample(distribution, noise)``, ``log_prob``, ``entropy`` and ``sb3_parameters()``; a head with
 ``episode_noise(streams, copies, length)`` draws a horizon's noise itself (colored), the others get
-standard-normal draws (:meth:`~taskexp.trainers.batched.run.BatchedPPO._noise`).
+standard-normal draws (:meth:`~taskexp.trainers.batched.run.BatchedPPO._noise`). A head with
+``latent_features = True`` (gSDE) is given the policy network's last hidden features instead of ``features(obs)``
+(:class:`~taskexp.trainers.batched.policy.BatchedPolicy`).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import torch
 
 from taskexp.agents.config import RunConfig
 from taskexp.errors import TaskexpError
+from taskexp.trainers.batched.layers import stacked_linear
 
 if TYPE_CHECKING:  # pragma: no cover
     from taskexp.taas.policy import ObservationKind
@@ -50,6 +56,9 @@ def _option(value: float | None) -> float:
 class GaussianHead:
     """``ppo``: SB3's state-independent diagonal Gaussian ``N(μ, diag(σ²))``, one learnable
     ``log σ`` per joint and agent, initialised to ``log Std`` (thesis §3.1.4)."""
+
+    #: Whether :meth:`distribution` takes the policy network's last hidden features (gSDE) as its ``features``.
+    latent_features = False
 
     def __init__(self, configs: Sequence[RunConfig], robot):
         stds = torch.tensor([config.std for config in configs]).log()
@@ -120,6 +129,96 @@ class ColoredGaussianHead(GaussianHead):
         sequences = [colored_sequences(beta, (copies, self.noise_dim, length), torch_seeded_generator(stream))
                      for beta, stream in zip(self.betas, streams, strict=True)]
         return torch.from_numpy(np.stack(sequences)).to(torch.float32).permute(3, 0, 1, 2).contiguous()
+
+
+@dataclass
+class HeldNoise:
+    """gSDE's noise of one horizon: standard-normal exploration matrices, block ``k`` of ``every`` steps holding
+    ``matrices[k]`` ``(S, copies, L, n)``; indexed by the step ``t`` as the other heads' noise tensors are."""
+
+    matrices: torch.Tensor  # (K, S, copies, L, n)
+    every: int
+    length: int
+
+    def __len__(self) -> int:
+        return self.length
+
+    def __getitem__(self, t: int) -> torch.Tensor:
+        return self.matrices[t // self.every]
+
+
+class StateDependentNormal(torch.distributions.Normal):
+    """gSDE's ``N(μ, diag v)`` of one batch, carrying the latent features ``z`` ``(S, B, L)`` and ``σ`` ``(S, L, n)``
+    that its samples need (:meth:`StateDependentHead.sample`)."""
+
+    def __init__(self, loc: torch.Tensor, scale: torch.Tensor, latent: torch.Tensor, std: torch.Tensor):
+        super().__init__(loc, scale, validate_args=False)
+        self.latent, self.std = latent, std
+
+
+class StateDependentHead(GaussianHead):
+    """``gsde``: SB3's ``StateDependentNoiseDistribution`` (``full_std=True``, no ``expln``, features not learned)
+    for S agents. Agent s has ``log σ`` ``(L, n)`` (L the policy's hidden width), initialised to ``log Std``
+    (SB3's ``log_std_init``). With ``z(s)`` the policy network's last hidden features, detached:
+
+    * actions ``u = μ(s) + z(s)ᵀ (σ ⊙ ε)`` with one standard-normal ``ε`` ``(L, n)`` per copy, drawn at the
+      episode's start and, with ``sde_sample_freq`` N > 0, every N steps (:meth:`episode_noise`);
+    * log-probability and entropy of ``N(μ(s), diag v(s))``, ``v_j(s) = Σ_i z_i(s)² σ_ij² + 10⁻⁶`` (SB3's
+      ``epsilon``), per step, as SB3's ``proba_distribution`` (:class:`GaussianHead`'s ``log_prob``, ``entropy``).
+
+    The products are computed so that an agent's bits do not depend on its group (``v`` by
+    :func:`~taskexp.trainers.batched.layers.stacked_linear`, the noise element-wise), not with SB3's ``mm``/``bmm``:
+    the same values to rounding (tests/test_batched_gsde.py).
+    """
+
+    latent_features = True
+    #: SB3's ``StateDependentNoiseDistribution.epsilon``, added to the variance.
+    EPSILON = 1e-6
+
+    def __init__(self, configs: Sequence[RunConfig], robot, latent: int):
+        stds = torch.tensor([config.std for config in configs]).log()
+        self.log_std = stds.view(-1, 1, 1).repeat(1, latent, robot.n).requires_grad_()
+        self.noise_dim, self.latent = robot.n, latent
+        every = configs[0].sde_sample_freq  # the group key holds it: one value per group
+        assert every is not None, "option not resolved by the method"
+        self.every = int(every)
+        self._zeros = torch.zeros(len(configs), 1, robot.n)
+
+    def distribution(self, features: torch.Tensor | None, mean: torch.Tensor,
+                     update: bool = False) -> StateDependentNormal:
+        """``N(μ, diag v)`` around ``mean`` ``(S, B, n)`` for the detached latent features ``(S, B, L)``."""
+
+        assert features is not None, "gSDE needs the policy's latent features"
+        std = self.log_std.exp()
+        variance = stacked_linear(self._zeros, features.pow(2), std.pow(2))
+        return StateDependentNormal(mean, torch.sqrt(variance + self.EPSILON), features, std)
+
+    def sample(self, distribution: torch.distributions.Normal, noise: torch.Tensor) -> torch.Tensor:
+        """``u = μ + zᵀ (σ ⊙ ε)`` for the copies' standard-normal matrices ``noise`` ``(S, B, L, n)`` (B copies)."""
+        assert isinstance(distribution, StateDependentNormal)
+        matrices = distribution.std.unsqueeze(1) * noise  # SB3: Normal(0, σ).rsample() = 0 + ε σ
+        return distribution.loc + (distribution.latent.unsqueeze(-1) * matrices).sum(-2)
+
+    def episode_noise(self, streams: Sequence[torch.Generator], copies: int, length: int) -> HeldNoise:
+        """The exploration matrices of one episode of every agent's ``copies`` copies: per block of
+        ``sde_sample_freq`` steps (the whole episode for -1) agent s draws from ``streams[s]`` what SB3's
+        ``sample_weights(log σ, copies)`` draws from torch's stream, one ``(L, n)`` matrix (SB3's
+        ``exploration_mat``, which SB3 uses for a single copy) and then the copies' ``(copies, L, n)``."""
+        every = length if self.every < 1 else self.every
+        shape = (self.latent, self.noise_dim)
+
+        def draw(stream: torch.Generator) -> torch.Tensor:
+            single = torch.randn(shape, generator=stream)
+            batch = torch.randn((copies, *shape), generator=stream)
+            return single.unsqueeze(0) if copies == 1 else batch
+
+        blocks = -(-length // every)
+        matrices = torch.stack([torch.stack([draw(stream) for stream in streams]) for _ in range(blocks)])
+        return HeldNoise(matrices, every, length)
+
+    def sb3_parameters(self) -> dict[str, torch.Tensor]:
+        """SB3's ``log_std`` of gSDE is the whole ``(L, n)`` matrix."""
+        return {"log_std": self.log_std}
 
 
 @dataclass
@@ -236,6 +335,9 @@ class TaskSpaceHead:
         self.noise_dim = robot.m + self.null_dim
         self.jacobian, self.rollout_esvd, self.update_esvd = task_kinematics(robot)
 
+    #: As :attr:`GaussianHead.latent_features`: the joint angles are its features, not the latent ones.
+    latent_features = False
+
     def parameters(self) -> list[torch.Tensor]:
         return [self.task_log_std] + ([self.null_log_std] if self.null_log_std is not None else [])
 
@@ -289,10 +391,18 @@ class TaskSpaceHead:
 
 #: :attr:`~taskexp.methods.base.Method.batched_head` of ``colored`` (:class:`ColoredGaussianHead`).
 COLORED_HEAD = "gaussian-colored"
+#: ... and of ``gsde`` (:class:`StateDependentHead`).
+SDE_HEAD = "gaussian-sde"
+
+#: Any head of this module.
+Head = GaussianHead | TaskSpaceHead
 
 
-def make_head(configs: Sequence[RunConfig], robot, observation: str) -> GaussianHead | TaskSpaceHead:
-    """The action distribution the group's method declares (:attr:`~taskexp.methods.base.Method.batched_head`)."""
+def make_head(configs: Sequence[RunConfig], robot, observation: str, latent: int) -> Head:
+    """The action distribution the group's method declares (:attr:`~taskexp.methods.base.Method.batched_head`).
+
+    :param latent: the width of the policy network's last hidden layer (gSDE's features).
+    """
     from taskexp.methods import get_method
 
     head = get_method(configs[0].method).batched_head
@@ -304,4 +414,6 @@ def make_head(configs: Sequence[RunConfig], robot, observation: str) -> Gaussian
         return BiasedGaussianHead(configs, robot)
     if head == "task-space":
         return TaskSpaceHead(configs, robot, observation)
+    if head == SDE_HEAD:
+        return StateDependentHead(configs, robot, latent)
     raise TaskexpError(f"the batched trainer has no action distribution for method {configs[0].method}")

@@ -7,10 +7,10 @@ from itertools import pairwise
 
 import numpy as np
 import torch
-from torch.nn.functional import pad
 
 from taskexp.agents.config import RunConfig
-from taskexp.trainers.batched.heads import GaussianHead, TaskSpaceHead, make_head
+from taskexp.trainers.batched.heads import Head, make_head
+from taskexp.trainers.batched.layers import stacked_linear
 
 #: Independent random streams of an agent, derived from its seed with ``numpy.random.SeedSequence``.
 STREAMS = {"init": 0, "noise": 1, "minibatch": 2}
@@ -20,40 +20,6 @@ def agent_generator(seed: int, stream: str) -> torch.Generator:
     """Agent ``seed``'s random stream ``stream`` (:data:`STREAMS`), independent of every other agent's."""
     state = np.random.SeedSequence([seed, STREAMS[stream]]).generate_state(2, np.uint32)
     return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
-
-
-#: :class:`StackedMLP` pads a layer's output width (other than 1) to a multiple of this (batch invariance).
-OUTPUT_ALIGNMENT = 4
-
-
-def stacked_linear(bias: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """``x @ weight + bias`` per agent (``x (S, B, in)``, ``weight (S, in, out)``, ``bias (S, 1, out)``),
-    with the same bits for an agent alone and at any place of any group, its gradients included.
-
-    ``torch.baddbmm`` alone is not (measured, torch 2.13 / MKL 2024.2, docs/batched.md § Batch invariance):
-    a width that is not a multiple of :data:`OUTPUT_ALIGNMENT` (TIAGo's 7 joints) rounds by the agent's
-    place in the batch, so zero columns are appended and cut off again; width 1 (the value net) rounds
-    differently for one agent than for several (a matrix-vector product), so a lone agent is computed
-    as a batch of two copies of itself.
-
-    :param bias: ``(S, 1, out)``.
-    :param x: the inputs ``(S, B, in)``.
-    :param weight: ``(S, in, out)``.
-    :return: ``(S, B, out)``.
-    """
-    agents, width = x.shape[0], weight.shape[-1]
-    if width == 1:
-        if agents > 1:
-            return torch.baddbmm(bias, x, weight)
-
-        def pair(t: torch.Tensor) -> torch.Tensor:
-            return t.expand(2, *t.shape[1:])
-
-        return torch.baddbmm(pair(bias), pair(x), pair(weight))[:1]
-    padding = -width % OUTPUT_ALIGNMENT
-    if padding:
-        return torch.baddbmm(pad(bias, (0, padding)), x, pad(weight, (0, padding)))[..., :width]
-    return torch.baddbmm(bias, x, weight)
 
 
 class StackedMLP:
@@ -69,11 +35,18 @@ class StackedMLP:
                        for fan_in, fan_out in pairwise(sizes)]
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        for index, (weight, bias) in enumerate(self.layers):
-            x = stacked_linear(bias, x, weight)
-            if index < len(self.layers) - 1:
-                x = torch.relu(x)
+        return self.output(self.hidden(x))
+
+    def hidden(self, x: torch.Tensor) -> torch.Tensor:
+        """The last hidden layer's activations ``(S, B, width)`` (SB3's ``latent_pi`` of the policy network)."""
+        for weight, bias in self.layers[:-1]:
+            x = torch.relu(stacked_linear(bias, x, weight))
         return x
+
+    def output(self, hidden: torch.Tensor) -> torch.Tensor:
+        """The linear output layer on :meth:`hidden`'s activations."""
+        weight, bias = self.layers[-1]
+        return stacked_linear(bias, hidden, weight)
 
     def parameters(self) -> list[torch.Tensor]:
         return [tensor for layer in self.layers for tensor in layer]
@@ -100,7 +73,7 @@ class BatchedPolicy:
         self.critic_inputs = None if critic_inputs == obs_dim else critic_inputs
         self.policy_net = StackedMLP([obs_dim] + [hp.policy_hidden] * hp.hidden_layers + [robot.n], agents)
         self.value_net = StackedMLP([critic_inputs or obs_dim] + [hp.value_hidden] * hp.hidden_layers + [1], agents)
-        self.head: GaussianHead | TaskSpaceHead = make_head(configs, robot, observation)
+        self.head: Head = make_head(configs, robot, observation, hp.policy_hidden)
         self._initialise([config.seed for config in configs], hp.init_uniform)
 
     @torch.no_grad()
@@ -129,15 +102,21 @@ class BatchedPolicy:
     def sample(self, obs: torch.Tensor, mean: torch.Tensor, noise: torch.Tensor):
         """Actions of the distribution around ``mean`` for standard-normal ``noise`` (each agent's own
         draws), and the distribution."""
-        distribution = self.head.distribution(self.head.features(obs), mean)
+        features = self.policy_net.hidden(obs).detach() if self.head.latent_features else self.head.features(obs)
+        distribution = self.head.distribution(features, mean)
         return self.head.sample(distribution, noise), distribution
 
     def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor, features, entropy: bool):
         """Values, log-probabilities and (if asked) entropies, each ``(S, B)`` (SB3's ``evaluate_actions``).
 
-        :param features: ``head.features(obs)``.
+        :param features: ``head.features(obs)`` (a head with ``latent_features``: ignored, the policy network's
+            last hidden features of ``obs`` are taken, detached, as SB3's gSDE takes them).
         """
-        mean, values = self.forward(obs)
+        if self.head.latent_features:
+            latent = self.policy_net.hidden(obs)
+            mean, values, features = self.policy_net.output(latent), self.values(obs), latent.detach()
+        else:
+            mean, values = self.forward(obs)
         distribution = self.head.distribution(features, mean, update=True)
         return (values, self.head.log_prob(distribution, actions),
                 self.head.entropy(distribution) if entropy else None)

@@ -27,7 +27,7 @@ import torch
 from taskexp.hyperparameters import PPOHyperparameters
 from taskexp.errors import TaskexpError
 from taskexp.methods.ppo_objective import ppo_loss
-from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, GaussianHead, TaskSpaceHead
+from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, Head, HeldNoise
 from taskexp.trainers.batched.policy import BatchedPolicy
 from taskexp.trainers.batched.statistics import record_minibatch
 
@@ -56,19 +56,20 @@ class Rollout:
 
 @torch.no_grad()
 def collect_rollout(policy: BatchedPolicy, env, obs: torch.Tensor, episode_starts: torch.Tensor,
-                    noise: torch.Tensor, gamma: float,
+                    noise: torch.Tensor | HeldNoise, gamma: float,
                     clip: Callable[[torch.Tensor], np.ndarray]) -> tuple[Rollout, torch.Tensor, torch.Tensor]:
     """One horizon of every copy (SB3's ``collect_rollouts`` with ``n_steps`` = horizon).
 
     :param env: the group's vector environment of S·E copies (agent s: copies ``s·E … (s+1)·E − 1``).
     :param obs: the current observations ``(S, E, obs_dim)``.
     :param episode_starts: whether each copy starts an episode now, ``(S, E)``.
-    :param noise: standard-normal draws ``(T, S, E, noise_dim)``, agent s's from its own stream.
+    :param noise: standard-normal draws ``(T, S, E, noise_dim)``, agent s's from its own stream (gSDE: its
+        exploration matrices, :class:`~taskexp.trainers.batched.heads.HeldNoise`, indexed by t alike).
     :param gamma: γ of the time-limit bootstrapping.
     :param clip: actions ``(S, E, n)`` → what is sent, ``(S·E, n)`` clipped to the action box.
     :return: the rollout, the observations and episode starts after it.
     """
-    T, (S, E) = noise.shape[0], episode_starts.shape
+    T, (S, E) = len(noise), episode_starts.shape
     obs_buffer = torch.zeros(T, S, E, obs.shape[-1])
     actions = torch.zeros(T, S, E, env.action_space.shape[0])
     log_probs, values, rewards, starts = (torch.zeros(T, S, E) for _ in range(4))
@@ -150,7 +151,7 @@ class Batch:
 
     @classmethod
     def from_rollout(cls, rollout: Rollout, advantages: torch.Tensor, returns: torch.Tensor,
-                     head: GaussianHead | TaskSpaceHead, bias: BiasEpisodes | None = None) -> Batch:
+                     head: Head, bias: BiasEpisodes | None = None) -> Batch:
         """:param bias: TSB: the rollout's bias samples (the episode of sample e·T + t is copy e)."""
         def flat(x: torch.Tensor) -> torch.Tensor:  # (T, S, E, ...) -> (S, E·T, ...)
             x = x.movedim(0, 2)

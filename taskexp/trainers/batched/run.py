@@ -19,7 +19,8 @@ from taskexp.methods import get_method
 from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 from taskexp.trainers.batched.envs import get_group_env
 from taskexp.trainers.batched.groups import check_group
-from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, ColoredGaussianHead
+from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, ColoredGaussianHead, HeldNoise, \
+    StateDependentHead
 from taskexp.trainers.batched.policy import BatchedPolicy, agent_generator
 from taskexp.trainers.batched.ppo import Batch, Rollout, collect_rollout, make_optimizer, ppo_update, \
     returns_and_advantages
@@ -100,12 +101,12 @@ class BatchedPPO:
     def _tensor(self, obs: np.ndarray, copies: int) -> torch.Tensor:
         return torch.from_numpy(obs).view(self.agents, copies, -1)
 
-    def _noise(self, streams: Sequence[torch.Generator], copies: int) -> torch.Tensor:
+    def _noise(self, streams: Sequence[torch.Generator], copies: int) -> torch.Tensor | HeldNoise:
         """The noise ``(T, S, copies, d)`` of one horizon, agent s's from ``streams[s]``: standard-normal draws, or
         (``colored``) one colored sequence per copy and joint for the episode every copy starts now
         (:meth:`ColoredGaussianHead.episode_noise`; a rollout and an evaluation round are one episode per copy)."""
         head = self.policy.head
-        if isinstance(head, ColoredGaussianHead):
+        if isinstance(head, ColoredGaussianHead | StateDependentHead):
             return head.episode_noise(streams, copies, self.horizon)
         shape = (self.horizon, copies, head.noise_dim)
         return torch.stack([torch.randn(shape, generator=stream) for stream in streams], 1)
@@ -142,8 +143,9 @@ class BatchedPPO:
             for s, history in enumerate(self.bias_history):
                 history.append({"step": self.steps_done, "sigma": float(sigma[s, 0]), "mean": mean[s].numpy(),
                                 "goal": self.bias.contexts[s].numpy(), "sample": self.bias.targets[s].numpy()})
-        if isinstance(head, ColoredGaussianHead) and not bool(self.episode_starts.all()):
-            raise TaskexpError("colored noise draws one sequence per episode: every copy must start one at a rollout")
+        if isinstance(head, ColoredGaussianHead | StateDependentHead) and not bool(self.episode_starts.all()):
+            raise TaskexpError(f"{self.method.name} draws its noise per episode: every copy must start one at a "
+                               "rollout")
         noise = self._noise(self.noise_streams, self.copies)
         rollout, self.obs, self.episode_starts = collect_rollout(self.policy, self.env, self.obs, self.episode_starts,
                                                                  noise, self.gamma, self._clip)

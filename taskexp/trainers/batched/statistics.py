@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from taskexp.methods.ppo_objective import PPOLoss
-from taskexp.trainers.batched.heads import GaussianHead, TaskSpaceHead
+from taskexp.trainers.batched.heads import GaussianHead, Head, StateDependentHead
 
 
 @torch.no_grad()
@@ -36,7 +36,7 @@ def _mean(rows: list[np.ndarray]) -> np.ndarray:
 
 
 def update_statistics(stats: dict[str, list], minibatches_per_epoch: int, values: torch.Tensor,
-                      returns: torch.Tensor, head: GaussianHead | TaskSpaceHead) -> list[dict[str, float]]:
+                      returns: torch.Tensor, head: Head) -> list[dict[str, float]]:
     """Per agent, the ``train/*`` scalars of one update as SB3's ``PPO.train`` logs them: means over every
     minibatch (``approx_kl``: over the last epoch's), the last minibatch's ``loss``, the explained variance of
     the rollout's values ``(T, S, E)`` for its ``returns``, and ``std`` for a Gaussian head (SB3's ``log_std``).
@@ -59,6 +59,6 @@ def update_statistics(stats: dict[str, list], minibatches_per_epoch: int, values
         explained.append(float("nan") if variance == 0 else
                          float(1 - (agent_returns - agent_values).var(unbiased=False) / variance))
     means["explained_variance"] = np.array(explained)
-    if isinstance(head, GaussianHead):
+    if isinstance(head, GaussianHead | StateDependentHead):  # SB3 logs exp(log_std).mean() of either
         means["std"] = head.log_std.detach().exp().mean((1, 2)).numpy()
     return [{f"train/{name}": float(value[s]) for name, value in means.items()} for s in range(values.shape[1])]
