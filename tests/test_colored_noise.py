@@ -14,6 +14,8 @@ import pytest
 from taskexp.agents.config import RunConfig
 from taskexp.exploration.colored import ColoredNoise, check_beta, colored_sequences
 from taskexp.storage.provenance import config_key
+from taskexp.reporting.methods import Cell
+from taskexp.reporting.runs import cell_order
 
 
 # ----------------------------------------------------------------------------- the generator
@@ -212,7 +214,7 @@ def test_sweep_expands_beta_values(cli, tmp_db):
 
 def test_reports_show_each_beta_as_a_column_of_its_own(cli, tmp_db):
     """β is a variant of the colored column (as TSB's bias initialisation): never pooled in one cell."""
-    code, _, err = cli("sweep", "--method", "colored", "--beta", "1,2", "--std", "1", "--seeds", "1",
+    code, _, err = cli("sweep", "--method", "colored", "--beta", "2,1", "--std", "1", "--seeds", "1",
                        "--steps", "3000", "--trainer", "batched", "--workers", "1", "--db", tmp_db)
     assert code == 0, err
     code, out, err = cli("report", "--table", "performance", "--env", "planar-reach", "--format", "markdown",
@@ -220,7 +222,14 @@ def test_reports_show_each_beta_as_a_column_of_its_own(cli, tmp_db):
     assert code == 0, err
     header = next(line for line in out.splitlines() if line.startswith("|"))
     assert "colored noise (β = 1)" in header and "colored noise (β = 2)" in header, out
+    assert header.index("(β = 1)") < header.index("(β = 2)"), header  # by value, whatever order they were run in
     assert "[1]" in out and "[2]" not in out, out
+
+
+def test_cells_sort_by_their_options_values():
+    cells = [Cell.of("colored", 1.0, beta=beta) for beta in (2.0, 0.0, 1.0)] + [Cell.of("colored", 0.3, beta=1.0)]
+    assert [(cell.std, cell.value("beta")) for cell in sorted(cells, key=cell_order)] == \
+        [(1.0, 0.0), (1.0, 1.0), (1.0, 2.0), (0.3, 1.0)]
 
 
 def test_job_keys_of_old_runs_do_not_change_and_beta_is_stored_only_for_colored():

@@ -100,7 +100,7 @@ def _thesis(table: str, env: str, cell: Cell, values: np.ndarray
 
 def _column_order(cell: Cell) -> tuple:
     return (cell.nsr is None, cell.method != THESIS_METHOD, cell.method, cell.nsr or 0.0,
-            bias_init_rank(cell.bias_init), cell.physics or "")
+            bias_init_rank(cell.bias_init), cell.option_key, cell.physics or "")
 
 
 def _check_options(table: str, compare: bool, stat: str) -> None:

@@ -137,6 +137,12 @@ class Cell:
         return self.value(THESIS_AXIS)
 
     @property
+    def option_key(self) -> tuple:
+        """Sort key of the cell's options: numbers by value before text (``β = 1`` before ``β = 2``)."""
+        return tuple((name, isinstance(value, str), value if isinstance(value, str) else float(value))
+                     for name, value in self.options)
+
+    @property
     def bias_init(self) -> str | None:
         """TSB's bias initialisation of the thesis' chapter-5 figures (``None`` for methods without one)."""
         return self.value("bias_init")

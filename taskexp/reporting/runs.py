@@ -97,9 +97,10 @@ def bias_init_rank(bias_init: str | None) -> int:
 
 
 def cell_order(cell: Cell) -> tuple:
-    """Sort key of cells: by method, then Std descending, NSR ascending, bias initialisation (thesis order)."""
+    """Sort key of cells: by method, then Std descending, NSR ascending, bias initialisation (thesis order), the
+    other options by value."""
     return (cell.method, -(cell.std or 0.0), -1.0 if cell.nsr is None else cell.nsr, bias_init_rank(cell.bias_init),
-            cell.physics or "")
+            cell.option_key, cell.physics or "")
 
 
 @dataclass
