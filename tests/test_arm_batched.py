@@ -49,8 +49,8 @@ def test_every_arm_spec_carries_the_batched_capability_and_its_group_size():
     assert RunConfig("reach", "tsb", 1.0, 0, 1000, robot="kuka-iiwa", trainer="batched").trainer == "batched"
     assert RunConfig("reach", "ppo", 1.0, 0, 1000, robot="kuka-iiwa", physics="mujoco",
                      trainer="batched").physics == "mujoco"
-    with pytest.raises(TaskexpError, match="cannot run robot panda"):
-        RunConfig("reach", "ppo", 1.0, 0, 1000, robot="panda", physics="mujoco", trainer="batched")
+    assert RunConfig("reach", "ppo", 1.0, 0, 1000, robot="panda", physics="mujoco",
+                     trainer="batched").physics == "mujoco"
 
 
 def test_reach_without_its_robot_is_never_built_on_a_default_arm():

@@ -154,20 +154,50 @@ def test_derived_profiles_exclude_parent_child_and_always_overlapping_pairs_only
     assert with_exclusions(arm_profile("kuka-iiwa")).self_collision_excluded_pairs == ()
 
 
-def test_mujoco_runs_the_iiwa_and_refuses_the_panda():
+#: Measured (mujoco 4.2.0, PyBullet 3.2.7; 500 steps of smooth commands from the middle of the joint ranges):
+#: MuJoCo follows the commanded velocities to 4e-5 rad on both arms, PyBullet's motors lag by up to 4.2e-3 rad
+#: (Panda joint 3) and 0.9e-3 rad (iiwa); the end-effectors differ by up to 2.7 mm (Panda) and 0.5 mm (iiwa).
+ARM_TOLERANCES = {"panda": (5e-3, 3e-3), "kuka-iiwa": (1.2e-3, 7e-4)}
+
+
+@pytest.mark.parametrize("robot", ["panda", "kuka-iiwa"])
+def test_mujoco_runs_each_arm_as_pybullet_does_in_free_space(robot):
+    """Both engines run both arms (the Panda's fingers welded in MuJoCo, held in PyBullet): the same smooth
+    commands from the same start give the commanded trajectory in MuJoCo, PyBullet's within its motors' lag,
+    and MuJoCo's end-effector is the URDF kinematics."""
     from taskexp.agents.config import RunConfig
 
-    env = ArmReachEnv(robot="kuka-iiwa", physics="mujoco")
+    assert RunConfig("reach", "ppo", 1.0, 0, 1000, physics="mujoco", robot=robot).physics == "mujoco"
+    envs = {physics: ArmReachEnv(robot=robot, physics=physics) for physics in ("mujoco", "pybullet")}
     try:
-        env.reset(seed=0)
-        for _ in range(10):
-            env.step(env.action_space.high * 0.5)
-        np.testing.assert_allclose(env.sim.ee_position(), env.robot.fk(env.sim.joint_angles()), atol=1e-6)
+        arm = envs["mujoco"].robot
+        q0 = (arm.joint_limits.lower + arm.joint_limits.upper) / 2
+        rng = np.random.default_rng(0)
+        t = np.arange(500)[:, None] / 25.0
+        omega, phase, amp = 2 * np.pi * rng.uniform(0.1, 0.5, (3, arm.n)), rng.uniform(0, 2 * np.pi, (3, arm.n)), \
+            rng.uniform(0.3, 1.0, (3, arm.n))
+        u = sum(amp[k] * omega[k] * np.cos(omega[k] * t + phase[k]) for k in range(3))
+        u = u / np.abs(u).max(axis=0) * arm.action_limits * 0.35
+        paths = {}
+        for physics, env in envs.items():
+            env.reset(seed=0)
+            env.sim.set_joint_angles(q0)
+            q, ee = [], []
+            for command in u:
+                terminated = env.step(command)[2]
+                assert not env.sim.robot_contacts(0.0) and not terminated
+                q.append(env.sim.joint_angles())
+                ee.append(env.sim.ee_position())
+            paths[physics] = np.array(q), np.array(ee)
+        (q_mj, ee_mj), (q_pb, ee_pb) = paths["mujoco"], paths["pybullet"]
+        np.testing.assert_allclose(q_mj, q0 + np.cumsum(u, axis=0) / 25.0, rtol=0, atol=1e-4)
+        np.testing.assert_allclose(ee_mj, arm.fk(q_mj), rtol=0, atol=1e-6)
+        q_tolerance, ee_tolerance = ARM_TOLERANCES[robot]
+        assert np.abs(q_mj - q_pb).max() < q_tolerance
+        assert np.linalg.norm(ee_mj - ee_pb, axis=1).max() < ee_tolerance
     finally:
-        env.close()
-    with pytest.raises(TaskexpError, match="movable joints off the arm chain"):
-        RunConfig("reach", "ppo", 1.0, 0, 1000, physics="mujoco", robot="panda")
-    assert RunConfig("reach", "ppo", 1.0, 0, 1000, physics="mujoco", robot="kuka-iiwa").physics == "mujoco"
+        for env in envs.values():
+            env.close()
 
 
 # --- entropy closed forms on the arms (as tests/test_noise_and_entropy.py checks them) ------------

@@ -206,9 +206,8 @@ _ROBOT_SPECS: dict[str, EnvSpec] = {}
 
 def _robot_spec(name: str) -> EnvSpec:
     """The spec of an :func:`env_id` with a robot: the environment's with the robot's constructor
-    keywords, the physics engines that run it (MuJoCo refused where :func:`~taskexp.envs.tiago.arm.mujoco_refusal`
-    says so) and the batched trainer's group size for the arm (:data:`ARM_GROUP_SIZES`; a URDF file:
-    :data:`ARM_GROUP_SIZE`)."""
+    keywords (the robot checked by :func:`~taskexp.robots.profile.arm_profile`) and the batched trainer's
+    group size for the arm (:data:`ARM_GROUP_SIZES`; a URDF file: :data:`ARM_GROUP_SIZE`); both engines run it."""
     if name not in _ROBOT_SPECS:
         from dataclasses import replace
 
@@ -216,11 +215,9 @@ def _robot_spec(name: str) -> EnvSpec:
         base = get_env_spec(env)
         if not base.robots or not robot:
             raise TaskexpError(f"unknown env {name!r}; choose one of: {', '.join(ENVIRONMENTS)}")
-        from taskexp.envs.tiago.arm import mujoco_refusal
         from taskexp.robots.profile import arm_profile
 
-        profile = arm_profile(robot, ee_link)
-        physics = tuple(engine for engine in base.physics if engine != "mujoco" or mujoco_refusal(profile) is None)
+        arm_profile(robot, ee_link)  # a one-line error for a bad robot, its URDF or its end-effector link
         kwargs = (*base.env_kwargs, ("robot", robot), ("ee_link", ee_link))
         # A Gymnasium id of its own (gymnasium.make(spec.gym_id) builds this arm's env: pictures, DummyVecEnv).
         import hashlib
@@ -235,7 +232,7 @@ def _robot_spec(name: str) -> EnvSpec:
             register(id=gym_id, entry_point=base.entry_point, max_episode_steps=base.horizon, kwargs=dict(kwargs))
         group_size = None if base.group_size is None else ARM_GROUP_SIZES.get(robot, base.group_size)
         _ROBOT_SPECS[name] = replace(base, name=name, gym_id=gym_id, robot=robot, task=base.task, env_kwargs=kwargs,
-                                     physics=physics, group_size=group_size)
+                                     group_size=group_size)
     return _ROBOT_SPECS[name]
 
 
@@ -294,12 +291,6 @@ def check_physics(env: str, physics: str | None) -> str | None:
         raise ConfigError("physics", f"must be one of {', '.join(PHYSICS_ENGINES)}, got {physics!r}")
     spec = get_env_spec(env)
     if physics not in spec.physics:
-        if spec.robots and physics == "mujoco":
-            from taskexp.envs.tiago.arm import mujoco_refusal
-            from taskexp.robots.profile import arm_profile
-
-            _, robot, ee_link = split_env_id(env)
-            raise TaskexpError(mujoco_refusal(arm_profile(robot or "", ee_link)) or f"{env} runs only on pybullet")
         engines = f"runs only on {', '.join(spec.physics)}" if spec.physics else \
             "has no physics engine (kinematics only)"
         users = ", ".join(name for name, other in ENVIRONMENTS.items() if physics in other.physics)

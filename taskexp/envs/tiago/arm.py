@@ -44,21 +44,6 @@ CENTRE_FRACTIONS = (0.5, 0.55, 0.6, 0.65, 0.7)
 _BALLS: dict[tuple[str, str, str], tuple[Ball, float]] = {}
 
 
-def mujoco_refusal(profile: ArmProfile) -> str | None:
-    """Why ``--physics mujoco`` cannot run ``profile``'s arm, or ``None`` where it can:
-    :class:`~taskexp.envs.tiago.mujoco_sim.MujocoTiagoSim` drives exactly the chain's joints, so a URDF with
-    movable joints off the chain (the Panda's fingers) is refused."""
-    from taskexp.robots.urdf import MOVABLE_TYPES, parse_urdf
-
-    model = parse_urdf(profile.urdf_path)
-    chain = {joint.name for joint in model.path_to(profile.ee_link) if joint.type in MOVABLE_TYPES}
-    extra = [joint.name for joint in model.joints if joint.type in MOVABLE_TYPES and joint.name not in chain]
-    if extra:
-        return (f"--physics mujoco cannot run robot {profile.name}: its URDF has movable joints off the arm chain "
-                f"({', '.join(extra)}), which the MuJoCo backend does not drive; use --physics pybullet")
-    return None
-
-
 def derived_goal_ball(profile: ArmProfile) -> tuple[Ball, float]:
     """``(goal ball, reach R)`` of the module docstring's rule (computed once per URDF content and end-effector)."""
     key = (str(profile.urdf_path), profile.sha256, profile.ee_link)
@@ -150,8 +135,6 @@ class ArmReachEnv(TiagoReachEnv):
     def __init__(self, robot: str = "panda", ee_link: str | None = None, goal_region: Ball | None = None,
                  control_frequency: float = 25.0, **kwargs: Any):
         profile = arm_profile(robot, ee_link)
-        if kwargs.get("physics") == "mujoco" and (reason := mujoco_refusal(profile)):
-            raise TaskexpError(reason)
         if not np.isfinite(control_frequency) or control_frequency <= 0:
             raise TaskexpError(f"control_frequency must be a positive number of Hz, got {control_frequency!r}")
         self.control_frequency = float(control_frequency)  # type: ignore[misc]

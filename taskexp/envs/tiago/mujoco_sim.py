@@ -31,6 +31,11 @@ Model (``build_spec``; every figure measured on this machine with mujoco 4.2.0, 
   with each other, the floor or obstacles (MuJoCo skips geoms welded to the same body, the world).
   The floor is the plane of TiagoSim's floor box top (z = 0: the same contacts above it, 0.5–0.7 µs
   per physics step cheaper); obstacles are static world geoms named as the boxes.
+* Movable joints off the arm chain (the Panda's two prismatic fingers) are removed, which welds their links
+  to their parents at joint position 0, where PyBullet starts them. PyBullet holds them there with its
+  default velocity motors, which a contact can push: over 2,000 random full-speed Panda steps (157 in
+  contact) a finger moved at most 6.7 mm in PyBullet; in MuJoCo it does not move. The end-effector never
+  depends on them.
 * Gravity 0; friction 0.25 (Bullet multiplies two 0.5 defaults, MuJoCo takes the larger value).
 
 The native servo (``servo="native"``, the default; :class:`BatchLockstep`):
@@ -287,13 +292,25 @@ def _parent_child_pairs(robot: UrdfRobot) -> list[tuple[str, str]]:
     return [(joint.parent, joint.child) for joint in robot.model.joints]
 
 
+def _arm_spec(robot: UrdfRobot) -> mujoco.MjSpec:
+    """The robot's URDF as an ``MjSpec`` with only the arm chain's joints: a movable joint off the chain (the
+    Panda's fingers) is removed, its link welded at joint position 0 (module docstring)."""
+    spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(Path(str(robot.urdf))))
+    removed = {joint.name for joint in spec.joints if joint.name not in robot.joint_names}
+    for joint in [joint for joint in spec.joints if joint.name in removed]:
+        spec.delete(joint)
+    for equality in [equality for equality in spec.equalities if {equality.name1, equality.name2} & removed]:
+        spec.delete(equality)  # a URDF <mimic> between removed joints (the Panda's second finger)
+    return spec
+
+
 def build_spec(robot: UrdfRobot, physics: MujocoPhysicsSettings, obstacles: Sequence[StaticBox] = (),
                excluded_pairs: Sequence[tuple[str, str]] = SELF_COLLISION_EXCLUDED_PAIRS,
                ee_link: str = TIAGO_EE_LINK) -> mujoco.MjSpec:
     """The MuJoCo model of a TIAGo world: robot (from its URDF), floor, static obstacle boxes,
     a velocity actuator per arm joint, the end-effector site and PyBullet's collision filter
     (``excluded_pairs``: the model's always-overlapping link pairs)."""
-    spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(Path(str(robot.urdf))))
+    spec = _arm_spec(robot)
     spec.option.timestep = 1.0 / physics.frequency
     spec.option.gravity = [0.0, 0.0, 0.0]
     spec.option.integrator = INTEGRATORS[physics.integrator_name]
@@ -381,8 +398,7 @@ class MujocoTiagoSim:
         sizes = (self.model.nq, self.model.nv, self.model.nu)
         actuators = robot.n if physics.servo == "python" else 0
         if sizes != (robot.n, robot.n, actuators) or order != [(i, i, i if actuators else -1) for i in range(robot.n)]:
-            raise TaskexpError(f"{robot.urdf}: MuJoCo's joints must be the {robot.n} arm joints in order "
-                               "(movable joints off the arm chain are not supported)")
+            raise TaskexpError(f"{robot.urdf}: MuJoCo's joints must be the {robot.n} arm joints in order")
         self._ee_site = self.model.site(EE_SITE).id
         self._lockstep: Lockstep | BatchLockstep | None = None  # drive()'s state for the worlds last driven
         # with this one first. Native servo: after a drive the state lives in row `_row` of the batch of
