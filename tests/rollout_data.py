@@ -1,13 +1,16 @@
 """Random but plausible SB3 rollout data for the update-equivalence tests of the batched trainer
-(tests/test_batched_trainer.py, tests/test_batched_colored.py): a module beside the tests, which pytest puts on
-the path."""
+(tests/test_batched_trainer.py, tests/test_batched_colored.py, tests/test_batched_gsde.py): a module beside the
+tests, which pytest puts on the path."""
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 import torch
 from stable_baselines3 import PPO
 
+from taskexp.agents.config import RunConfig
 from taskexp.envs import get_env_spec
 
 
@@ -43,3 +46,54 @@ def fill_rollout_buffer(model: PPO, env: str, rng: np.random.Generator) -> dict[
 
     return {name: flat(getattr(buffer, name)) for name in ("observations", "actions", "log_probs", "advantages",
                                                            "returns")}
+
+
+def assert_one_update_is_sb3s(model: PPO, group, data: dict[str, np.ndarray], monkeypatch) -> dict[str, torch.Tensor]:
+    """Runs SB3's ``model.train()`` and one batched ``ppo_update`` of agent 0 of ``group`` (holding ``model``'s
+    weights) on the same ``data`` in the same minibatch order, and asserts the same parameters after (1e-5).
+
+    :return: SB3's parameters before the update.
+    """
+    from taskexp.trainers.batched import Batch, ppo_update
+
+    hp = group.configs[0].hyperparameters
+    before = {name: tensor.clone() for name, tensor in model.policy.state_dict().items()}
+    rng = np.random.default_rng(8)
+    permutations = [rng.permutation(len(data["actions"])) for _ in range(hp.n_epochs)]
+    pending = iter(permutations)
+    monkeypatch.setattr(np.random, "permutation", lambda size: next(pending))
+    model.train()
+    obs, actions, log_probs, advantages, returns = (torch.from_numpy(data[name])[None] for name in (
+        "observations", "actions", "log_probs", "advantages", "returns"))
+    batch = Batch(obs, actions, log_probs, advantages, returns)
+    orders = iter(torch.from_numpy(p)[None] for p in permutations)
+    ppo_update(group.policy, group.optimizer, batch, hp, lambda: next(orders))
+    ours, theirs = group.policy.sb3_state_dict(0), model.policy.state_dict()
+    for name, tensor in theirs.items():
+        assert torch.allclose(ours[name], tensor, atol=1e-5, rtol=0), (name, (ours[name] - tensor).abs().max())
+    return before
+
+
+def assert_noise_follows_the_seed(config: Callable[[int], RunConfig]) -> None:
+    """Rollouts of single-agent groups of ``config(seed)``: the same actions for the same seed, others for
+    another one (the noise comes from the agent's seed alone)."""
+    from taskexp.trainers.batched import BatchedPPO
+
+    groups = [BatchedPPO([config(seed)]) for seed in (7, 7, 8)]
+    rollouts = [group.collect_rollout() for group in groups]
+    assert torch.equal(rollouts[0].actions, rollouts[1].actions)
+    assert not torch.equal(rollouts[2].actions, rollouts[0].actions)
+    for group in groups:
+        group.close()
+
+
+#: What a batched rollout stores beside SB3's ``RolloutBuffer``: (buffer field, rollout field, tolerance).
+ROLLOUT_FIELDS = [("observations", "obs", 1e-5), ("actions", "actions", 1e-5), ("log_probs", "log_probs", 1e-4),
+                  ("values", "values", 1e-5), ("rewards", "rewards", 1e-5)]
+
+
+def rollout_differences(buffer, rollout) -> dict[str, tuple[torch.Tensor, float]]:
+    """``|ours − SB3's|`` of agent 0 of a batched ``rollout`` against SB3's ``buffer``, per field, with its
+    tolerance (:data:`ROLLOUT_FIELDS`)."""
+    return {theirs: ((getattr(rollout, ours)[:, 0] - torch.from_numpy(getattr(buffer, theirs))).abs(), atol)
+            for theirs, ours, atol in ROLLOUT_FIELDS}

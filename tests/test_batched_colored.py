@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3.common.logger import Logger
-from rollout_data import fill_rollout_buffer
+from rollout_data import assert_noise_follows_the_seed, assert_one_update_is_sb3s, fill_rollout_buffer, \
+    rollout_differences
 from test_batch_invariance import assert_same_training, train_agents
 
 from taskexp.agents.config import RunConfig
@@ -24,7 +25,7 @@ from taskexp.errors import TaskexpError
 from taskexp.exploration.colored import colored_sequences, sequence_correlation, torch_seeded_generator
 from taskexp.methods import get_method
 from taskexp.methods.colored_sb3 import ColoredNoiseVecEnv
-from taskexp.trainers.batched import Batch, BatchedPPO, group_key, plan_groups, ppo_update, train_group
+from taskexp.trainers.batched import BatchedPPO, group_key, plan_groups, train_group
 from taskexp.trainers.batched.heads import ColoredGaussianHead
 from taskexp.trainers.sb3 import build_model
 
@@ -106,13 +107,9 @@ def test_two_rollouts_are_sb3s_colored_rollouts_from_the_same_weights_and_noise_
         assert torch.equal(noise, expected), episode
         ours = group.collect_rollout()
         assert model.collect_rollouts(env, callback, model.rollout_buffer, n_rollout_steps=T)
-        buffer = model.rollout_buffer
-        for name, theirs, mine, atol in [("observations", buffer.observations, ours.obs, 1e-5),
-                                         ("actions", buffer.actions, ours.actions, 1e-5),
-                                         ("log_probs", buffer.log_probs, ours.log_probs, 1e-4),
-                                         ("values", buffer.values, ours.values, 1e-5),
-                                         ("rewards", buffer.rewards, ours.rewards, 1e-5)]:
-            assert torch.allclose(mine[:, 0], torch.from_numpy(theirs), atol=atol, rtol=1e-5), (episode, name)
+        for name, (difference, atol) in rollout_differences(model.rollout_buffer, ours).items():
+            theirs = torch.from_numpy(getattr(model.rollout_buffer, name))
+            assert torch.all(difference <= atol + 1e-5 * theirs.abs()), (episode, name)  # torch.allclose's rule
         with torch.no_grad():  # u_t = μ(s_t) + σ ε_t with this episode's sequences
             mean = group.policy.policy_net(ours.obs[:, 0:1].reshape(1, T * E, -1)).view(T, E, -1)
         assert torch.allclose(ours.actions[:, 0], mean + head.log_std[0].exp() * noise, atol=1e-6)
@@ -132,21 +129,8 @@ def test_one_update_with_one_agent_is_colored_ppos_train(monkeypatch):
     data = fill_rollout_buffer(model, "planar-reach", np.random.default_rng(6))
     group = BatchedPPO([config])
     group.policy.load_sb3_state_dict(0, model.policy.state_dict())
-    before = {name: tensor.clone() for name, tensor in model.policy.state_dict().items()}
-    rng = np.random.default_rng(8)
-    permutations = [rng.permutation(16 * hp.episodes_per_update) for _ in range(hp.n_epochs)]
-    pending = iter(permutations)
-    monkeypatch.setattr(np.random, "permutation", lambda size: next(pending))
-    model.train()
-
-    batch = Batch(*(torch.from_numpy(data[name])[None] for name in ("observations", "actions", "log_probs",
-                                                                   "advantages", "returns")))
-    orders = iter(torch.from_numpy(p)[None] for p in permutations)
-    ppo_update(group.policy, group.optimizer, batch, hp, lambda: next(orders))
-    ours, theirs = group.policy.sb3_state_dict(0), model.policy.state_dict()
-    for name, tensor in theirs.items():
-        assert torch.allclose(ours[name], tensor, atol=1e-5, rtol=0), (name, (ours[name] - tensor).abs().max())
-    assert max((tensor - before[name]).abs().max().item() for name, tensor in theirs.items()) > 1e-4
+    before = assert_one_update_is_sb3s(model, group, data, monkeypatch)
+    assert max((tensor - before[name]).abs().max().item() for name, tensor in model.policy.state_dict().items()) > 1e-4
     group.close()
     model.env.close()
 
@@ -181,12 +165,7 @@ def test_a_colored_runs_rows_are_the_same_alone_and_in_a_group():
 
 
 def test_the_noise_is_reproducible_from_the_agents_seed():
-    groups = [BatchedPPO([colored(seed=seed)]) for seed in (7, 7, 8)]
-    rollouts = [group.collect_rollout() for group in groups]
-    assert torch.equal(rollouts[0].actions, rollouts[1].actions)
-    assert not torch.equal(rollouts[2].actions, rollouts[0].actions)
-    for group in groups:
-        group.close()
+    assert_noise_follows_the_seed(lambda seed: colored(seed=seed))
 
 
 # ---- (3) statistics of the sequences ---------------------------------------------------------------

@@ -13,7 +13,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from rollout_data import fill_rollout_buffer
+from rollout_data import assert_noise_follows_the_seed, assert_one_update_is_sb3s, fill_rollout_buffer, \
+    rollout_differences
 from stable_baselines3.common.distributions import StateDependentNoiseDistribution
 from stable_baselines3.common.logger import Logger
 from test_batch_invariance import assert_same_training, train_agents
@@ -22,7 +23,7 @@ from taskexp.agents.config import RunConfig
 from taskexp.agents.environments import make_vec_env
 from taskexp.envs import get_env_spec
 from taskexp.methods import get_method
-from taskexp.trainers.batched import Batch, BatchedPPO, group_key, ppo_update, train_group
+from taskexp.trainers.batched import BatchedPPO, group_key, train_group
 from taskexp.trainers.batched.heads import HeldNoise, StateDependentHead
 from taskexp.trainers.sb3 import build_model
 
@@ -145,13 +146,7 @@ def test_two_rollouts_are_sb3s_gsde_rollouts_from_the_same_weights_and_stream():
         assert model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=T)
         sigma = head.log_std[0].detach().exp()
         assert torch.allclose(model.policy.action_dist.exploration_matrices, expected[0][0] * sigma), rollout
-        buffer = model.rollout_buffer
-        for name, theirs, mine, atol in [("observations", buffer.observations, ours.obs, 1e-5),
-                                         ("actions", buffer.actions, ours.actions, 1e-5),
-                                         ("log_probs", buffer.log_probs, ours.log_probs, 1e-4),
-                                         ("values", buffer.values, ours.values, 1e-5),
-                                         ("rewards", buffer.rewards, ours.rewards, 1e-5)]:
-            difference = (mine[:, 0] - torch.from_numpy(theirs)).abs()
+        for name, (difference, atol) in rollout_differences(model.rollout_buffer, ours).items():
             assert float(difference[:100].max()) < atol, (rollout, name)  # rounding: noise by sum, SB3's by bmm
             assert float(difference.max()) < 5e-4, (rollout, name)  # ... which the arm's motion amplifies
     group.close()
@@ -171,20 +166,8 @@ def test_one_update_with_one_agent_is_sb3s_gsde_train(monkeypatch):
     data = fill_rollout_buffer(model, "planar-reach", np.random.default_rng(6))
     group = BatchedPPO([config])
     group.policy.load_sb3_state_dict(0, model.policy.state_dict())
-    before = {name: tensor.clone() for name, tensor in model.policy.state_dict().items()}
-    rng = np.random.default_rng(8)
-    permutations = [rng.permutation(16 * hp.episodes_per_update) for _ in range(hp.n_epochs)]
-    pending = iter(permutations)
-    monkeypatch.setattr(np.random, "permutation", lambda size: next(pending))
-    model.train()
-    batch = Batch(*(torch.from_numpy(data[name])[None] for name in ("observations", "actions", "log_probs",
-                                                                   "advantages", "returns")))
-    orders = iter(torch.from_numpy(p)[None] for p in permutations)
-    ppo_update(group.policy, group.optimizer, batch, hp, lambda: next(orders))
-    ours, theirs = group.policy.sb3_state_dict(0), model.policy.state_dict()
-    for name, tensor in theirs.items():
-        assert torch.allclose(ours[name], tensor, atol=1e-5, rtol=0), (name, (ours[name] - tensor).abs().max())
-    assert (theirs["log_std"] - before["log_std"]).abs().max() > 1e-4  # σ learns
+    before = assert_one_update_is_sb3s(model, group, data, monkeypatch)
+    assert (model.policy.state_dict()["log_std"] - before["log_std"]).abs().max() > 1e-4  # σ learns
     group.close()
     model.env.close()
 
@@ -248,9 +231,4 @@ def test_matrices_are_held_for_sde_sample_freq_steps(every):
 
 
 def test_the_noise_is_reproducible_from_the_agents_seed():
-    groups = [BatchedPPO([gsde(seed=seed)]) for seed in (7, 7, 8)]
-    rollouts = [group.collect_rollout() for group in groups]
-    assert torch.equal(rollouts[0].actions, rollouts[1].actions)
-    assert not torch.equal(rollouts[2].actions, rollouts[0].actions)
-    for group in groups:
-        group.close()
+    assert_noise_follows_the_seed(lambda seed: gsde(seed=seed))
