@@ -7,6 +7,8 @@
 * Differences of two samples with 95 % intervals: Welch's for means, Newcombe's hybrid score
   interval for success proportions; and equivalence against a margin (two one-sided tests, TOST,
   on the same two intervals), with the smallest difference the difference test would detect.
+* Paired samples (both sides ran the same seeds, i.e. the same trials): the paired t-test, interval and
+  TOST of the per-seed differences; McNemar's exact test and Tango's score interval (and its TOST) for success.
 * Robust aggregates of Agarwal et al., "Deep Reinforcement Learning at the Edge of the
   Statistical Precipice" (NeurIPS 2021): the interquartile mean (IQM), the probability of
   improvement and performance profiles, each with percentile intervals from the stratified
@@ -268,12 +270,19 @@ def newcombe_equivalence(successes_a: int, n_a: int, successes_b: int, n_b: int,
     each one-sided p-value is the α at which the one-sided ``1 − α`` Newcombe bound meets ``∓margin``
     (found by bisection in the normal quantile; the bound is monotone in it), so that equivalence at
     α = 0.05 is exactly "the 90 % Newcombe interval lies inside ``(−margin, margin)``"."""
+    counts = (int(successes_a), int(n_a), int(successes_b), int(n_b))
+    return _score_interval_tost("newcombe_tost", lambda z: _newcombe(*counts, z), margin)
+
+
+def _score_interval_tost(name: str, interval: Callable[[float], tuple[float, float, float]],
+                         margin: float) -> Equivalence:
+    """TOST by inverting a two-sided score interval ``interval(z) = (d, low, high)`` (normal quantile ``z``):
+    each one-sided p-value is the α at which the one-sided ``1 − α`` bound meets ``∓margin`` (bisection
+    in ``z``; the bounds are monotone in it)."""
     from scipy.special import ndtr, ndtri
 
-    counts = (int(successes_a), int(n_a), int(successes_b), int(n_b))
-
     def bound(z: float, side: int) -> float:  # one-sided bound at quantile z (z < 0: beyond the estimate)
-        _, low, high = _newcombe(*counts, abs(z))
+        _, low, high = interval(abs(z))
         return (low if (z >= 0) == (side < 0) else high)
 
     def p_one_sided(side: int) -> float:  # side −1: H1 d > −δ (lower bound above −δ); +1: d < δ
@@ -289,11 +298,120 @@ def newcombe_equivalence(successes_a: int, n_a: int, successes_b: int, n_b: int,
             lo, hi = (mid, hi) if inside(mid) else (lo, mid)
         return float(ndtr(-lo))
 
-    interval = newcombe_difference_ci(*counts, 1 - 2 * ALPHA)
-    wide = newcombe_difference_ci(*counts, 1 - ALPHA)
+    narrow, wide = interval(float(ndtri(1 - ALPHA))), interval(float(ndtri(1 - ALPHA / 2)))
     z = float(ndtri(1 - ALPHA / 2))
-    detectable = float((z + ndtri(POWER)) * (wide.high - wide.low) / (2 * z))
-    return Equivalence("newcombe_tost", float(margin), interval, max(p_one_sided(-1), p_one_sided(1)), detectable)
+    detectable = float((z + ndtri(POWER)) * (wide[2] - wide[1]) / (2 * z))
+    return Equivalence(name, float(margin), Difference(*narrow), max(p_one_sided(-1), p_one_sided(1)), detectable)
+
+
+# --- paired samples: both sides ran the same seeds (the same trials) --------------------------------
+
+
+def paired_t(differences: np.ndarray) -> TestResult:
+    """The paired t-test of ``E[b − a] = 0`` from the per-seed differences ``b_s − a_s``:
+    ``t = d̄ / (s_d/√n)``, n − 1 degrees of freedom (:func:`scipy.stats.ttest_rel`). Differences
+    without spread are decided exactly: p = 1 where they are all 0, else 0."""
+    from scipy.special import stdtr
+
+    d = np.asarray(differences, dtype=float)
+    sd = d.std(ddof=1)
+    if sd == 0:
+        return TestResult("paired_t", float(np.sign(d.mean()) * np.inf) if d.mean() else 0.0,
+                          0.0 if d.mean() else 1.0)
+    t = d.mean() / (sd / np.sqrt(d.size))
+    return TestResult("paired_t", float(t), float(2 * stdtr(d.size - 1, -abs(t))))
+
+
+def paired_difference_ci95(differences: np.ndarray) -> Difference:
+    """``d̄`` with the 95 % paired t interval ``± t_{0.975,n−1} s_d / √n``."""
+    mean, half = mean_and_ci95(differences)
+    half = 0.0 if np.isnan(half) else half
+    return Difference(mean, mean - half, mean + half)
+
+
+def paired_equivalence(differences: np.ndarray, margin: float) -> Equivalence:
+    """TOST of ``|E[b − a]| < margin`` on the per-seed differences: ``p = max(P(T ≥ (d̄ + δ)/SE),
+    P(T ≤ (d̄ − δ)/SE))``, ``SE = s_d/√n``, n − 1 degrees of freedom."""
+    from scipy.special import stdtr, stdtrit
+
+    d = np.asarray(differences, dtype=float)
+    mean, error, df = float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size)), d.size - 1
+    if error == 0:
+        inside = abs(mean) < margin
+        return Equivalence("paired_tost", float(margin), Difference(mean, mean, mean), 0.0 if inside else 1.0, 0.0)
+    p = max(float(stdtr(df, -(mean + margin) / error)), float(stdtr(df, (mean - margin) / error)))
+    half = float(stdtrit(df, 1 - ALPHA)) * error
+    detectable = float((stdtrit(df, 1 - ALPHA / 2) + stdtrit(df, POWER)) * error)
+    return Equivalence("paired_tost", float(margin), Difference(mean, mean - half, mean + half), p, detectable)
+
+
+def mcnemar_exact(only_a: int, only_b: int) -> TestResult:
+    """McNemar's exact test of equal success rates on paired trials: under ``p_a = p_b`` each discordant
+    pair (success on one side only) is on either side with probability ½, so the count of ``only_b`` among
+    the ``only_a + only_b`` discordant pairs is Binomial(·, ½) (:func:`scipy.stats.binomtest`, two-sided).
+    No discordant pair: p = 1."""
+    from scipy.stats import binomtest
+
+    discordant = int(only_a) + int(only_b)
+    if discordant == 0:
+        return TestResult("mcnemar_exact", 0.0, 1.0)
+    return TestResult("mcnemar_exact", float(only_b), float(binomtest(int(only_b), discordant, 0.5).pvalue))
+
+
+def tango_difference_ci95(both: int, only_a: int, only_b: int, neither: int) -> Difference:
+    """``p̂_b − p̂_a`` of paired trials with Tango's asymptotic score interval (Tango 1998, *Statistics in
+    Medicine* 17:891; recommended for small samples by Fagerland, Lydersen & Laake 2014): the ``Δ₀`` that
+    :func:`tango_score` does not reject at the two-sided 5 % level. Unlike Newcombe's paired hybrid interval it
+    stays wide where few pairs are discordant (0 of 5: about ± 43 pp), and unlike the Wald interval it is
+    defined at every table.
+
+    :param both: pairs with success on both sides; ``only_a``, ``only_b``: on one side only; ``neither``.
+    """
+    from scipy.special import ndtri
+
+    return Difference(*_tango_interval((int(both), int(only_a), int(only_b), int(neither)), float(ndtri(0.975))))
+
+
+def tango_equivalence(both: int, only_a: int, only_b: int, neither: int, margin: float) -> Equivalence:
+    """TOST of ``|p_b − p_a| < margin`` for paired trials by inverting Tango's score interval (as
+    :func:`newcombe_equivalence` inverts Newcombe's): equivalence at α = 0.05 is exactly "the 90 % Tango
+    interval lies inside ``(−margin, margin)``"."""
+    table = (int(both), int(only_a), int(only_b), int(neither))
+    return _score_interval_tost("tango_tost", lambda z: _tango_interval(table, z), margin)
+
+
+def tango_score(both: int, only_a: int, only_b: int, neither: int, delta: float) -> float:
+    """Tango's score statistic of ``H₀: p_b − p_a = Δ₀`` on paired trials (f = ``only_a``, g = ``only_b``):
+    ``T = (g − f − nΔ₀) / √(n (2 q̃ + Δ₀(1 − Δ₀)))`` with ``q̃`` the maximum-likelihood estimate of the
+    probability of ``only_a`` under ``H₀``, ``q̃ = (√(B² − 4AC) − B) / 2A``, ``A = 2n``,
+    ``B = −g − f + (2n − g + f)Δ₀``, ``C = −f Δ₀ (1 − Δ₀)``. Decreasing in ``Δ₀``; 0 at the estimate where
+    no pair is discordant."""
+    f, g = int(only_a), int(only_b)
+    n = int(both) + f + g + int(neither)
+    a, b, c = 2 * n, -g - f + (2 * n - g + f) * delta, -f * delta * (1 - delta)
+    q = (np.sqrt(max(b * b - 4 * a * c, 0.0)) - b) / (2 * a)
+    numerator, variance = g - f - n * delta, n * (2 * q + delta * (1 - delta))
+    if variance <= 0:
+        return 0.0 if numerator == 0 else float(np.sign(numerator) * np.inf)
+    return float(numerator / np.sqrt(variance))
+
+
+def _tango_interval(table: tuple[int, int, int, int], z: float) -> tuple[float, float, float]:
+    """``(d, low, high)``: the ``Δ₀`` in [−1, 1] with ``|T(Δ₀)| ≤ z`` (bisection on each side of ``d``)."""
+    both, f, g, neither = table
+    estimate = (g - f) / (both + f + g + neither)
+
+    def edge(target: float, outer: float) -> float:  # where T(Δ₀) crosses ``target`` between d and ``outer``
+        inner = estimate
+        if abs(tango_score(*table, outer)) <= z:
+            return outer
+        for _ in range(60):
+            middle = (inner + outer) / 2
+            inside = abs(tango_score(*table, middle)) <= z
+            inner, outer = (middle, outer) if inside else (inner, middle)
+        return inner
+
+    return float(estimate), float(edge(z, -1.0)), float(edge(-z, 1.0))
 
 
 # --- robust aggregates (Agarwal et al. 2021) ---------------------------------------------------

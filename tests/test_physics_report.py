@@ -179,3 +179,44 @@ def test_cli_draws_both_engines_curves(cli, engines_db, tmp_path):
     out_file = tmp_path / "physics.png"
     code, _, err = cli("plot", "physics", "--env", ENV, "--out", out_file, "--db", engines_db.url)
     assert code == 0 and out_file.stat().st_size > 0, err
+
+
+def test_paired_numbers_are_the_paired_t_mcnemar_and_tango_values(engines_db):
+    """``--paired``: seed s of one engine against seed s of the other (add_runs stores seeds 0..N−1 in order)."""
+    import scipy.stats
+
+    from taskexp.stats import mcnemar_exact, tango_difference_ci95
+
+    report = comparison_report(PHYSICS, [engines_db], ENV, paired=True)
+    records = _records(report)
+    assert "paired by seed" in report.title and "McNemar's exact test" in report.notes[0]
+    for cell in (TAAS, PPO):
+        (a_perf, a_won, a_norm), (b_perf, b_won, b_norm) = SAMPLES[cell][None], SAMPLES[cell]["mujoco"]
+        for metric, a, b in (("performance", a_perf, b_perf), ("action-norm", a_norm, b_norm)):
+            record = records[(cell[0], metric)]
+            expected = scipy.stats.ttest_rel(b, a)
+            assert record["paired"] and record["statistic"] == "paired_t"
+            if np.ptp(b - a) > 1e-9:
+                assert record["p_value"] == pytest.approx(expected.pvalue, rel=1e-9)
+                ci = expected.confidence_interval()
+                assert (record["difference"]["low"], record["difference"]["high"]) == pytest.approx((ci.low, ci.high))
+        a, b = np.array(successes(a_won, N)), np.array(successes(b_won, N))
+        counts = (int((a & b).sum()), int((a & ~b).sum()), int((~a & b).sum()), int((~a & ~b).sum()))
+        record = records[(cell[0], "success")]
+        assert record["statistic"] == "mcnemar_exact"
+        assert record["p_value"] == pytest.approx(mcnemar_exact(counts[1], counts[2]).p_value)
+        assert record["difference"] == pytest.approx(vars(tango_difference_ci95(*counts)))
+
+
+def test_paired_comparison_uses_only_the_seeds_both_engines_ran(tmp_path):
+    db = Database(str(tmp_path / "seeds.sqlite"))
+    add_runs(db, ENV, "ppo", 1.0, None, performance=spread(70.0, 6, 1.0))
+    add_runs(db, ENV, "ppo", 1.0, None, performance=spread(70.0, 6, 1.0) + 0.5, physics="mujoco", first_seed=2)
+    (record,) = [r for r in comparison_report(PHYSICS, [db], ENV, paired=True).records
+                 if r["table"] == "physics:performance"]
+    assert record["ours"]["n"] == record["reference"]["n"] == 4  # seeds 2..5
+
+
+def test_paired_is_refused_by_other_tables(cli, engines_db):
+    code, _, err = cli("report", "--table", "performance", "--paired", "--env", ENV, "--db", engines_db.url)
+    assert code == 2 and "--paired applies to --table trainers and physics" in err

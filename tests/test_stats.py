@@ -172,3 +172,99 @@ def test_newcombe_difference_ci95_stays_in_range_and_covers_the_estimate(a, b):
     difference = stats.newcombe_difference_ci95(*a, *b)
     assert -1 <= difference.low <= difference.estimate <= difference.high <= 1
     assert difference.high - difference.low > 0  # even at 0 % or 100 % on both sides
+
+
+# --- paired samples ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_paired_t_and_its_interval_are_scipys_ttest_rel(seed):
+    rng = np.random.default_rng(seed)
+    a = rng.normal(50, 20, 7)
+    b = a + rng.normal(1.0, 3.0, 7)
+    expected = scipy.stats.ttest_rel(b, a)
+    test, interval = stats.paired_t(b - a), stats.paired_difference_ci95(b - a)
+    assert test.statistic == pytest.approx(expected.statistic, rel=1e-12)
+    assert test.p_value == pytest.approx(expected.pvalue, rel=1e-10)
+    ci = expected.confidence_interval()
+    assert (interval.estimate, interval.low, interval.high) == pytest.approx(((b - a).mean(), ci.low, ci.high))
+
+
+@pytest.mark.parametrize("shift", [-4.0, 0.3, 2.5])
+def test_paired_tost_is_two_one_sided_one_sample_t_tests(shift):
+    d = np.random.default_rng(1).normal(shift, 2.0, 8)
+    bound = 3.0
+    same = stats.paired_equivalence(d, bound)
+    lower = scipy.stats.ttest_1samp(d, -bound, alternative="greater").pvalue
+    upper = scipy.stats.ttest_1samp(d, bound, alternative="less").pvalue
+    assert same.p_value == pytest.approx(max(lower, upper), rel=1e-10)
+    ci90 = scipy.stats.ttest_1samp(d, 0.0).confidence_interval(0.90)
+    assert (same.difference.low, same.difference.high) == pytest.approx((ci90.low, ci90.high))
+    assert same.holds == (-bound < ci90.low and ci90.high < bound)  # TOST at 5 % = the 90 % interval inside
+
+
+def test_paired_tests_without_spread_are_decided_exactly():
+    assert stats.paired_t(np.zeros(5)).p_value == 1.0 and stats.paired_t(np.full(5, 0.5)).p_value == 0.0
+    assert stats.paired_equivalence(np.zeros(5), 1.0).holds and not stats.paired_equivalence(np.full(5, 2.0), 1.0).holds
+
+
+@pytest.mark.parametrize(("only_a", "only_b"), [(0, 0), (1, 6), (5, 2), (0, 4)])
+def test_mcnemar_exact_is_the_binomial_test_of_the_discordant_pairs(only_a, only_b):
+    test = stats.mcnemar_exact(only_a, only_b)
+    expected = 1.0 if only_a + only_b == 0 else scipy.stats.binomtest(only_b, only_a + only_b, 0.5).pvalue
+    assert test.p_value == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("table", [(3, 0, 0, 2), (2, 1, 3, 4), (10, 4, 1, 5), (0, 0, 6, 0), (7, 2, 2, 1)])
+@pytest.mark.parametrize("delta", [-0.6, -0.2, 0.0, 0.15, 0.5])
+def test_tangos_restricted_estimate_maximises_the_likelihood_under_the_null(table, delta):
+    """The closed-form q̃ of :func:`tango_score` is the maximum of the multinomial likelihood of the table with
+    P(only b) − P(only a) = Δ₀ (found numerically), and T is its score statistic."""
+    import scipy.optimize
+
+    both, f, g, neither = table
+    n = sum(table)
+    concordant = both + neither
+
+    def negative_log_likelihood(q):  # P(only a) = q, P(only b) = q + Δ₀, P(concordant) = 1 − 2q − Δ₀
+        probabilities = np.array([q, q + delta, 1 - 2 * q - delta])
+        counts = np.array([f, g, concordant])
+        return -float(np.sum(counts[counts > 0] * np.log(probabilities[counts > 0])))
+
+    low, high = max(0.0, -delta) + 1e-12, (1 - delta) / 2 - 1e-12
+    q = scipy.optimize.minimize_scalar(negative_log_likelihood, bounds=(low, high), method="bounded",
+                                       options={"xatol": 1e-12}).x
+    variance = n * (2 * q + delta * (1 - delta))
+    assert stats.tango_score(*table, delta) == pytest.approx((g - f - n * delta) / math.sqrt(variance), rel=1e-4)
+
+
+@pytest.mark.parametrize("table", [(3, 0, 0, 2), (2, 1, 3, 4), (10, 4, 1, 5), (0, 5, 0, 0), (20, 0, 0, 0)])
+def test_tangos_interval_holds_the_deltas_its_score_test_accepts(table):
+    z = scipy.stats.norm.ppf(0.975)
+    interval = stats.tango_difference_ci95(*table)
+    n = sum(table)
+    assert interval.estimate == pytest.approx((table[2] - table[1]) / n)
+    assert -1 <= interval.low <= interval.estimate <= interval.high <= 1
+    for bound, outside in ((interval.low, interval.low - 1e-6), (interval.high, interval.high + 1e-6)):
+        if abs(bound) < 1:
+            assert abs(stats.tango_score(*table, bound)) <= z + 1e-9
+            assert abs(stats.tango_score(*table, outside)) > z - 1e-6
+
+
+def test_tangos_interval_stays_wide_without_discordant_pairs():
+    """0 of 5 pairs discordant does not show the rates equal: the interval is ± 43 pp (Tango's closed form
+    here: Δ₀ with n Δ₀² = z² Δ₀ (1 − Δ₀), i.e. Δ₀ = z² / (n + z²))."""
+    z = scipy.stats.norm.ppf(0.975)
+    interval = stats.tango_difference_ci95(3, 0, 0, 2)
+    assert interval.high == pytest.approx(z**2 / (5 + z**2), abs=1e-9) == pytest.approx(-interval.low, abs=1e-9)
+    assert not stats.tango_equivalence(3, 0, 0, 2, 0.10).holds
+    assert stats.tango_equivalence(60, 0, 0, 40, 0.10).holds  # 100 concordant pairs: within ± 10 pp
+
+
+def test_tangos_interval_covers_the_true_difference():
+    """95 % coverage (Monte Carlo, 4,000 tables of 20 correlated pairs, fixed seed): at least 93 %."""
+    rng = np.random.default_rng(0)
+    probabilities = np.array([0.45, 0.10, 0.20, 0.25])  # both, only a, only b, neither: Δ = 0.10
+    tables = rng.multinomial(20, probabilities, size=4000)
+    covered = [(lambda i: i.low <= 0.10 <= i.high)(stats.tango_difference_ci95(*t)) for t in tables]
+    assert np.mean(covered) >= 0.93

@@ -58,6 +58,10 @@ def report(
     power: float | None = typer.Option(None, help=("Only runs of this Jacobian power (methods that have one)."
         ), show_default=False),
     trainer: str | None = typer.Option(None, help="Only runs of this trainer (sb3, batched).", show_default=False),
+    paired: bool = typer.Option(False, "--paired", help=(
+        "trainers, physics: compare the seeds both sides ran, seed by seed (a seed is one trial: the same goal, "
+        "start and initial network on both sides): paired t-test and interval, McNemar's exact test."
+        )),
     db: list[str] | None = DbsOption,
     out: str | None = typer.Option(None, help="Write to this file instead of standard output.", show_default=False),
 ) -> None:
@@ -65,6 +69,8 @@ def report(
     from taskexp.reporting.render import render_report
 
     _check(table, fmt, compare, eval_mode, steps, power)
+    if paired and table not in ("trainers", "physics"):
+        raise TaskexpError(f"--paired applies to --table trainers and physics, not {table}")
     if db and len(db) > 1 and table not in MULTI_DB_TABLES:
         raise TaskexpError("only --table claims, trainers and physics read several databases; give one --db")
     if env is not None or robot is not None:
@@ -86,7 +92,8 @@ def report(
         if env is None:
             raise TaskexpError(f"--env is required for the {table} report")
         get_env_spec(env)
-        result = _learning_report(table, env, databases, eval_mode, compare == "thesis", stat, a, b, metric, filters)
+        result = _learning_report(table, env, databases, eval_mode, compare == "thesis", stat, a, b, metric, filters,
+                                  paired)
     text, notes = render_report(result, fmt)
     _write(text, out)
     if notes:
@@ -111,7 +118,7 @@ def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int
         check.number("power", power)
 
 
-def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, filters):
+def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, filters, paired=False):
     """The success/performance/action-norm tables, the improvement table or the claims report."""
     if table == "claims":
         from taskexp.reporting.claims import claims_report
@@ -121,7 +128,7 @@ def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, f
         from taskexp.reporting.comparison import COMPARISONS, comparison_report
 
         comparison = COMPARISONS[table]  # its field tells the sides apart: no filter by it (--trainer)
-        return comparison_report(comparison, databases, env, mode,
+        return comparison_report(comparison, databases, env, mode, paired=paired,
                                  **{k: v for k, v in filters.items() if k != comparison.field})
     if table == "action-norms":
         from taskexp.reporting.action_norms import action_norms_report

@@ -25,6 +25,15 @@ success ± 10 pp, performance ± 10 % of the task's best thesis performance, act
 and is *undecided* otherwise (with the smallest difference detectable at 80 % power); cells with
 fewer than :data:`~taskexp.reporting.verdicts.MIN_SEEDS` runs of either side are *not judged*.
 With k comparisons about 0.05·k rejections are expected by chance alone.
+
+**Paired** (``--paired``): a seed is one trial, the same goal, start and initial network on both sides
+(the reaching tasks draw them from the seed), so the two sides' runs of a seed are a matched pair, and
+where the trial decides much of the outcome (some goals are hard) a paired comparison removes that
+variance. Only the seeds both sides ran count; performance and action norm are compared by the per-seed
+differences ``b_s − a_s`` (paired t-test, its 95 % interval and TOST, :func:`taskexp.stats.paired_t`),
+success by McNemar's exact test and Tango's score interval (and its TOST). The verdict
+rule and the margins are the unpaired ones. The pairing is valid whether or not the outcomes correlate;
+it gains power only where they do.
 Each side's runs of a cell are one run group (:func:`taskexp.reporting.runs.select_runs`), so only
 runs of identical settings are pooled. Where the field is also a cell coordinate (``physics``:
 :attr:`~taskexp.reporting.methods.Cell.physics`), the two sides' cells are paired with it ignored.
@@ -44,8 +53,9 @@ from taskexp.reporting.methods import Cell
 from taskexp.reporting.render import Report
 from taskexp.reporting.runs import Selection, load_runs, select_runs, selection_curves
 from taskexp.reporting.verdicts import MIN_SEEDS, margin
-from taskexp.stats import ALPHA, Difference, Equivalence, boschloo, mean_and_ci95, newcombe_difference_ci95, \
-    newcombe_equivalence, welch, welch_difference_ci95, welch_equivalence
+from taskexp.stats import ALPHA, Difference, Equivalence, boschloo, mcnemar_exact, mean_and_ci95, \
+    newcombe_difference_ci95, newcombe_equivalence, paired_difference_ci95, paired_equivalence, paired_t, \
+    tango_difference_ci95, tango_equivalence, welch, welch_difference_ci95, welch_equivalence
 from taskexp.storage import Database
 
 METRICS = {"success": "success", "performance": "performance", "action-norm": "rms_action_norm"}
@@ -138,14 +148,19 @@ def comparison_selections(comparison: Comparison, databases: list[Database], env
     return Pairing(reference, tested, pairs, notes)
 
 
-def _judge(table: str, a: np.ndarray, b: np.ndarray, env: str
+def _judge(table: str, a: np.ndarray, b: np.ndarray, env: str, paired: bool = False
            ) -> tuple[str | None, float | None, str, Equivalence | None]:
     if min(a.size, b.size) < MIN_SEEDS:
         return None, None, "not judged", None
     bound = margin(THESIS_METRIC[table], env, float(a.mean()))
-    if table == "success":
+    if table == "success" and paired:
+        counts = _paired_counts(a, b)
+        test, same = mcnemar_exact(counts[1], counts[2]), tango_equivalence(*counts, bound)
+    elif table == "success":
         test = boschloo(int(a.sum()), a.size, int(b.sum()), b.size)
         same = newcombe_equivalence(int(a.sum()), a.size, int(b.sum()), b.size, bound)
+    elif paired:
+        test, same = paired_t(b - a), paired_equivalence(b - a, bound)
     else:
         same = welch_equivalence(float(a.mean()), float(a.std(ddof=1)), a.size, float(b.mean()),
                                  float(b.std(ddof=1)), b.size, bound)
@@ -156,13 +171,21 @@ def _judge(table: str, a: np.ndarray, b: np.ndarray, env: str
     return test.name, test.p_value, verdict, same
 
 
-def _difference(table: str, a: np.ndarray, b: np.ndarray) -> Difference | None:
+def _paired_counts(a: np.ndarray, b: np.ndarray) -> tuple[int, int, int, int]:
+    """The 2 × 2 table of paired successes: (both, reference only, tested only, neither)."""
+    a, b = a.astype(bool), b.astype(bool)
+    return int((a & b).sum()), int((a & ~b).sum()), int((~a & b).sum()), int((~a & ~b).sum())
+
+
+def _difference(table: str, a: np.ndarray, b: np.ndarray, paired: bool = False) -> Difference | None:
     """``b − a`` with its 95 % interval; ``None`` with fewer than two runs of a side."""
     if min(a.size, b.size) < 2:
         return None
     if table == "success":
+        if paired:
+            return tango_difference_ci95(*_paired_counts(a, b))
         return newcombe_difference_ci95(int(a.sum()), a.size, int(b.sum()), b.size)
-    return welch_difference_ci95(a, b)
+    return paired_difference_ci95(b - a) if paired else welch_difference_ci95(a, b)
 
 
 def _difference_text(difference: Difference | None, table: str) -> str:
@@ -190,13 +213,14 @@ def _cell_text(summary: dict, table: str) -> str:
     return f"{summary['mean']:.{digits}f}{interval} [{summary['n']}]"
 
 
-def _rows(comparison: Comparison, cell: Cell, table: str, a: np.ndarray, b: np.ndarray, env: str
-          ) -> tuple[dict, dict, dict]:
-    """The display row, the CSV row and the JSON record of one (cell, metric)."""
+def _rows(comparison: Comparison, cell: Cell, table: str, a: np.ndarray, b: np.ndarray, env: str,
+          paired: bool = False) -> tuple[dict, dict, dict]:
+    """The display row, the CSV row and the JSON record of one (cell, metric); ``paired``: ``a[i]`` and ``b[i]``
+    are runs of the same seed."""
     reference_name, tested_name = comparison.names
-    statistic, p_value, verdict, same = _judge(table, a, b, env)
+    statistic, p_value, verdict, same = _judge(table, a, b, env, paired)
     ours, ref = _summary(b, table), _summary(a, table)
-    difference = _difference(table, a, b)
+    difference = _difference(table, a, b, paired)
     difference_record = None if difference is None else asdict(difference)
     mark = {"equivalent": "✓", "differs": "✗", "undecided": "?"}.get(verdict, "·")
     tost = {"margin": same.margin if same else None, "tost_p_value": same.p_value if same else None,
@@ -213,42 +237,63 @@ def _rows(comparison: Comparison, cell: Cell, table: str, a: np.ndarray, b: np.n
     record = {"table": f"{comparison.table}:{table}", "env": env, "method": cell.method, "std": cell.std,
               "nsr": cell.nsr, "ours": ours, "reference": {comparison.field: reference_name, **ref},
               "thesis": None, "difference": difference_record, "statistic": statistic,
-              "p_value": p_value, "verdict": verdict, **tost}
+              "p_value": p_value, "verdict": verdict, "paired": paired, **tost}
     return row, csv_row, record
 
 
-def _verdict_summary(comparison: Comparison, records: list[dict]) -> str:
+def _verdict_summary(comparison: Comparison, records: list[dict], paired: bool = False) -> str:
     reference_name, tested_name = comparison.names
     judged = [r for r in records if r["verdict"] != "not judged"]
     equivalent = sum(r["verdict"] == "equivalent" for r in judged)
     differ = sum(r["verdict"] == "differs" for r in judged)
+    runs = "seeds both have" if paired else "runs"
+    tests = ("the paired t-test of the per-seed differences for means, McNemar's exact test for success rates"
+             if paired else "Welch's t-test for means, Boschloo's exact test for success rates")
+    intervals = ("paired t; Tango's score interval for success, in percentage points" if paired
+                 else "Welch; Newcombe's hybrid score interval for success, in percentage points")
     return (f"{equivalent} of {len(judged)} comparisons show the {comparison.nouns} equivalent within the margin "
             f"(TOST at α = {ALPHA:g}), {differ} differ, {len(judged) - equivalent - differ} undecided "
-            f"({len(records) - len(judged)} not judged: fewer than {MIN_SEEDS} runs of {comparison.a_noun}); "
+            f"({len(records) - len(judged)} not judged: fewer than {MIN_SEEDS} {runs} of {comparison.a_noun}); "
             "✓ equivalent (TOST; margins: success ± 10 pp, performance ± 10 % of the task's best thesis "
             f"performance, action norm ± 10 % of {reference_name}'s mean), ✗ differs (difference test p-value < "
-            "0.05: Welch's t-test for means, Boschloo's exact test for success rates), ? undecided; differences "
-            f"{tested_name} − {reference_name} with 95 % intervals (Welch; Newcombe's hybrid score interval for "
-            "success, in percentage points)")
+            f"0.05: {tests}), ? undecided; differences {tested_name} − {reference_name} with 95 % intervals "
+            f"({intervals})")
+
+
+def _seed_aligned(pairing: Pairing, cells: tuple[Cell, Cell], column: str) -> tuple[np.ndarray, np.ndarray]:
+    """The metric ``column`` of the seeds both cells have, in seed order (reference, tested)."""
+    (reference, tested), selections = cells, (pairing.reference, pairing.tested)
+    by_seed = [dict(zip(selection.values(cell, "seed").astype(int), selection.values(cell, column), strict=True))
+               for selection, cell in zip(selections, (reference, tested), strict=True)]
+    seeds = sorted(set(by_seed[0]) & set(by_seed[1]))
+    return (np.array([by_seed[0][seed] for seed in seeds], dtype=float),
+            np.array([by_seed[1][seed] for seed in seeds], dtype=float))
 
 
 def comparison_report(comparison: Comparison, databases: list[Database], env: str, mode: str = "stochastic",
-                      steps: int | None = None, **filters) -> Report:
+                      steps: int | None = None, paired: bool = False, **filters) -> Report:
     """One row per (cell, metric) that both sides have runs of: each side's mean (95 % t-interval)
-    [runs], the difference with its 95 % interval, the test's p-value and the verdict (module docstring)."""
+    [runs], the difference with its 95 % interval, the test's p-value and the verdict (module docstring).
+
+    :param paired: compare only the seeds both sides of a cell ran, seed by seed (module docstring).
+    """
     pairing = comparison_selections(comparison, databases, env, mode, steps, **filters)
     rows, csv_rows, records = [], [], []
     for reference_cell, tested_cell in pairing.pairs:
         for table, column in METRICS.items():
-            a, b = pairing.reference.values(reference_cell, column), pairing.tested.values(tested_cell, column)
-            row, csv_row, record = _rows(comparison, comparison.pair_key(reference_cell), table, a, b, env)
+            if paired:
+                a, b = _seed_aligned(pairing, (reference_cell, tested_cell), column)
+            else:
+                a, b = pairing.reference.values(reference_cell, column), pairing.tested.values(tested_cell, column)
+            row, csv_row, record = _rows(comparison, comparison.pair_key(reference_cell), table, a, b, env, paired)
             rows.append(row)
             csv_rows.append(csv_row)
             records.append(record)
     reference_name, tested_name = comparison.names
+    runs = "seeds both ran, paired by seed" if paired else "runs"
     title = (f"{env}: {tested_name} {comparison.noun} against the {reference_name} reference ({mode} evaluation; "
-             "mean (± 95 % t-interval) [runs])")
-    return Report(pd.DataFrame(rows), records, title, [_verdict_summary(comparison, records), *pairing.notes],
+             f"mean (± 95 % t-interval) [{runs}])")
+    return Report(pd.DataFrame(rows), records, title, [_verdict_summary(comparison, records, paired), *pairing.notes],
                   csv_frame=pd.DataFrame(csv_rows))
 
 
