@@ -44,9 +44,16 @@ and the batched trainer (a group of ``--group`` agents, default the arm's cap ``
 process of its own), each ``--updates`` updates after one warm-up update, no evaluation; printed: environment steps
 per CPU second of each and the ratio batched / SB3 (and the same per wall-clock second).
 
+``shelf`` (issue 17's "tiago-shelf, PPO, RRL and TSB, batched MuJoCo vs today's SB3 PyBullet: at least 8×"):
+``tiago-shelf-v1``, for each of ``ppo``, ``rrl`` and ``tsb`` (Std 1, the thesis' well-informed bias), the SB3 trainer
+on PyBullet (``make_vec_env``, the method's ``wrap_env`` and ``build_model``, as ``taskexp train --trainer sb3``) and
+the batched trainer on MuJoCo (a group of ``--group`` agents, default the task's ``EnvSpec.group_size``, in a
+spawned process), each ``--updates`` updates after a warm-up update, no evaluation; printed: environment steps per
+CPU second and per wall-clock second, and the ratios batched MuJoCo / SB3 PyBullet.
+
 Run::
 
-    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago|batched-planar|arm] [--steps 60000]
+    .venv/bin/python benchmarks/bench_training.py [--section planar|tiago|batched-planar|arm|shelf] [--steps 60000]
         [--updates 3] [--group S] [--robot panda]
 """
 
@@ -176,7 +183,7 @@ def has_batched_trainer() -> bool:
     return (trainers / "batched.py").is_file() or (trainers / "batched" / "__init__.py").is_file()
 
 
-def batched_group(env: str, method: str, size: int | None):
+def batched_group(env: str, method: str, size: int | None, physics: str | None = None):
     """A batched-trainer group for ``env`` and ``method`` (seeds 0…S−1, Std 1, NSR 50 %), or ``None``
     where this checkout's batched trainer does not run the task."""
     # This checkout's only (an editable install elsewhere could supply a missing module).
@@ -192,6 +199,8 @@ def batched_group(env: str, method: str, size: int | None):
 
     tune_malloc()  # as train_group
     options: dict[str, Any] = dict(nsr=50.0, power=0.0) if method == "taas" else {}
+    if physics is not None:
+        options["physics"] = physics
     return BatchedPPO([RunConfig(env=env, method=method, std=1.0, seed=seed, steps=1, trainer="batched", **options)
                        for seed in range(size or group_size(env))])
 
@@ -207,14 +216,14 @@ def timed_group(group, updates: int) -> tuple[float, float]:
     return steps / (time.perf_counter() - wall), steps / (time.process_time() - cpu)
 
 
-def measure_batched(env: str, method: str, size: int | None, updates: int):
+def measure_batched(env: str, method: str, size: int | None, updates: int, physics: str | None = None):
     """``(agents, MiB, (steps/s, steps per CPU s))`` of a batched group (:func:`batched_group`,
     :func:`timed_group`), or ``None`` where this checkout has none. Run in a fresh process
     (:func:`in_fresh_process`): the memory a group adds is only measurable there, since
     :func:`~taskexp.trainers.batched.tune_malloc` keeps what earlier groups freed in the heap."""
     torch.set_num_threads(1)
     before = resident_mib()
-    batched = batched_group(env, method, size)
+    batched = batched_group(env, method, size, physics)
     if batched is None:
         return None
     agents, mib = batched.agents, resident_mib() - before
@@ -333,9 +342,42 @@ def arm_section(robot: str, updates: int, group: int | None) -> None:
                   f"(/ sb3: {wall / sb3_wall:5.2f}x wall, {cpu / sb3_cpu:5.2f}x CPU)")
 
 
+def sb3_shelf_model(env: str, method: str) -> tuple[PPO, int]:
+    """The SB3 trainer's model of ``method`` on ``env`` (PyBullet) as ``taskexp train --trainer sb3`` builds it,
+    the method's environment wrapper included, and its rollout length."""
+    from taskexp.agents.config import RunConfig
+    from taskexp.methods import get_method
+    from taskexp.trainers.sb3 import build_model
+
+    config = RunConfig(env=env, method=method, std=1.0, seed=0, steps=1, trainer="sb3")
+    hp = config.hyperparameters
+    train_env = get_method(method).wrap_env(make_vec_env(env, hp.episodes_per_update, seed=config.seed), config)
+    return build_model(config, train_env), config.horizon * hp.episodes_per_update
+
+
+def shelf_section(updates: int, group: int | None) -> None:
+    """Batched MuJoCo against SB3 PyBullet on the shelf, PPO, RRL and TSB, measured in one run (module docstring)."""
+    env = "tiago-shelf-v1"
+    print(f"uptime before: {uptime()}")
+    rates: dict[str, dict[str, tuple[float, float]]] = {}
+    for method in ("ppo", "rrl", "tsb"):
+        model, rollout = sb3_shelf_model(env, method)
+        rates.setdefault(method, {})["sb3 pybullet"] = timed_learn(model, updates * rollout, warmup=rollout)
+        model.env.close()
+        agents, _, rate = in_fresh_process(measure_batched, env, method, group, updates, "mujoco")
+        rates[method][f"batched mujoco S={agents}"] = rate
+    print(f"uptime after:  {uptime()}")
+    print(f"{env}, {updates} timed updates per agent after one warm-up, no evaluation:")
+    for method, by_trainer in rates.items():
+        sb3_wall, sb3_cpu = by_trainer["sb3 pybullet"]
+        for trainer, (wall, cpu) in by_trainer.items():
+            print(f"  {method:>4} {trainer:<22} {wall:8,.0f} steps/s  {cpu:8,.0f} steps per CPU s  "
+                  f"(/ sb3 pybullet: {wall / sb3_wall:5.2f}x wall, {cpu / sb3_cpu:5.2f}x CPU; target >= 8x)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--section", choices=("planar", "tiago", "batched-planar", "arm"), default="planar")
+    parser.add_argument("--section", choices=("planar", "tiago", "batched-planar", "arm", "shelf"), default="planar")
     parser.add_argument("--steps", type=int, default=60_000, help="timed training steps per planar agent")
     parser.add_argument("--updates", type=int, default=3, help="timed updates per TIAGo agent (after one warm-up)")
     parser.add_argument("--group", type=int, default=None,
@@ -350,6 +392,8 @@ def main() -> None:
         batched_planar_section(args.updates, args.group or 25)
     elif args.section == "arm":
         arm_section(args.robot, args.updates, args.group)
+    elif args.section == "shelf":
+        shelf_section(args.updates, args.group)
     else:
         tiago_section(args.updates, reference_steps=30_000, group=args.group)
 
