@@ -15,7 +15,7 @@ if [[ ! -x "$T" ]]; then
   exit 1
 fi
 for db in planar.sqlite planar_full.sqlite planar_equivalence.sqlite entropy.sqlite tiago_reach.sqlite tiago_shelf.sqlite \
-          tiago_shelf_v1.sqlite planar_full_policies.sqlite; do
+          tiago_shelf_v1.sqlite planar_full_policies.sqlite tiago_reach_mujoco.sqlite tiago_reach_v1_mujoco.sqlite; do
   if [[ ! -f "$R/$db" ]]; then
     echo "error: database $R/$db not found (run from the repository root)" >&2
     exit 1
@@ -103,6 +103,34 @@ write results/reproduction_tiago_reach.md tables tiago-reach \
 write results/claims_tiago_reach.md report --table claims --env tiago-reach --trainer batched --format markdown \
   --db "$R/tiago_reach.sqlite"
 
+# Does the simulator matter? (docs/tiago.md) The v0 grid on MuJoCo against the same grid on PyBullet, unpaired
+# and paired by seed
+physics_tiago_reach() {
+  local pb="$R/tiago_reach.sqlite" mj="$R/tiago_reach_mujoco.sqlite"
+  printf '# TIAGo reaching: MuJoCo against PyBullet (the reduced grid, same robot v0, 5 seeds)\n\n'
+  printf 'Runs: `taskexp sweep --env tiago-reach --method taas,ppo --nsr 0,50,90,100 --std 1.0,0.3 --seeds 5 --steps 1000000` on PyBullet (`%s`, batched trainer) and the same with `--physics mujoco` (`%s`). Discussion and the rule for the default engine: `docs/tiago.md` § "Does the simulator matter?".\n\n' "$pb" "$mj"
+  printf '`taskexp report --table physics --env tiago-reach --format markdown --db %s --db %s`:\n\n' "$pb" "$mj"
+  report --table physics --env tiago-reach --format markdown --db "$pb" --db "$mj"
+  printf '\nPaired by seed (a seed is one trial: goal, start and initial network; `--paired`):\n\n'
+  report --table physics --paired --env tiago-reach --format markdown --db "$pb" --db "$mj"
+}
+write results/physics_tiago_reach.md physics_tiago_reach
+figure results/physics_tiago_reach_curves.png plot physics --env tiago-reach \
+  --db "$R/tiago_reach.sqlite" --db "$R/tiago_reach_mujoco.sqlite"
+
+# TIAGo reaching v1 (the TIAGo++ right arm) on MuJoCo: the reduced grid with the correlated-noise baselines beside it
+tiago_reach_v1_mujoco() {
+  local db="$R/tiago_reach_v1_mujoco.sqlite"
+  tables tiago-reach-v1 "TIAGo reaching v1 (TIAGo++ right arm) on MuJoCo: reduced Tables A.4–A.6 with colored noise and gSDE beside them" \
+    "Runs: \`taskexp sweep --env tiago-reach-v1 --physics mujoco --method taas,ppo --nsr 0,50,90,100 --std 1.0,0.3 --seeds 5 --steps 1000000\` and \`taskexp sweep --env tiago-reach-v1 --physics mujoco --method colored,gsde --beta 1 --std 1.0,0.3 --seeds 5 --steps 1000000 --trainer batched\`, database \`$db\` (batched trainer). The v0 robot's grid: \`results/reproduction_tiago_reach.md\` (PyBullet) and \`results/physics_tiago_reach.md\` (both engines). Discussion: \`docs/reproduction.md\`, \`docs/baselines.md\`. Verdicts only for the thesis' columns (TAAS, PPO). $VERDICTS" \
+    "$db"
+  for other in colored:beta=1 gsde ppo; do
+    printf '\nProbability that a TAAS run with NSR 50 %% scores a higher performance than a run of %s (`taskexp report --table improvement --env tiago-reach-v1 --a taas:nsr=50 --b %s --format markdown --db %s`):\n\n' "$other" "$other" "$db"
+    report --table improvement --env tiago-reach-v1 --a taas:nsr=50 --b "$other" --format markdown --db "$db"
+  done
+}
+write results/reproduction_tiago_reach_v1_mujoco.md tiago_reach_v1_mujoco
+
 # Planar, the reduced reproduction of Tables 4.1-4.3 (first round, SB3, 10 seeds)
 planar_reduced() {
   local db="$R/planar.sqlite"
@@ -140,7 +168,7 @@ write results/claims_planar_full.md report --table claims --env planar-reach --f
 baselines_planar() {
   local db="$R/planar_full.sqlite"
   printf '# Planar reaching: colored (pink, red) action noise and gSDE beside TAAS and PPO\n\n'
-  printf 'Runs: the TAAS and PPO columns of Tables A.1–A.3 (25 seeds per cell) and `taskexp sweep --env planar-reach --method colored --beta 1 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched` and `... --beta 2 --std 1.0,0.3 ...`, and gSDE (`taskexp sweep --env planar-reach --method gsde --std 1.0,0.3 --seeds 10 --steps 500000`, SB3 trainer), database `%s` (batched trainer, 500 k steps per run). Discussion: `docs/baselines.md`. No thesis numbers exist for colored noise: no verdicts.\n\n' "$db"
+  printf 'Runs: the TAAS and PPO columns of Tables A.1–A.3 (25 seeds per cell) and `taskexp sweep --env planar-reach --method colored --beta 1 --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched` and `... --beta 2 --std 1.0,0.3 ...`, and gSDE (`taskexp sweep --env planar-reach --method gsde --std 1.0,0.7,0.5,0.4,0.3,0.2,0.1 --seeds 25 --steps 500000 --trainer batched`; its 10 SB3 runs at Std 1.0 and 0.3, `--trainer sb3`, are stored beside them and compared in `results/trainers_planar.md`), database `%s` (batched trainer, 500 k steps per run). Discussion: `docs/baselines.md`. No thesis numbers exist for colored noise: no verdicts.\n\n' "$db"
   for table in success performance action-norm; do
     report --table "$table" --env planar-reach --format markdown --db "$db"
     echo
@@ -174,6 +202,7 @@ write results/trainers_planar_round1.md report --table trainers --env planar-rea
 # The results site: every table above with its verdicts, the claims, the runs behind each cell and the figures,
 # on one self-contained page (written to a temporary folder, moved into place when complete)
 "$T" site --db "$R/planar_full.sqlite" --db "$R/tiago_reach.sqlite" --db "$R/tiago_shelf.sqlite" --db "$R/tiago_shelf_v1.sqlite" \
+  --db "$R/tiago_reach_mujoco.sqlite" --db "$R/tiago_reach_v1_mujoco.sqlite" \
   --db "$R/entropy.sqlite" --db "$R/planar_equivalence.sqlite" --figures results --out "$TMP/site" >&2
 mkdir -p results/site && mv "$TMP/site/index.html" results/site/index.html
 echo "results/ regenerated"
