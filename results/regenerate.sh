@@ -128,6 +128,12 @@ tiago_reach_v1_mujoco() {
     printf '\nProbability that a TAAS run with NSR 50 %% scores a higher performance than a run of %s (`taskexp report --table improvement --env tiago-reach-v1 --a taas:nsr=50 --b %s --format markdown --db %s`):\n\n' "$other" "$other" "$db"
     report --table improvement --env tiago-reach-v1 --a taas:nsr=50 --b "$other" --format markdown --db "$db"
   done
+  printf '\n## Beside it: the old robot (v0, single-arm TIAGo frames) on MuJoCo, the same cells\n\n'
+  printf 'Runs: `taskexp sweep --env tiago-reach --physics mujoco --method taas,ppo --nsr 0,50,90,100 --std 1.0,0.3 --seeds 5 --steps 1000000`, database `%s`.\n\n' "$R/tiago_reach_mujoco.sqlite"
+  for table in success performance action-norm; do
+    report --table "$table" --env tiago-reach --compare thesis --format markdown --db "$R/tiago_reach_mujoco.sqlite"
+    echo
+  done
 }
 write results/reproduction_tiago_reach_v1_mujoco.md tiago_reach_v1_mujoco
 

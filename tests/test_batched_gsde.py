@@ -31,10 +31,10 @@ from taskexp.trainers.sb3 import build_model
 SMALL = replace(get_env_spec("planar-reach").hyperparameters, episodes_per_update=2, n_epochs=2, batch_size=100)
 
 
-def gsde(seed: int = 0, std: float = 0.7, **kwargs) -> RunConfig:
+def gsde(seed: int = 0, std: float = 0.7, env: str = "planar-reach", **kwargs) -> RunConfig:
     kwargs = {"steps": 10**6, "trainer": "batched", "hyperparameters": SMALL, "curve_every": 3, "curve_episodes": 2,
               "eval_episodes": 3, **kwargs}
-    return RunConfig("planar-reach", "gsde", std=std, seed=seed, **kwargs)
+    return RunConfig(env, "gsde", std=std, seed=seed, **kwargs)
 
 
 def sb3_model(config: RunConfig):
@@ -153,17 +153,19 @@ def test_two_rollouts_are_sb3s_gsde_rollouts_from_the_same_weights_and_stream():
     model.env.close()
 
 
-def test_one_update_with_one_agent_is_sb3s_gsde_train(monkeypatch):
+@pytest.mark.parametrize("env", ["planar-reach", "tiago-reach-v1"])
+def test_one_update_with_one_agent_is_sb3s_gsde_train(env, monkeypatch):
     """The same weights, rollout data and minibatch order: one batched update gives SB3's ``PPO.train()``
-    parameters with ``use_sde`` (three epochs of four minibatches, S = 1), the matrix of σ included."""
-    hp = replace(SMALL, episodes_per_update=10, n_epochs=3, batch_size=40)
-    config = gsde(seed=5, hyperparameters=hp)
+    parameters with ``use_sde`` (three epochs of four minibatches, S = 1), the matrix of σ included; on the
+    planar arm and on TIAGo (7 joints, the task's own hyperparameters otherwise)."""
+    hp = replace(get_env_spec(env).hyperparameters, episodes_per_update=10, n_epochs=3, batch_size=40)
+    config = gsde(seed=5, env=env, hyperparameters=hp)
     model = sb3_model(config)
     model.n_steps = model.rollout_buffer.buffer_size = 16
     model.rollout_buffer.reset()
     model.set_logger(Logger(folder=None, output_formats=[]))
     model.policy.reset_noise(hp.episodes_per_update)
-    data = fill_rollout_buffer(model, "planar-reach", np.random.default_rng(6))
+    data = fill_rollout_buffer(model, env, np.random.default_rng(6))
     group = BatchedPPO([config])
     group.policy.load_sb3_state_dict(0, model.policy.state_dict())
     before = assert_one_update_is_sb3s(model, group, data, monkeypatch)
