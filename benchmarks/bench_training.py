@@ -363,7 +363,8 @@ def shelf_section(updates: int, group: int | None) -> None:
     for method in ("ppo", "rrl", "tsb"):
         model, rollout = sb3_shelf_model(env, method)
         rates.setdefault(method, {})["sb3 pybullet"] = timed_learn(model, updates * rollout, warmup=rollout)
-        model.env.close()
+        if model.env is not None:
+            model.env.close()
         agents, _, rate = in_fresh_process(measure_batched, env, method, group, updates, "mujoco")
         rates[method][f"batched mujoco S={agents}"] = rate
     print(f"uptime after:  {uptime()}")
