@@ -335,11 +335,17 @@ def arm_section(robot: str, updates: int, group: int | None) -> None:
             print(f"memory of the batched group, {env} {method}: {mib:,.0f} MiB for {agents} agents")
     print(f"uptime after:  {uptime()}")
     print(f"{env}, {updates} timed updates per agent after one warm-up (10 copies x 500 steps each), no evaluation:")
+    print_ratios(rates, "sb3")
+
+
+def print_ratios(rates: dict[str, dict[str, tuple[float, float]]], reference: str, target: str = "") -> None:
+    """Each method's trainers' ``(steps/s, steps per CPU s)`` and their ratios to the ``reference`` trainer's."""
+    width = max(len(trainer) for by_trainer in rates.values() for trainer in by_trainer)
     for method, by_trainer in rates.items():
-        sb3_wall, sb3_cpu = by_trainer["sb3"]
+        reference_wall, reference_cpu = by_trainer[reference]
         for trainer, (wall, cpu) in by_trainer.items():
-            print(f"  {method:>4} {trainer:<12} {wall:8,.0f} steps/s  {cpu:8,.0f} steps per CPU s  "
-                  f"(/ sb3: {wall / sb3_wall:5.2f}x wall, {cpu / sb3_cpu:5.2f}x CPU)")
+            print(f"  {method:>4} {trainer:<{width}} {wall:8,.0f} steps/s  {cpu:8,.0f} steps per CPU s  "
+                  f"(/ {reference}: {wall / reference_wall:5.2f}x wall, {cpu / reference_cpu:5.2f}x CPU{target})")
 
 
 def sb3_shelf_model(env: str, method: str) -> tuple[PPO, int]:
@@ -369,11 +375,7 @@ def shelf_section(updates: int, group: int | None) -> None:
         rates[method][f"batched mujoco S={agents}"] = rate
     print(f"uptime after:  {uptime()}")
     print(f"{env}, {updates} timed updates per agent after one warm-up, no evaluation:")
-    for method, by_trainer in rates.items():
-        sb3_wall, sb3_cpu = by_trainer["sb3 pybullet"]
-        for trainer, (wall, cpu) in by_trainer.items():
-            print(f"  {method:>4} {trainer:<22} {wall:8,.0f} steps/s  {cpu:8,.0f} steps per CPU s  "
-                  f"(/ sb3 pybullet: {wall / sb3_wall:5.2f}x wall, {cpu / sb3_cpu:5.2f}x CPU; target >= 8x)")
+    print_ratios(rates, "sb3 pybullet", "; target >= 8x")
 
 
 def main() -> None:
