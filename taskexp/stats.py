@@ -401,7 +401,7 @@ def _tango_interval(table: tuple[int, int, int, int], z: float) -> tuple[float, 
     both, f, g, neither = table
     estimate = (g - f) / (both + f + g + neither)
 
-    def edge(target: float, outer: float) -> float:  # where T(Δ₀) crosses ``target`` between d and ``outer``
+    def edge(outer: float) -> float:  # where |T(Δ₀)| crosses z between the estimate and ``outer``
         inner = estimate
         if abs(tango_score(*table, outer)) <= z:
             return outer
@@ -411,7 +411,7 @@ def _tango_interval(table: tuple[int, int, int, int], z: float) -> tuple[float, 
             inner, outer = (middle, outer) if inside else (inner, middle)
         return inner
 
-    return float(estimate), float(edge(z, -1.0)), float(edge(-z, 1.0))
+    return float(estimate), float(edge(-1.0)), float(edge(1.0))
 
 
 # --- robust aggregates (Agarwal et al. 2021) ---------------------------------------------------

@@ -262,12 +262,10 @@ def _verdict_summary(comparison: Comparison, records: list[dict], paired: bool =
 
 def _seed_aligned(pairing: Pairing, cells: tuple[Cell, Cell], column: str) -> tuple[np.ndarray, np.ndarray]:
     """The metric ``column`` of the seeds both cells have, in seed order (reference, tested)."""
-    (reference, tested), selections = cells, (pairing.reference, pairing.tested)
-    by_seed = [dict(zip(selection.values(cell, "seed").astype(int), selection.values(cell, column), strict=True))
-               for selection, cell in zip(selections, (reference, tested), strict=True)]
-    seeds = sorted(set(by_seed[0]) & set(by_seed[1]))
-    return (np.array([by_seed[0][seed] for seed in seeds], dtype=float),
-            np.array([by_seed[1][seed] for seed in seeds], dtype=float))
+    reference, tested = cells
+    seeds = pairing.reference.values(reference, "seed"), pairing.tested.values(tested, "seed")
+    _, first, second = np.intersect1d(*seeds, return_indices=True)  # the common seeds, sorted, and where they are
+    return pairing.reference.values(reference, column)[first], pairing.tested.values(tested, column)[second]
 
 
 def comparison_report(comparison: Comparison, databases: list[Database], env: str, mode: str = "stochastic",

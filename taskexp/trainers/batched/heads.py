@@ -396,6 +396,8 @@ SDE_HEAD = "gaussian-sde"
 
 #: Any head of this module.
 Head = GaussianHead | TaskSpaceHead
+#: The heads that draw a horizon's noise themselves, one episode per copy (``episode_noise``).
+EpisodeNoiseHead = ColoredGaussianHead | StateDependentHead
 
 
 def make_head(configs: Sequence[RunConfig], robot, observation: str, latent: int) -> Head:

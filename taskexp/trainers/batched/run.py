@@ -19,8 +19,7 @@ from taskexp.methods import get_method
 from taskexp.trainers import EVAL_SEED_OFFSET, ProgressFn, ResultRows, curve_row
 from taskexp.trainers.batched.envs import get_group_env
 from taskexp.trainers.batched.groups import check_group
-from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, ColoredGaussianHead, HeldNoise, \
-    StateDependentHead
+from taskexp.trainers.batched.heads import BiasedGaussianHead, BiasEpisodes, EpisodeNoiseHead, HeldNoise
 from taskexp.trainers.batched.policy import BatchedPolicy, agent_generator
 from taskexp.trainers.batched.ppo import Batch, Rollout, collect_rollout, make_optimizer, ppo_update, \
     returns_and_advantages
@@ -103,10 +102,11 @@ class BatchedPPO:
 
     def _noise(self, streams: Sequence[torch.Generator], copies: int) -> torch.Tensor | HeldNoise:
         """The noise ``(T, S, copies, d)`` of one horizon, agent s's from ``streams[s]``: standard-normal draws, or
-        (``colored``) one colored sequence per copy and joint for the episode every copy starts now
-        (:meth:`ColoredGaussianHead.episode_noise`; a rollout and an evaluation round are one episode per copy)."""
+        (an :data:`~taskexp.trainers.batched.heads.EpisodeNoiseHead`: colored sequences, gSDE's matrices) the noise
+        of the episode every copy starts now (its ``episode_noise``; a rollout and an evaluation round are one
+        episode per copy)."""
         head = self.policy.head
-        if isinstance(head, ColoredGaussianHead | StateDependentHead):
+        if isinstance(head, EpisodeNoiseHead):
             return head.episode_noise(streams, copies, self.horizon)
         shape = (self.horizon, copies, head.noise_dim)
         return torch.stack([torch.randn(shape, generator=stream) for stream in streams], 1)
@@ -143,7 +143,7 @@ class BatchedPPO:
             for s, history in enumerate(self.bias_history):
                 history.append({"step": self.steps_done, "sigma": float(sigma[s, 0]), "mean": mean[s].numpy(),
                                 "goal": self.bias.contexts[s].numpy(), "sample": self.bias.targets[s].numpy()})
-        if isinstance(head, ColoredGaussianHead | StateDependentHead) and not bool(self.episode_starts.all()):
+        if isinstance(head, EpisodeNoiseHead) and not bool(self.episode_starts.all()):
             raise TaskexpError(f"{self.method.name} draws its noise per episode: every copy must start one at a "
                                "rollout")
         noise = self._noise(self.noise_streams, self.copies)

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from taskexp.methods.ppo_objective import PPOLoss
-from taskexp.trainers.batched.heads import GaussianHead, Head, StateDependentHead
+from taskexp.trainers.batched.heads import GaussianHead, Head
 
 
 @torch.no_grad()
@@ -59,6 +59,6 @@ def update_statistics(stats: dict[str, list], minibatches_per_epoch: int, values
         explained.append(float("nan") if variance == 0 else
                          float(1 - (agent_returns - agent_values).var(unbiased=False) / variance))
     means["explained_variance"] = np.array(explained)
-    if isinstance(head, GaussianHead | StateDependentHead):  # SB3 logs exp(log_std).mean() of either
+    if isinstance(head, GaussianHead):  # gSDE's head is one too: SB3 logs exp(log_std).mean() of its matrix as well
         means["std"] = head.log_std.detach().exp().mean((1, 2)).numpy()
     return [{f"train/{name}": float(value[s]) for name, value in means.items()} for s in range(values.shape[1])]
