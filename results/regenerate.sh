@@ -15,7 +15,8 @@ if [[ ! -x "$T" ]]; then
   exit 1
 fi
 for db in planar.sqlite planar_full.sqlite planar_equivalence.sqlite entropy.sqlite tiago_reach.sqlite tiago_shelf.sqlite \
-          tiago_shelf_v1.sqlite planar_full_policies.sqlite tiago_reach_mujoco.sqlite tiago_reach_v1_mujoco.sqlite; do
+          tiago_shelf_v1.sqlite planar_full_policies.sqlite tiago_reach_mujoco.sqlite tiago_reach_v1_mujoco.sqlite \
+          reach_panda_mujoco.sqlite; do
   if [[ ! -f "$R/$db" ]]; then
     echo "error: database $R/$db not found (run from the repository root)" >&2
     exit 1
@@ -136,6 +137,27 @@ tiago_reach_v1_mujoco() {
   done
 }
 write results/reproduction_tiago_reach_v1_mujoco.md tiago_reach_v1_mujoco
+write results/claims_tiago_reach_v1_mujoco.md report --table claims --env tiago-reach-v1 --format markdown \
+  --db "$R/tiago_reach_v1_mujoco.sqlite"
+
+# Beyond TIAGo: TAAS against PPO on Panda reaching, on MuJoCo (docs/arms.md); the thesis has no Panda tables
+reach_panda_mujoco() {
+  local db="$R/reach_panda_mujoco.sqlite" panda=(--env reach --robot panda)
+  printf '# Panda reaching on MuJoCo: TAAS at 0/50/90/100 %% NSR against PPO (Std 1.0 and 0.3, 5 seeds, 1 M steps)\n\n'
+  printf 'Runs: `taskexp sweep --env reach --robot panda --physics mujoco --method taas,ppo --nsr 0,50,90,100 --std 1.0,0.3 --seeds 5 --steps 1000000`, database `%s` (batched trainer). The thesis has no Panda tables, so no cell has a verdict against it; the statistics are the comparisons below. Discussion: `docs/arms.md`.\n\n' "$db"
+  for table in success performance action-norm; do
+    report --table "$table" "${panda[@]}" --format markdown --db "$db"
+    echo
+  done
+  for nsr in 0 50 90 100; do
+    printf '\nProbability that a TAAS run with NSR %s %% scores a higher performance than a PPO run (`taskexp report --table improvement --env reach --robot panda --a taas:nsr=%s --b ppo --format markdown --db %s`):\n\n' "$nsr" "$nsr" "$db"
+    report --table improvement "${panda[@]}" --a "taas:nsr=$nsr" --b ppo --format markdown --db "$db"
+  done
+  printf "\n## The thesis' TIAGo-reaching claims checked on the Panda\n\n"
+  printf '`taskexp report --table claims --env reach --robot panda --claims-of tiago-reach --format markdown --db %s`:\n\n' "$db"
+  report --table claims "${panda[@]}" --claims-of tiago-reach --format markdown --db "$db"
+}
+write results/reproduction_reach_panda_mujoco.md reach_panda_mujoco
 
 # Planar, the reduced reproduction of Tables 4.1-4.3 (first round, SB3, 10 seeds)
 planar_reduced() {

@@ -35,14 +35,15 @@ def verdict(check, db: Database, env: str):
     return outcome.verdict, outcome.detail
 
 
-def nsr_grid(db, env, metric: str, values: dict[float, float], sd: float = 1.0, n: int = N, stds=STDS):
-    """TAAS runs at every Std for the NSR → centre of ``metric`` given."""
+def nsr_grid(db, env, metric: str, values: dict[float, float], sd: float = 1.0, n: int = N, stds=STDS,
+             physics: str | None = None):
+    """TAAS runs at every Std for the NSR → centre of ``metric`` given (on ``physics``: as ``add_runs``)."""
     for std, (nsr, centre) in itertools.product(stds, values.items()):
         if metric == "success":
-            add_runs(db, env, "taas", std, nsr, success=successes(round(centre * n), n))
+            add_runs(db, env, "taas", std, nsr, success=successes(round(centre * n), n), physics=physics)
         else:
             metrics: dict[str, Any] = {metric: spread(centre, n, sd)}
-            add_runs(db, env, "taas", std, nsr, **metrics)
+            add_runs(db, env, "taas", std, nsr, physics=physics, **metrics)
 
 
 # --- entropy claims (planar) ---------------------------------------------------------------------
@@ -129,6 +130,35 @@ def test_grid_claims(make_db, check, env, metric, confirming, refuting):
     assert result == NOT_ENOUGH and "need n ≥ 5" in detail
     result, detail = verdict(check, make_db(), env)
     assert result == NOT_ENOUGH and "no TAAS runs" in detail
+
+
+@pytest.mark.parametrize("check,env,metric,confirming,refuting", GRID_CLAIMS[-5:],
+                         ids=[c[0].__name__ for c in GRID_CLAIMS[-5:]])
+def test_grid_claims_on_mujoco_runs(make_db, check, env, metric, confirming, refuting):
+    """Runs on another physics engine are cells of their own (``Cell.physics``): the claims find them."""
+    good, bad = make_db(), make_db()
+    sd = 0.05 if metric == "norm" else 2.0
+    nsr_grid(good, "tiago-reach-v1", metric, confirming, sd, physics="mujoco")
+    nsr_grid(bad, "tiago-reach-v1", metric, refuting, sd, physics="mujoco")
+    assert check(ClaimData("tiago-reach-v1", [good], physics="mujoco")).verdict == CONFIRMED
+    assert check(ClaimData("tiago-reach-v1", [bad], physics="mujoco")).verdict == REFUTED
+    assert check(ClaimData("tiago-reach-v1", [good])).verdict == NOT_ENOUGH  # PyBullet: no cells
+
+
+def test_runs_of_two_physics_engines_are_judged_apart(cli, make_db):
+    """A database with runs on both engines: each engine's claims on its own cells, named by the engine."""
+    db = make_db(on_disk=True)
+    nsr_grid(db, "tiago-reach", "performance", {0.0: 60.0, 50.0: 60.0, 90.0: 10.0, 100.0: 60.0})
+    nsr_grid(db, "tiago-reach", "performance", {0.0: 10.0, 50.0: 60.0, 90.0: 60.0, 100.0: 60.0}, physics="mujoco")
+    assert verdict(claims.tiago_nsr90_performs_lowest, db, "tiago-reach")[0] == CONFIRMED  # PyBullet's cells only
+    mujoco = ClaimData("tiago-reach", [db], physics="mujoco")
+    assert claims.tiago_nsr90_performs_lowest(mujoco).verdict == REFUTED
+    code, out, err = cli("report", "--table", "claims", "--env", "tiago-reach", "--format", "json", "--db", db.url)
+    assert code == 0, err
+    records = {r["claim"]: r["verdict"] for r in json.loads(out)}
+    lowest = "90 % NSR has the lowest performance of 0, 50, 90 and 100 % NSR at every Std"
+    assert records[f"{lowest} [pybullet]"] == CONFIRMED and records[f"{lowest} [mujoco]"] == REFUTED
+    assert len(records) == 2 * len([c for c in claims.CLAIMS if c.env == "tiago-reach"])
 
 
 def test_within_noise_is_undecided(make_db):
@@ -296,3 +326,25 @@ def test_claims_report_json_and_errors(cli, make_db, tmp_path):
     assert code == 0 and "| claim | verdict |" in out
     code, _, err = cli("report", "--table", "success", "--env", "planar-reach", "--db", db.url, "--db", db.url)
     assert code == 2 and "only --table claims" in err
+
+
+def test_claims_of_another_task(cli, make_db):
+    """``--claims-of``: the thesis' TIAGo-reaching claims checked on another arm's runs."""
+    db = make_db(on_disk=True)
+    nsr_grid(db, "reach[panda]", "performance", {0.0: 60.0, 50.0: 70.0, 90.0: 10.0, 100.0: 60.0}, sd=2.0,
+             physics="mujoco")
+    base = ("report", "--table", "claims", "--env", "reach", "--robot", "panda", "--db", db.url)
+    code, _, err = cli(*base)
+    assert code == 2 and "no claims of the thesis are registered for reach[panda]" in err and "--claims-of" in err
+    code, out, err = cli(*base, "--claims-of", "tiago-reach", "--format", "json")
+    assert code == 0, err
+    records = {r["claim"]: r["verdict"] for r in json.loads(out)}
+    assert len(records) == len([c for c in claims.CLAIMS if c.env == "tiago-reach"])
+    assert records["90 % NSR has the lowest performance of 0, 50, 90 and 100 % NSR at every Std"] == CONFIRMED
+    code, out, _ = cli(*base, "--claims-of", "tiago-reach", "--format", "markdown")
+    assert code == 0 and "reach[panda]: the thesis' claims about tiago-reach checked" in out
+    code, _, err = cli(*base, "--claims-of", "nowhere")
+    assert code == 2 and "for --claims-of nowhere; choose one of: planar-reach, tiago-reach, tiago-shelf" in err
+    code, _, err = cli("report", "--table", "success", "--env", "reach", "--robot", "panda", "--claims-of",
+                       "tiago-reach", "--db", db.url)
+    assert code == 2 and "--claims-of applies to --table claims, not success" in err

@@ -62,6 +62,10 @@ def report(
         "trainers, physics: compare the seeds both sides ran, seed by seed (a seed is one trial: the same goal, "
         "start and initial network on both sides): paired t-test and interval, McNemar's exact test."
         )),
+    claims_of: str | None = typer.Option(None, "--claims-of", help=(
+        "claims: check the claims the thesis makes about this task (tiago-reach, planar-reach, tiago-shelf) on "
+        "--env's runs, e.g. --env reach --robot panda --claims-of tiago-reach: do they carry over to another arm?"
+        ), show_default=False),
     db: list[str] | None = DbsOption,
     out: str | None = typer.Option(None, help="Write to this file instead of standard output.", show_default=False),
 ) -> None:
@@ -71,6 +75,8 @@ def report(
     _check(table, fmt, compare, eval_mode, steps, power)
     if paired and table not in ("trainers", "physics"):
         raise TaskexpError(f"--paired applies to --table trainers and physics, not {table}")
+    if claims_of is not None and table != "claims":
+        raise TaskexpError(f"--claims-of applies to --table claims, not {table}")
     if db and len(db) > 1 and table not in MULTI_DB_TABLES:
         raise TaskexpError("only --table claims, trainers and physics read several databases; give one --db")
     if env is not None or robot is not None:
@@ -93,7 +99,7 @@ def report(
             raise TaskexpError(f"--env is required for the {table} report")
         get_env_spec(env)
         result = _learning_report(table, env, databases, eval_mode, compare == "thesis", stat, a, b, metric, filters,
-                                  paired)
+                                  paired, claims_of)
     text, notes = render_report(result, fmt)
     _write(text, out)
     if notes:
@@ -118,12 +124,12 @@ def _check(table: str, fmt: str, compare: str | None, eval_mode: str, steps: int
         check.number("power", power)
 
 
-def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, filters, paired=False):
+def _learning_report(table, env, databases, mode, compare, stat, a, b, metric, filters, paired=False, claims_of=None):
     """The success/performance/action-norm tables, the improvement table or the claims report."""
     if table == "claims":
         from taskexp.reporting.claims import claims_report
 
-        return claims_report(env, databases, mode, **filters)
+        return claims_report(env, databases, mode, claims_of, **filters)
     if table in ("trainers", "physics"):
         from taskexp.reporting.comparison import COMPARISONS, comparison_report
 

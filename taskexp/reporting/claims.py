@@ -107,6 +107,9 @@ class ClaimData:
     databases: list[Database]
     mode: str = "stochastic"
     filters: dict | None = None
+    physics: str | None = None
+    """The engine whose cells the claims compare (as :attr:`Cell.physics`): runs on different engines are
+    never pooled or compared with each other."""
 
     @cached_property
     def _runs(self) -> tuple[Database, Selection] | None:
@@ -120,12 +123,18 @@ class ClaimData:
     def selection(self) -> Selection:
         return self._runs[1] if self._runs else Selection(pd.DataFrame(columns=RUN_COLUMNS))
 
+    @property
+    def engines(self) -> list[str | None]:
+        """The physics engines of the selected runs (:attr:`Cell.physics`; ``None``: PyBullet), default first."""
+        return sorted({cell.physics for cell in self.selection.cells}, key=lambda e: (e is not None, e or ""))
+
     def values(self, cell: Cell, column: str) -> np.ndarray:
         return self.selection.values(cell, column)
 
     def cells(self, **coordinates) -> list[Cell]:
-        """Selected cells whose coordinates (method, nsr, bias_init) are as given."""
-        return self.selection.matching(lambda c: all(getattr(c, k) == v for k, v in coordinates.items()))
+        """Selected cells of :attr:`physics` whose coordinates (method, nsr, bias_init) are as given."""
+        return self.selection.matching(lambda c: c.physics == self.physics
+                                       and all(getattr(c, k) == v for k, v in coordinates.items()))
 
     @cached_property
     def train_curves(self) -> pd.DataFrame:
@@ -216,7 +225,7 @@ def judge_pairs(pairs: Sequence[tuple[str, Side | None, Side | None]], strict: b
 
 
 def _nsr_side(data: ClaimData, std: float, nsr: float, column: str, success: bool) -> Side | None:
-    cell = Cell.of("taas", std, nsr=nsr)
+    cell = Cell.of("taas", std, physics=data.physics, nsr=nsr)
     values = data.values(cell, column)
     return Side.of_runs(f"NSR {nsr:g} %", values, success) if values.size else None
 
@@ -630,28 +639,49 @@ def bias_offset_along_x(data: ClaimData) -> Outcome:
 # --- the report ----------------------------------------------------------------------------------
 
 
-def check_claims(data: ClaimData) -> list[dict]:
-    """Every registered claim about ``data.env``, checked: ``{claim, source, statistic, verdict, detail}``."""
+def claim_tasks() -> list[str]:
+    """The thesis' tasks that have claims registered."""
+    return sorted({c.env for c in CLAIMS})
+
+
+def check_claims(data: ClaimData, task: str | None = None) -> list[dict]:
+    """Every registered claim about ``task`` (default: the thesis' task ``data.env`` is a version of), checked
+    on ``data``: ``{claim, source, statistic, verdict, detail}``."""
+    task = thesis_task(data.env) if task is None else task
     out = []
-    for item in (c for c in CLAIMS if c.env == thesis_task(data.env)):
+    for item in (c for c in CLAIMS if c.env == task):
         outcome = item.check(data)
         out.append({"claim": item.text, "source": item.source, "statistic": item.statistic,
                     "verdict": outcome.verdict, "detail": outcome.detail})
     return out
 
 
-def claims_report(env: str, databases: list[Database], mode: str = "stochastic", **filters) -> Report:
-    """The claims of ``env`` as a report (one row per claim), read from ``databases``."""
-    if not any(c.env == thesis_task(env) for c in CLAIMS):
-        raise TaskexpError(f"no claims of the thesis are registered for {env}; choose one of: "
-                           f"{', '.join(sorted({c.env for c in CLAIMS}))}")
-    data = ClaimData(env, databases, mode, {k: v for k, v in filters.items() if v is not None})
-    records = check_claims(data)
+def claims_report(env: str, databases: list[Database], mode: str = "stochastic", claims_of: str | None = None,
+                  **filters) -> Report:
+    """The claims of ``env`` as a report (one row per claim), read from ``databases``.
+
+    :param claims_of: check the claims the thesis makes about this task instead (e.g. ``tiago-reach``'s
+        NSR claims on the runs of ``reach[panda]``: do they carry over to another arm?).
+    """
+    task = thesis_task(env) if claims_of is None else claims_of
+    if task not in claim_tasks():
+        what = f"for {env}" if claims_of is None else f"for --claims-of {claims_of}"
+        raise TaskexpError(f"no claims of the thesis are registered {what}; choose one of: {', '.join(claim_tasks())}"
+                           + ("" if claims_of else " (or check one of them on this task's runs with --claims-of)"))
+    chosen = {k: v for k, v in filters.items() if v is not None}
+    data = ClaimData(env, databases, mode, chosen)
+    engines = data.engines or [None]
+    records = []
+    for engine in engines:  # one set of claims per engine; its name is said only where there are several
+        suffix = f" [{engine or 'pybullet'}]" if len(engines) > 1 else ""
+        records += [r | {"claim": r["claim"] + suffix}
+                    for r in check_claims(ClaimData(env, databases, mode, chosen, engine), task)]
     frame = pd.DataFrame([{"claim": r["claim"], "verdict": r["verdict"], "detail": r["detail"],
                            "statistic": r["statistic"], "source": r["source"]} for r in records])
     counts = {v: sum(r["verdict"] == v for r in records) for v in VERDICTS}
     notes = [f"{len(records)} claims: " + ", ".join(f"{n} {v}" for v, n in counts.items()),
              f"α = {ALPHA:g}; cells need {MIN_SEEDS} seeds; databases: {', '.join(db.url for db in databases)}",
              *data.selection.notes]
-    title = f"{env}: the thesis' claims checked against our results ({mode} evaluation)"
+    about = "the thesis' claims" if task == thesis_task(env) else f"the thesis' claims about {task}"
+    title = f"{env}: {about} checked against our results ({mode} evaluation)"
     return Report(frame, records, title, notes, footnote_columns=("statistic", "source"))
