@@ -99,12 +99,15 @@ class BatchedPolicy:
         """Values ``(S, B)`` of observations ``(S, B, obs_dim)`` (the critic's entries, :attr:`critic_inputs`)."""
         return self.value_net(obs if self.critic_inputs is None else obs[..., :self.critic_inputs]).squeeze(-1)
 
-    def sample(self, obs: torch.Tensor, mean: torch.Tensor, noise: torch.Tensor):
-        """Actions of the distribution around ``mean`` for standard-normal ``noise`` (each agent's own
-        draws), and the distribution."""
-        features = self.policy_net.hidden(obs).detach() if self.head.latent_features else self.head.features(obs)
+    def act(self, obs: torch.Tensor, noise: torch.Tensor):
+        """Mean actions ``(S, B, n)``, the actions of the distribution around them for standard-normal ``noise``
+        (each agent's own draws), and the distribution. The policy network's hidden layer is computed once: it
+        gives the mean and, for gSDE, the latent features."""
+        latent = self.policy_net.hidden(obs)
+        mean = self.policy_net.output(latent)
+        features = latent.detach() if self.head.latent_features else self.head.features(obs)
         distribution = self.head.distribution(features, mean)
-        return self.head.sample(distribution, noise), distribution
+        return mean, self.head.sample(distribution, noise), distribution
 
     def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor, features, entropy: bool):
         """Values, log-probabilities and (if asked) entropies, each ``(S, B)`` (SB3's ``evaluate_actions``).

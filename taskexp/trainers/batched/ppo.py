@@ -75,8 +75,8 @@ def collect_rollout(policy: BatchedPolicy, env, obs: torch.Tensor, episode_start
     log_probs, values, rewards, starts = (torch.zeros(T, S, E) for _ in range(4))
     env_rewards = np.zeros((T, S, E), dtype=np.float32)
     for t in range(T):
-        mean, value = policy.forward(obs)
-        action, distribution = policy.sample(obs, mean, noise[t])
+        _, action, distribution = policy.act(obs, noise[t])
+        value = policy.values(obs)
         log_prob = policy.head.log_prob(distribution, action)
         next_obs, reward, dones, infos = env.step(clip(action))
         reward_t = torch.from_numpy(reward).view(S, E)

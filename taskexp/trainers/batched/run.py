@@ -219,8 +219,8 @@ class BatchedPPO:
             obs = self._tensor(reset, env_copies)[:, :copies]
             noise = None if deterministic else self._noise(streams, copies)
             for t in range(self.horizon):
-                mean = self.policy.policy_net(obs)
-                actions = self._clip(mean if noise is None else self.policy.sample(obs, mean, noise[t])[0])
+                actions = self.policy.policy_net(obs) if noise is None else self.policy.act(obs, noise[t])[1]
+                actions = self._clip(actions)
                 sent[:, :copies] = actions.reshape(self.agents, copies, -1)
                 next_obs, rewards, _, _ = env.step(sent.reshape(-1, self.robot.n))
                 executed = getattr(env, "executed_actions", None)  # residual methods send u = a + b (its norm counts)
