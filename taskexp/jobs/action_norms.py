@@ -60,13 +60,13 @@ def _recording(function: Callable, record: Callable[[Any, Any], None]) -> Callab
 def _measure_batched(config: RunConfig, state: dict, episodes: int, seed: int
                      ) -> tuple[dict[str, ActionTrace], dict[str, Evaluation]]:
     """The batched trainer's evaluations of a group of one holding ``state``, with its clipping and sampling
-    recorded (:meth:`BatchedPPO._clip` gets the unclipped actions, :meth:`BatchedPolicy.sample` the means)."""
+    recorded (:meth:`BatchedPPO._clip` gets the unclipped actions, :meth:`BatchedPolicy.act` gives the means)."""
     from taskexp.trainers.policies import batched_agent
 
     group, copies = batched_agent(config, state, episodes, seed)  # as evaluate_stored
     traces: dict[str, ActionTrace] = {}
     evaluations: dict[str, Evaluation] = {}
-    clip, sample = group._clip, group.policy.sample
+    clip, act = group._clip, group.policy.act
     try:
         env = group.evaluation_env(copies)[0]  # the one evaluate steps (built once per copy count)
         step = env.step
@@ -81,8 +81,8 @@ def _measure_batched(config: RunConfig, state: dict, episodes: int, seed: int
                 if deterministic:
                     trace.means.append(raw)
 
-            def on_sample(args, _, trace=trace):
-                trace.means.append(np.array(args[1].numpy()))
+            def on_act(_, result, trace=trace):
+                trace.means.append(np.array(result[0].numpy()))
 
             def on_step(args, _, trace=trace, residual=residual):
                 executed = getattr(env, "executed_actions", None)  # residual methods send u = a + b
@@ -91,7 +91,7 @@ def _measure_batched(config: RunConfig, state: dict, episodes: int, seed: int
                     trace.sent[-1] = np.array(executed, dtype=float).reshape(-1, executed.shape[-1])[:copies]
 
             group._clip = _recording(clip, on_clip)  # type: ignore[method-assign]
-            group.policy.sample = _recording(sample, on_sample)  # type: ignore[method-assign]
+            group.policy.act = _recording(act, on_act)  # type: ignore[method-assign]
             env.step = _recording(step, on_step)
             mode = "deterministic" if deterministic else "stochastic"
             evaluations[mode] = group.evaluate(episodes, deterministic, [seed])[0]
@@ -101,7 +101,7 @@ def _measure_batched(config: RunConfig, state: dict, episodes: int, seed: int
                 trace.means.clear()
             traces[mode] = trace
     finally:
-        group._clip, group.policy.sample = clip, sample  # type: ignore[method-assign]
+        group._clip, group.policy.act = clip, act  # type: ignore[method-assign]
         group.close()
     return traces, evaluations
 
