@@ -230,7 +230,7 @@ write results/trainers_planar_round1.md report --table trainers --env planar-rea
 # The results site: every table above with its verdicts, the claims, the runs behind each cell and the figures,
 # on one self-contained page (written to a temporary folder, moved into place when complete)
 "$T" site --db "$R/planar_full.sqlite" --db "$R/tiago_reach.sqlite" --db "$R/tiago_shelf.sqlite" --db "$R/tiago_shelf_v1.sqlite" \
-  --db "$R/tiago_reach_mujoco.sqlite" --db "$R/tiago_reach_v1_mujoco.sqlite" \
+  --db "$R/tiago_reach_mujoco.sqlite" --db "$R/tiago_reach_v1_mujoco.sqlite" --db "$R/reach_panda_mujoco.sqlite" \
   --db "$R/entropy.sqlite" --db "$R/planar_equivalence.sqlite" --figures results --out "$TMP/site" >&2
 mkdir -p results/site && mv "$TMP/site/index.html" results/site/index.html
 echo "results/ regenerated"
