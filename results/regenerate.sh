@@ -123,7 +123,7 @@ figure results/physics_tiago_reach_curves.png plot physics --env tiago-reach \
 tiago_reach_v1_mujoco() {
   local db="$R/tiago_reach_v1_mujoco.sqlite"
   tables tiago-reach-v1 "TIAGo reaching v1 (TIAGo++ right arm) on MuJoCo: reduced Tables A.4–A.6 with colored noise and gSDE beside them" \
-    "Runs: \`taskexp sweep --env tiago-reach-v1 --physics mujoco --method taas,ppo --nsr 0,50,90,100 --std 1.0,0.3 --seeds 5 --steps 1000000\` and \`taskexp sweep --env tiago-reach-v1 --physics mujoco --method colored,gsde --beta 1 --std 1.0,0.3 --seeds 5 --steps 1000000 --trainer batched\`, database \`$db\` (batched trainer). The v0 robot's grid: \`results/reproduction_tiago_reach.md\` (PyBullet) and \`results/physics_tiago_reach.md\` (both engines). Discussion: \`docs/reproduction.md\`, \`docs/baselines.md\`. Verdicts only for the thesis' columns (TAAS, PPO). $VERDICTS" \
+    "Runs: \`taskexp sweep --env tiago-reach-v1 --physics mujoco --method taas,ppo --nsr 0,50,90,100 --std 1.0,0.3 --seeds 10 --steps 1000000\` and \`taskexp sweep --env tiago-reach-v1 --physics mujoco --method colored,gsde --beta 1 --std 1.0,0.3 --seeds 5 --steps 1000000 --trainer batched\`, database \`$db\` (batched trainer). The v0 robot's grid: \`results/reproduction_tiago_reach.md\` (PyBullet) and \`results/physics_tiago_reach.md\` (both engines). Discussion: \`docs/reproduction.md\`, \`docs/baselines.md\`. Verdicts only for the thesis' columns (TAAS, PPO). $VERDICTS" \
     "$db"
   for other in colored:beta=1 gsde ppo; do
     printf '\nProbability that a TAAS run with NSR 50 %% scores a higher performance than a run of %s (`taskexp report --table improvement --env tiago-reach-v1 --a taas:nsr=50 --b %s --format markdown --db %s`):\n\n' "$other" "$other" "$db"
