@@ -13,6 +13,7 @@ import pytest
 from claims_helpers import add_entropy, add_runs, spread, successes
 from taskexp.reporting import claims
 from taskexp.reporting.claims import CONFIRMED, NOT_ENOUGH, REFUTED, UNDECIDED, ClaimData
+from taskexp.reporting.runs import load_runs
 from taskexp.storage import Database
 
 N = 5  # seeds per cell: the fewest a verdict takes
@@ -159,6 +160,17 @@ def test_runs_of_two_physics_engines_are_judged_apart(cli, make_db):
     lowest = "90 % NSR has the lowest performance of 0, 50, 90 and 100 % NSR at every Std"
     assert records[f"{lowest} [pybullet]"] == CONFIRMED and records[f"{lowest} [mujoco]"] == REFUTED
     assert len(records) == 2 * len([c for c in claims.CLAIMS if c.env == "tiago-reach"])
+
+
+def test_claims_of_each_engine_read_the_runs_once(make_db, monkeypatch):
+    db = make_db()
+    nsr_grid(db, "tiago-reach", "performance", {0.0: 60.0, 90.0: 10.0})
+    nsr_grid(db, "tiago-reach", "performance", {0.0: 60.0, 90.0: 10.0}, physics="mujoco")
+    reads = []
+    monkeypatch.setattr(claims, "load_runs", lambda *args: reads.append(args) or load_runs(*args))
+    report = claims.claims_report("tiago-reach", [db])
+    assert len(report.records) == 2 * len([c for c in claims.CLAIMS if c.env == "tiago-reach"])
+    assert len(reads) == 1  # one database, read once for both engines' claims
 
 
 def test_within_noise_is_undecided(make_db):

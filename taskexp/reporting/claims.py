@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -128,6 +128,13 @@ class ClaimData:
         """The physics engines of the selected runs (:attr:`Cell.physics`; ``None``: PyBullet), default first."""
         return sorted({cell.physics for cell in self.selection.cells}, key=lambda e: (e is not None, e or ""))
 
+    def on_engine(self, physics: str | None) -> ClaimData:
+        """The same data, its claims comparing the cells of ``physics``. What is already read (the runs, curves,
+        bias rows and entropy rows, none of which depends on the engine) is shared, not read again."""
+        other = replace(self, physics=physics)
+        other.__dict__.update({name: value for name, value in self.__dict__.items() if name in _READ_ONCE})
+        return other
+
     def values(self, cell: Cell, column: str) -> np.ndarray:
         return self.selection.values(cell, column)
 
@@ -159,6 +166,10 @@ class ClaimData:
 
         return one_series([r for db in self.databases for r in stored_entropy_records(db, self.env)
                            if r["norm_scaling"] in (None, "mean")])
+
+
+#: The cached reads of :class:`ClaimData` that :meth:`ClaimData.on_engine` shares.
+_READ_ONCE = ("_runs", "train_curves", "bias_rows", "entropy")
 
 
 @dataclass(frozen=True)
@@ -668,14 +679,12 @@ def claims_report(env: str, databases: list[Database], mode: str = "stochastic",
         what = f"for {env}" if claims_of is None else f"for --claims-of {claims_of}"
         raise TaskexpError(f"no claims of the thesis are registered {what}; choose one of: {', '.join(claim_tasks())}"
                            + ("" if claims_of else " (or check one of them on this task's runs with --claims-of)"))
-    chosen = {k: v for k, v in filters.items() if v is not None}
-    data = ClaimData(env, databases, mode, chosen)
+    data = ClaimData(env, databases, mode, {k: v for k, v in filters.items() if v is not None})
     engines = data.engines or [None]
     records = []
     for engine in engines:  # one set of claims per engine; its name is said only where there are several
         suffix = f" [{engine or 'pybullet'}]" if len(engines) > 1 else ""
-        records += [r | {"claim": r["claim"] + suffix}
-                    for r in check_claims(ClaimData(env, databases, mode, chosen, engine), task)]
+        records += [r | {"claim": r["claim"] + suffix} for r in check_claims(data.on_engine(engine), task)]
     frame = pd.DataFrame([{"claim": r["claim"], "verdict": r["verdict"], "detail": r["detail"],
                            "statistic": r["statistic"], "source": r["source"]} for r in records])
     counts = {v: sum(r["verdict"] == v for r in records) for v in VERDICTS}

@@ -147,10 +147,10 @@ def _links(report: Report, anchors: dict[Cell, str]) -> pd.DataFrame | None:
 
 def _claims(env: str, databases: list[Database], mode: str) -> Report | None:
     """The claims report of ``env`` with each verdict's detail as its hover text; ``None`` where the thesis has none."""
-    from taskexp.reporting.claims import CLAIMS, claims_report
+    from taskexp.reporting.claims import claim_tasks, claims_report
     from taskexp.reporting.thesis import thesis_task
 
-    if not any(c.env == thesis_task(env) for c in CLAIMS):
+    if thesis_task(env) not in claim_tasks():
         return None
     report = claims_report(env, databases, mode)
     columns = list(report.frame.columns)
