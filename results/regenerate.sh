@@ -80,7 +80,7 @@ figure results/fig5_7_bias_init.png show --env tiago-shelf --bias-init well-info
 # Chapter 5 on the v1 shelf (TIAGo++ right arm), 3 M steps: grows as its sweep resumes (docs/reproduction_shelf.md)
 shelf_v1() {
   printf '# TIAGo shelf v1 (thesis ch. 5): final metrics of PPO, RRL and TSB, 3 M steps per run\n\n'
-  printf 'Database `%s/tiago_shelf_v1.sqlite` (PPO, RRL, TSB well-informed, shifted and wide at 5 seeds each, 3 M steps, SB3 trainer); the robot and scene: `docs/tiago.md` § "The shelf (v1)"; discussion: `docs/reproduction_shelf.md`. The thesis reports no table for the shelf; its claims are in `claims_shelf_v1.md`.\n\n' "$R"
+  printf 'Database `%s/tiago_shelf_v1.sqlite` (PPO, RRL, TSB well-informed, shifted and wide, 3 M steps, SB3 trainer; seeds per cell in brackets, the 25-seed sweep resumes); the robot and scene: `docs/tiago.md` § "The shelf (v1)"; discussion: `docs/reproduction_shelf.md`. The thesis reports no table for the shelf; its claims are in `claims_shelf_v1.md`.\n\n' "$R"
   for mode in stochastic deterministic; do
     for table in performance success action-norm; do
       report --table "$table" --env tiago-shelf-v1 --eval "$mode" --format markdown --db "$R/tiago_shelf_v1.sqlite"
